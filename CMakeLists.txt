@@ -1,0 +1,65 @@
+cmake_minimum_required(VERSION 3.25)
+project(vorloop VERSION 0.1.0 LANGUAGES C CXX)
+
+# One room = one library target with a thin main (see DEVELOPERS.md and docs/architecture.md).
+option(VL_WERROR "Treat warnings as errors (CI turns this on)" OFF)
+option(VL_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(VL_BUILD_TESTS "Build the GoogleTest suites" ${PROJECT_IS_TOP_LEVEL})
+option(VL_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${PROJECT_IS_TOP_LEVEL})
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
+# Warnings and sanitizers are applied per target through this interface library,
+# never by editing global flags.
+add_library(vorloop_build_flags INTERFACE)
+add_library(vorloop::build_flags ALIAS vorloop_build_flags)
+target_compile_options(vorloop_build_flags INTERFACE -Wall -Wextra $<$<BOOL:${VL_WERROR}>:-Werror>)
+if(VL_SANITIZE)
+  target_compile_options(vorloop_build_flags INTERFACE -fsanitize=address,undefined
+                                                       -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  target_link_options(vorloop_build_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(yaml-cpp REQUIRED)
+find_package(fastcdr REQUIRED)
+find_package(fastrtps 2.9 REQUIRED)
+find_package(Simbody REQUIRED)
+find_package(urdfdom REQUIRED)  # no version file in Debian's urdfdom 3.0 (toolchain note §0 #13)
+find_package(Threads REQUIRED)
+
+# Debian's libsimbody is built without NDEBUG and some Simbody classes change layout under NDEBUG:
+# every TU that includes Simbody must be compiled with -UNDEBUG (toolchain note §0 #1).
+add_library(vorloop_simbody INTERFACE)
+add_library(vorloop::simbody ALIAS vorloop_simbody)
+target_link_libraries(vorloop_simbody INTERFACE SimTKsimbody SimTKmath SimTKcommon)
+target_compile_options(vorloop_simbody INTERFACE -UNDEBUG)
+
+if(VL_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+if(VL_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+endif()
+
+add_subdirectory(common)
+add_subdirectory(idl)
+add_subdirectory(transfer_functions)
+add_subdirectory(brain_server)
+add_subdirectory(body_server)
+add_subdirectory(orchestrator)
+if(VL_BUILD_TESTS OR VL_BUILD_BENCHMARKS)
+  add_subdirectory(tests)  # tests/<room>/: GoogleTest suites and (label "bench") Google Benchmarks
+endif()

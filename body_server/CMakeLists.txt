@@ -1,0 +1,1 @@
+# body_server: filled in by its issue.

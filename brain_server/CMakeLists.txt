@@ -1,0 +1,1 @@
+# brain_server: filled in by its issue.

@@ -1,0 +1,1 @@
+# orchestrator: filled in by its issue.

@@ -1,0 +1,21 @@
+# Helper: one GoogleTest executable per room, its tests discovered by ctest.
+# Tests get a bounded run time (TIMEOUT); benchmarks are not tests and carry the label "bench".
+function(vl_add_gtest name)
+  cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 120)
+  endif()
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main vorloop::build_flags)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT ${ARG_TIMEOUT} LABELS "${ARG_LABELS}")
+endfunction()
+
+if(VL_BUILD_TESTS)
+  add_subdirectory(common)
+endif()
+foreach(room transfer_functions brain body orchestrator)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${room}/CMakeLists.txt)
+    add_subdirectory(${room})
+  endif()
+endforeach()

@@ -1,0 +1,1 @@
+# transfer_functions: filled in by its issue.
