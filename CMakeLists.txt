@@ -37,6 +37,7 @@ find_package(fastrtps 2.9 REQUIRED)
 find_package(Simbody REQUIRED)
 find_package(urdfdom REQUIRED)  # no version file in Debian's urdfdom 3.0 (toolchain note §0 #13)
 find_package(Threads REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)  # summary.json and other small JSON outputs
 
 # Debian's libsimbody is built without NDEBUG and some Simbody classes change layout under NDEBUG:
 # every TU that includes Simbody must be compiled with -UNDEBUG (toolchain note §0 #1).
