@@ -643,11 +643,11 @@ def plot_run(run_dir, out_dir):
         notes.append(f"cycles.csv covers only {full_trials_in_cycles} full trials, "
                      f"trials.csv has {n_trials}")
     # Traces exist for every trial that cycles.csv started, the last one possibly partial.
-    n_trace_trials = max(n_trials, -(-n_windows // WINDOWS_PER_TRIAL))
-    partial_last = n_windows < n_trace_trials * WINDOWS_PER_TRIAL
+    n_trace_trials = -(-n_windows // WINDOWS_PER_TRIAL)
+    partial_last = n_windows % WINDOWS_PER_TRIAL != 0
     if partial_last:
         notes.append(f"trial {n_trace_trials} is partial ({n_windows % WINDOWS_PER_TRIAL} of "
-                     f"{WINDOWS_PER_TRIAL} windows)")
+                     f"{WINDOWS_PER_TRIAL} windows in cycles.csv)")
     if status != "completed":
         notes.append(f"plotting the {n_trials} complete trial(s) that exist")
     chosen = choose_trials(n_trace_trials)

@@ -87,19 +87,23 @@ def make_run(out_dir, n_trials, n_windows, aborted, weights, seed):
     }
     parrots = {"MF", "IO"}  # parrots keep the Poisson multiplicity; LIF cells spike once a step
     records = []
-    counts = {}
-    for pop_id, (name, size) in enumerate(POPULATIONS):
-        lam = np.repeat(rates[name], TICKS_PER_WINDOW, axis=0) * H_MS / 1000.0  # (ticks, cells)
-        draws = rng.poisson(lam)
-        if name not in parrots:
-            draws = np.minimum(draws, 1)
-        tick, index = np.nonzero(draws)
-        rec = np.zeros(tick.size, dtype=[("tick", "<u4"), ("index", "<u4"), ("pop", "<u2"),
-                                         ("mult", "<u2")])
-        rec["tick"], rec["index"], rec["pop"] = tick, index, pop_id
-        rec["mult"] = draws[tick, index]
-        records.append(rec)
-        counts[name] = (draws, size)
+    spike_counts = {name: np.zeros((0, size)) for name, size in POPULATIONS}  # per trial, cell
+    # Drawn one trial at a time so that a 60-trial run fits in memory (GrC: 2000 x 2000 ticks).
+    for first in range(0, n_windows, WINDOWS_PER_TRIAL):
+        windows = slice(first, min(first + WINDOWS_PER_TRIAL, n_windows))
+        for pop_id, (name, size) in enumerate(POPULATIONS):
+            lam = np.repeat(rates[name][windows], TICKS_PER_WINDOW, axis=0) * H_MS / 1000.0
+            draws = rng.poisson(lam)
+            if name not in parrots:
+                draws = np.minimum(draws, 1)
+            tick, index = np.nonzero(draws)
+            rec = np.zeros(tick.size, dtype=[("tick", "<u4"), ("index", "<u4"), ("pop", "<u2"),
+                                             ("mult", "<u2")])
+            rec["tick"] = tick + first * TICKS_PER_WINDOW
+            rec["index"], rec["pop"] = index, pop_id
+            rec["mult"] = draws[tick, index]
+            records.append(rec)
+            spike_counts[name] = np.vstack([spike_counts[name], draws.sum(axis=0)])
     records = np.concatenate(records)
     records = records[np.argsort(records["tick"], kind="stable")]
 
@@ -120,10 +124,8 @@ def make_run(out_dir, n_trials, n_windows, aborted, weights, seed):
             f.write(f"{int(row[0])}," + ",".join(f"{x:.6g}" for x in row[1:]) + "\n")
 
     def trial_rate(name, k, lo, hi):
-        draws, _ = counts[name]
-        ticks = slice((k - 1) * WINDOWS_PER_TRIAL * TICKS_PER_WINDOW,
-                      k * WINDOWS_PER_TRIAL * TICKS_PER_WINDOW)
-        return float(draws[ticks, lo:hi].sum()) / (hi - lo)
+        """Mean rate (Hz) of cells [lo, hi) in the 1 s trial k."""
+        return float(spike_counts[name][k - 1, lo:hi].sum()) / (hi - lo)
 
     complete = n_windows // WINDOWS_PER_TRIAL
     trial_header = ["trial", "mae", "vor_gain", "vor_phase_deg", "rate_mf", "rate_goc",
