@@ -1,1 +1,27 @@
-# brain_server: filled in by its issue.
+# vorloop::brain: the spiking cerebellum engine (spec sections 1-4, 6.4, 6.5) + brain_server main.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/plasticity/CMakeLists.txt)
+  add_subdirectory(plasticity)  # vorloop_brain_plasticity (spec section 5)
+endif()
+
+add_library(vorloop_brain STATIC
+  neurons.cpp
+  network_spec.cpp
+  plasticity_config.cpp
+  network.cpp
+  offline.cpp)
+add_library(vorloop::brain ALIAS vorloop_brain)
+target_include_directories(vorloop_brain PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(vorloop_brain PUBLIC vorloop::common PRIVATE vorloop::build_flags
+                      nlohmann_json::nlohmann_json)
+target_compile_features(vorloop_brain PUBLIC cxx_std_20)
+if(TARGET vorloop_brain_plasticity)
+  target_link_libraries(vorloop_brain PUBLIC vorloop_brain_plasticity)
+  target_compile_definitions(vorloop_brain PUBLIC VL_HAVE_PLASTICITY=1)
+endif()
+if(TARGET vorloop_tf)
+  target_link_libraries(vorloop_brain PUBLIC vorloop_tf)
+  target_compile_definitions(vorloop_brain PUBLIC VL_HAVE_TF=1)
+endif()
+
+add_executable(brain_server main.cpp)
+target_link_libraries(brain_server PRIVATE vorloop::brain vorloop::build_flags)

@@ -1,0 +1,437 @@
+#include "brain_server/network.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#ifdef VL_HAVE_PLASTICITY
+#include "brain_server/plasticity/plasticity.h"
+#endif
+
+namespace vorloop::brain {
+
+#ifndef VL_HAVE_PLASTICITY
+// Without the plasticity component the rule classes are never instantiated (the constructor
+// rejects plastic projections), but unique_ptr<T> needs complete types for its deleter.
+class PfPcPlasticity {};
+class MfVnPlasticity {};
+#endif
+
+namespace {
+
+int DelaySteps(double d_ms, double h_ms) { return static_cast<int>(std::floor(d_ms / h_ms + 0.5)); }
+
+[[noreturn]] void Invalid(const std::string& what) { throw std::invalid_argument(what); }
+
+}  // namespace
+
+Network::Network(const NetworkSpec& spec) : spec_(spec) {
+  if (spec_.populations.empty()) Invalid("network has no populations");
+  const int n_pop = static_cast<int>(spec_.populations.size());
+  std::vector<int> max_in_delay(static_cast<size_t>(n_pop), 1);
+
+  // Connectivity first: the ring size of each population depends on its largest incoming delay.
+  projections_.resize(spec_.projections.size());
+  for (size_t j = 0; j < spec_.projections.size(); ++j) {
+    projections_[j].spec = spec_.projections[j];
+    BuildProjection(projections_[j], j);
+    int& m = max_in_delay[static_cast<size_t>(projections_[j].spec.post)];
+    m = std::max(m, projections_[j].max_delay_steps);
+  }
+  poisson_.resize(spec_.poisson.size());
+  for (size_t d = 0; d < spec_.poisson.size(); ++d) {
+    PoissonDevice& dev = poisson_[d];
+    dev.spec = spec_.poisson[d];
+    const PopulationSpec& target = spec_.populations.at(static_cast<size_t>(dev.spec.target));
+    if (target.model != NeuronModel::kParrot) {
+      Invalid("poisson device '" + dev.spec.name + "': target '" + target.name +
+              "' must be a parrot population");
+    }
+    const int relay = DelaySteps(dev.spec.relay_delay_ms, spec_.h_ms);
+    const int to_target = DelaySteps(dev.spec.delay_ms, spec_.h_ms);
+    if (relay < 1 || to_target < 1) {
+      Invalid("poisson device '" + dev.spec.name + "': delays must be >= h");
+    }
+    // The relay parrot re-emits each event one relay delay later with the same multiplicity, so
+    // the chain source -> relay -> target equals one delay of relay + to_target steps.
+    dev.total_delay_steps = relay + to_target;
+    int& m = max_in_delay[static_cast<size_t>(dev.spec.target)];
+    m = std::max(m, dev.total_delay_steps);
+    const auto n = static_cast<size_t>(target.size);
+    dev.rate_Hz.assign(n, 0.0);
+    dev.mu.assign(n, 0.0);
+    dev.p0.assign(n, 1.0);
+    dev.stream.resize(n);
+  }
+
+  for (int p = 0; p < n_pop; ++p) {
+    const PopulationSpec& ps = spec_.populations[static_cast<size_t>(p)];
+    populations_.push_back(std::make_unique<Population>(ps.name, ps.model, ps.size, ps.params,
+                                                        spec_.h_ms, spec_.substeps,
+                                                        max_in_delay[static_cast<size_t>(p)] + 1));
+  }
+
+  for (size_t j = 0; j < projections_.size(); ++j) {
+    const Projection& pr = projections_[j];
+    const PopulationSpec& post = spec_.populations[static_cast<size_t>(pr.spec.post)];
+    if (pr.spec.channel == Channel::kThird &&
+        !(post.model == NeuronModel::kIafCondExpCs || post.model == NeuronModel::kIafCondExpCos)) {
+      Invalid("projection '" + pr.spec.name +
+              "': receptor port 3 needs an iaf_cond_exp_cs/_cos target");
+    }
+    if (post.model == NeuronModel::kParrot && pr.spec.channel != Channel::kEx) {
+      Invalid("projection '" + pr.spec.name + "': a parrot target takes only 'excitatory' events");
+    }
+    if (pr.spec.channel == Channel::kThird) {
+      teaching_projections_.push_back(static_cast<int>(j));
+    } else {
+      other_projections_.push_back(static_cast<int>(j));
+    }
+  }
+
+  readouts_.resize(spec_.readouts.size());
+  for (size_t r = 0; r < spec_.readouts.size(); ++r) {
+    Readout& ro = readouts_[r];
+    ro.spec = spec_.readouts[r];
+    const double tau_s = std::min(ro.spec.tau_rise_ms, ro.spec.tau_fall_ms);
+    const double tau_m = std::max(ro.spec.tau_rise_ms, ro.spec.tau_fall_ms);
+    if (!(tau_m > tau_s))
+      Invalid("readout '" + ro.spec.name + "': tau_rise must differ from tau_fall");
+    ro.delay_steps = DelaySteps(ro.spec.delay_ms, spec_.h_ms);
+    if (ro.delay_steps < 1) Invalid("readout '" + ro.spec.name + "': delay must be >= h");
+    ro.weight_pA = ro.spec.k_rate * ro.spec.unit_weight_pA;
+    ro.p11_ = std::exp(-spec_.h_ms / tau_s);
+    ro.p22_ = std::exp(-spec_.h_ms / tau_m);
+    ro.p21_ = tau_s * tau_m / (tau_m - tau_s) / ro.spec.C_m_pF * (ro.p22_ - ro.p11_);
+    ro.ring_pA.assign(std::bit_ceil(static_cast<unsigned>(ro.delay_steps + 1)), 0.0);
+  }
+  readout_values_.assign(readouts_.size(), 0.0);
+
+  step_spikes_.resize(static_cast<size_t>(n_pop));
+  for (int p = 0; p < n_pop; ++p)
+    step_spikes_[static_cast<size_t>(p)].Reserve(populations_[p]->size());
+  window_spikes_.resize(static_cast<size_t>(spec_.steps_per_window) * num_neurons());
+  injections_.resize(std::max<size_t>(1024, window_spikes_.size()));
+  Reset();
+}
+
+Network::~Network() = default;
+
+void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
+  const ProjectionSpec& s = proj.spec;
+  const int n_pop = static_cast<int>(spec_.populations.size());
+  if (s.pre < 0 || s.pre >= n_pop || s.post < 0 || s.post >= n_pop) {
+    Invalid("projection '" + s.name + "': bad population index");
+  }
+  const int n_pre = spec_.populations[static_cast<size_t>(s.pre)].size;
+  const int n_post = spec_.populations[static_cast<size_t>(s.post)].size;
+  proj.row_begin.assign(1, 0);
+  proj.post.clear();
+  auto add_range = [&proj](int from, int to) {
+    for (int j = from; j < to; ++j) proj.post.push_back(j);
+  };
+  for (int i = 0; i < n_pre; ++i) {
+    switch (s.rule) {
+      case ConnectRule::kOneToOne:
+        if (n_pre != n_post) Invalid("projection '" + s.name + "': one_to_one needs equal sizes");
+        proj.post.push_back(i);
+        break;
+      case ConnectRule::kAllToAll:
+        add_range(0, n_post);
+        break;
+      case ConnectRule::kMfWindow:
+      case ConnectRule::kGocWindow: {
+        // c_i = round(n_post i / n_pre) with Python 2 rounding (half away from zero, spec 4.2).
+        const int c = static_cast<int>(std::round(static_cast<double>(n_post) * i / n_pre));
+        const int lower_from = std::max(0, c - s.window.flank);
+        const bool lower_nonempty = lower_from < c;
+        if (s.rule == ConnectRule::kMfWindow) {
+          if (lower_nonempty || s.window.connect_mf0_to_grc) {
+            add_range(std::min(c, n_post), std::min(c + s.window.block, n_post));
+          }
+        } else {
+          add_range(lower_from, std::min(c, n_post));
+          add_range(std::min(c + s.window.block, n_post),
+                    std::min(c + s.window.block + s.window.flank, n_post));
+        }
+        break;
+      }
+    }
+    proj.row_begin.push_back(static_cast<int32_t>(proj.post.size()));
+  }
+  // Weights then delays, one draw each per synapse in CSR order, from this projection's stream
+  // (constants consume no draws).
+  Xoshiro256pp rng(StreamSeed(spec_.seed, StreamPurpose::kConnectivity, stream_id));
+  const size_t n_syn = proj.post.size();
+  proj.weight_nS.resize(n_syn);
+  proj.delay_steps.resize(n_syn);
+  const bool w_const = s.weight_lo_nS == s.weight_hi_nS;
+  const bool d_const = s.delay_lo_ms == s.delay_hi_ms;
+  proj.constant_delay = d_const;
+  proj.max_delay_steps = 1;
+  for (size_t e = 0; e < n_syn; ++e) {
+    proj.weight_nS[e] = w_const ? s.weight_lo_nS : rng.Uniform(s.weight_lo_nS, s.weight_hi_nS);
+    const double d_ms = d_const ? s.delay_lo_ms : rng.Uniform(s.delay_lo_ms, s.delay_hi_ms);
+    const int d = DelaySteps(d_ms, spec_.h_ms);
+    if (d < 1 || d > 32767) {
+      Invalid("projection '" + s.name + "': delay " + std::to_string(d_ms) +
+              " ms is not in [h, 32767 h]");
+    }
+    proj.delay_steps[e] = static_cast<int16_t>(d);
+    proj.max_delay_steps = std::max(proj.max_delay_steps, d);
+  }
+  if (n_syn == 0) proj.max_delay_steps = DelaySteps(s.delay_lo_ms, spec_.h_ms);
+  if (s.plasticity != PlasticityKind::kNone && (!w_const || !d_const)) {
+    Invalid("projection '" + s.name +
+            "': plastic projections need a constant initial weight and delay");
+  }
+}
+
+void Network::Reset() {
+  for (auto& p : populations_) p->Reset();
+  pfpc_.clear();
+  mfvn_.clear();
+  for (Projection& pr : projections_) {
+    pr.pfpc = nullptr;
+    pr.mfvn = nullptr;
+    if (pr.spec.plasticity == PlasticityKind::kNone) continue;
+#ifdef VL_HAVE_PLASTICITY
+    const int n_post = spec_.populations[static_cast<size_t>(pr.spec.post)].size;
+    CsrTopology topo{pr.row_begin, pr.post};
+    if (pr.spec.plasticity == PlasticityKind::kPfPc) {
+      pfpc_.push_back(std::make_unique<PfPcPlasticity>(*spec_.pfpc, std::move(topo), n_post,
+                                                       pr.spec.weight_lo_nS));
+      pr.pfpc = pfpc_.back().get();
+    } else {
+      mfvn_.push_back(std::make_unique<MfVnPlasticity>(*spec_.mfvn, std::move(topo), n_post,
+                                                       pr.spec.weight_lo_nS));
+      pr.mfvn = mfvn_.back().get();
+    }
+#else
+    Invalid("projection '" + pr.spec.name +
+            "' is plastic, but this build has no plasticity component (brain_server/plasticity/)");
+#endif
+  }
+  for (size_t d = 0; d < poisson_.size(); ++d) {
+    PoissonDevice& dev = poisson_[d];
+    std::fill(dev.rate_Hz.begin(), dev.rate_Hz.end(), 0.0);
+    std::fill(dev.mu.begin(), dev.mu.end(), 0.0);
+    std::fill(dev.p0.begin(), dev.p0.end(), 1.0);
+    for (size_t i = 0; i < dev.stream.size(); ++i) {
+      dev.stream[i].Seed(StreamSeed(spec_.seed, StreamPurpose::kPoisson, (d << 32) | i));
+    }
+  }
+  for (Readout& ro : readouts_) {
+    ro.i_pA = 0.0;
+    ro.v_mV = 0.0;
+    std::fill(ro.ring_pA.begin(), ro.ring_pA.end(), 0.0);
+  }
+  std::fill(readout_values_.begin(), readout_values_.end(), 0.0);
+  n_window_spikes_ = 0;
+  n_injections_ = 0;
+  step_ = 0;
+  spike_count_.assign(populations_.size(), 0);
+  synaptic_events_ = 0;
+}
+
+int Network::num_neurons() const {
+  int n = 0;
+  for (const auto& p : populations_) n += p->size();
+  return n;
+}
+
+int64_t Network::num_synapses() const {
+  int64_t n = 0;
+  for (const Projection& p : projections_) n += p.Count();
+  return n;
+}
+
+std::span<const double> Network::weights(int j) const {
+  const Projection& pr = projections_[static_cast<size_t>(j)];
+#ifdef VL_HAVE_PLASTICITY
+  if (pr.pfpc) return pr.pfpc->weights();
+  if (pr.mfvn) return pr.mfvn->weights();
+#endif
+  return pr.weight_nS;
+}
+
+int Network::FindPoisson(const std::string& name) const {
+  for (size_t d = 0; d < poisson_.size(); ++d) {
+    if (poisson_[d].spec.name == name) return static_cast<int>(d);
+  }
+  return -1;
+}
+
+int Network::FindReadout(const std::string& name) const {
+  for (size_t r = 0; r < readouts_.size(); ++r) {
+    if (readouts_[r].spec.name == name) return static_cast<int>(r);
+  }
+  return -1;
+}
+
+void Network::SetPoissonRates(int device, std::span<const double> rates_Hz) {
+  if (device < 0 || device >= num_poisson()) {
+    Invalid("SetPoissonRates: no device " + std::to_string(device));
+  }
+  PoissonDevice& dev = poisson_[static_cast<size_t>(device)];
+  if (rates_Hz.size() != dev.rate_Hz.size()) {
+    Invalid("SetPoissonRates('" + dev.spec.name + "'): got " + std::to_string(rates_Hz.size()) +
+            " rates, expected " + std::to_string(dev.rate_Hz.size()));
+  }
+  for (size_t i = 0; i < rates_Hz.size(); ++i) {
+    const double r = rates_Hz[i];
+    if (!(r >= 0.0 && r <= 1e6)) {
+      Invalid("SetPoissonRates('" + dev.spec.name + "'): rate[" + std::to_string(i) +
+              "] = " + std::to_string(r) + " Hz is not in [0, 1e6]");
+    }
+    dev.rate_Hz[i] = r;
+    dev.mu[i] = r * spec_.h_ms * 1e-3;
+    dev.p0[i] = std::exp(-dev.mu[i]);
+  }
+}
+
+bool Network::InjectSpike(int pop, int index, int64_t tick) {
+  if (pop < 0 || pop >= num_populations()) return false;
+  const Population& p = *populations_[static_cast<size_t>(pop)];
+  if (p.model() != NeuronModel::kParrot || index < 0 || index >= p.size()) return false;
+  if (tick <= step_ || tick > step_ + spec_.steps_per_window) return false;
+  if (n_injections_ >= static_cast<int>(injections_.size())) return false;
+  injections_[static_cast<size_t>(n_injections_++)] = Injection{tick, pop, index};
+  return true;
+}
+
+void Network::AdvanceWindow(StepObserver* observer) {
+  n_window_spikes_ = 0;
+  std::sort(injections_.begin(), injections_.begin() + n_injections_,
+            [](const Injection& a, const Injection& b) { return a.tick < b.tick; });
+  for (int s = 0; s < spec_.steps_per_window; ++s) {
+    Step(step_);
+    ++step_;
+    if (observer) observer->OnStep(step_ - 1);
+  }
+  n_injections_ = 0;
+  for (size_t r = 0; r < readouts_.size(); ++r) readout_values_[r] = readouts_[r].v_mV;
+}
+
+void Network::DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int64_t k,
+                           const double* w) {
+  const int32_t e0 = proj.row_begin[static_cast<size_t>(pre)];
+  const int32_t e1 = proj.row_begin[static_cast<size_t>(pre) + 1];
+  Population& post = *populations_[static_cast<size_t>(proj.spec.post)];
+  InputRing& ring = post.input();
+  const int ch = static_cast<int>(proj.spec.channel);
+  const int32_t* target = proj.post.data() + e0;
+  const int n = e1 - e0;
+  const double mult = m;
+  if (post.model() == NeuronModel::kParrot) {
+    // Parrots ignore weights and count events (spec 3.1).
+    if (proj.constant_delay) {
+      double* slot = ring.Slot(0, k + proj.delay_steps[static_cast<size_t>(e0)]);
+      for (int e = 0; e < n; ++e) slot[target[e]] += mult;
+    } else {
+      for (int e = 0; e < n; ++e)
+        ring.Slot(0, k + proj.delay_steps[static_cast<size_t>(e0 + e)])[target[e]] += mult;
+    }
+  } else if (proj.constant_delay) {
+    double* slot = ring.Slot(ch, k + proj.delay_steps[static_cast<size_t>(e0)]);
+    for (int e = 0; e < n; ++e) slot[target[e]] += mult * w[e];
+  } else {
+    const int16_t* delay = proj.delay_steps.data() + e0;
+    for (int e = 0; e < n; ++e) ring.Slot(ch, k + delay[e])[target[e]] += mult * w[e];
+  }
+  synaptic_events_ += n;
+}
+
+void Network::Step(int64_t k) {
+  // a. Poisson sources of step k: events of tick k+1 enter the relay chain.
+  for (PoissonDevice& dev : poisson_) {
+    double* slot = populations_[static_cast<size_t>(dev.spec.target)]->input().Slot(
+        0, k + dev.total_delay_steps);
+    const size_t n = dev.mu.size();
+    for (size_t i = 0; i < n; ++i) {
+      if (dev.mu[i] <= 0.0) continue;
+      const int count = PoissonCount(dev.mu[i], dev.p0[i], dev.stream[i].Uniform());
+      slot[i] += count;
+    }
+  }
+  // Injected parrot spikes of tick k+1 are parrot input of step k.
+  static_assert(sizeof(Injection) > 0);
+  for (int q = 0; q < n_injections_; ++q) {
+    const Injection& inj = injections_[static_cast<size_t>(q)];
+    if (inj.tick == k + 1)
+      populations_[static_cast<size_t>(inj.pop)]->input().Slot(0, k)[inj.index] += 1.0;
+  }
+
+  // b. Populations.
+  const auto tick = static_cast<uint32_t>(k + 1);
+  for (size_t p = 0; p < populations_.size(); ++p) {
+    StepSpikes& sp = step_spikes_[p];
+    populations_[p]->Evolve(k, sp);
+    spike_count_[p] += sp.count;
+    for (int s = 0; s < sp.count; ++s) {
+      window_spikes_[static_cast<size_t>(n_window_spikes_++)] =
+          SpikeRecord{tick, static_cast<uint32_t>(sp.index[static_cast<size_t>(s)]),
+                      static_cast<uint16_t>(p), sp.multiplicity[static_cast<size_t>(s)]};
+    }
+  }
+
+  // c. Teaching events of step k: stamp = emission tick + D - 1 (spec 3.3, 3.4, 5).
+  for (int j : teaching_projections_) {
+    const Projection& pr = projections_[static_cast<size_t>(j)];
+    const StepSpikes& sp = step_spikes_[static_cast<size_t>(pr.spec.pre)];
+    for (int s = 0; s < sp.count; ++s) {
+      const int32_t pre = sp.index[static_cast<size_t>(s)];
+#ifdef VL_HAVE_PLASTICITY
+      for (int32_t e = pr.row_begin[static_cast<size_t>(pre)];
+           e < pr.row_begin[static_cast<size_t>(pre) + 1]; ++e) {
+        const int64_t stamp =
+            static_cast<int64_t>(tick) + pr.delay_steps[static_cast<size_t>(e)] - 1;
+        const int32_t post = pr.post[static_cast<size_t>(e)];
+        for (Projection& target : projections_) {
+          if (target.spec.post != pr.spec.post) continue;
+          if (target.pfpc) target.pfpc->RecordComplexSpike(post, stamp);
+          if (target.mfvn) target.mfvn->RecordTeaching(post, stamp);
+        }
+      }
+#endif
+      DeliverSpike(pr, pre, sp.multiplicity[static_cast<size_t>(s)], k,
+                   pr.weight_nS.data() + pr.row_begin[static_cast<size_t>(pre)]);
+    }
+  }
+
+  // d. Plastic updates (processing moment right after step k) and delivery.
+  for (int j : other_projections_) {
+    Projection& pr = projections_[static_cast<size_t>(j)];
+    const StepSpikes& sp = step_spikes_[static_cast<size_t>(pr.spec.pre)];
+    for (int s = 0; s < sp.count; ++s) {
+      const int32_t pre = sp.index[static_cast<size_t>(s)];
+      const uint16_t m = sp.multiplicity[static_cast<size_t>(s)];
+      const double* w = pr.weight_nS.data() + pr.row_begin[static_cast<size_t>(pre)];
+#ifdef VL_HAVE_PLASTICITY
+      if (pr.pfpc) w = pr.pfpc->OnPreSpike(pre, tick, m).data();
+      if (pr.mfvn) w = pr.mfvn->OnPreSpike(pre, tick, m).data();
+#endif
+      DeliverSpike(pr, pre, m, k, w);
+    }
+  }
+
+  // e. Read-outs: exact propagation over step k, then the input arriving at the end of step k.
+  for (Readout& ro : readouts_) {
+    const int mask = static_cast<int>(ro.ring_pA.size()) - 1;
+    ro.v_mV = ro.p22_ * ro.v_mV + ro.p21_ * ro.i_pA;
+    ro.i_pA *= ro.p11_;
+    double& in = ro.ring_pA[static_cast<size_t>(k & mask)];
+    ro.i_pA += in;
+    in = 0.0;
+    const StepSpikes& sp = step_spikes_[static_cast<size_t>(ro.spec.source)];
+    double add = 0.0;
+    for (int s = 0; s < sp.count; ++s) {
+      const int32_t i = sp.index[static_cast<size_t>(s)];
+      if (i >= ro.spec.from && i < ro.spec.to)
+        add += ro.weight_pA * sp.multiplicity[static_cast<size_t>(s)];
+    }
+    ro.ring_pA[static_cast<size_t>((k + ro.delay_steps) & mask)] += add;
+  }
+}
+
+}  // namespace vorloop::brain

@@ -1,0 +1,175 @@
+// The spiking network engine: populations, projections with integer delays, plasticity hooks,
+// Poisson devices and population-rate read-outs, advanced in windows of steps_per_window steps.
+//
+// Per-window API (what the brain server / orchestrator calls, once per 10 ms cycle, one thread):
+//   1. SetPoissonRates(device, rates_Hz)   rates held for the whole window (spec 6.5); 0 Hz
+//   initially
+//      InjectSpike(pop, index, tick)       optional extra parrot spikes at tick in this window
+//   2. AdvanceWindow()                     steps_per_window steps of h (20 x 0.5 ms by default)
+//   3. window_spikes()                     the window's spikes (tick, pop, index, multiplicity),
+//                                          in step order, populations in config order
+//      readouts()                          read-out values (mV) sampled at the end of the window
+// Per-step schedule (step k, interval (k h, (k+1) h]):
+//   a. Poisson sources draw N ~ Poisson(rate h) and inject into their relay chain
+//   b. every population integrates step k and tests its threshold (spec 3.5) -> spikes of tick k+1
+//   c. port-3 projections (IO->PC complex spike, PC->VN teaching) record their stamps
+//      (spike tick + D - 1) into the plasticity of the post population and deliver (g_3 += n w)
+//   d. all other projections: plastic rows are updated by the rule (OnPreSpike) and every spike
+//      is delivered into the post ring at step k + D
+//   e. read-outs integrate step k, then take the input arriving at the end of step k
+// Thread safety: none; one thread owns a Network. AdvanceWindow allocates, locks and throws
+// nothing. State: every member is a plain vector/scalar (serialisable); Reset() returns to t = 0.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "brain_server/network_spec.h"
+#include "brain_server/neurons.h"
+#include "brain_server/random.h"
+
+namespace vorloop::brain {
+
+class PfPcPlasticity;
+class MfVnPlasticity;
+
+/// One spike event; the same 12-byte layout as the records of spikes.bin.
+struct SpikeRecord {
+  uint32_t tick;          ///< spike time = tick * h
+  uint32_t index;         ///< local index in the population
+  uint16_t pop;           ///< population index (config order)
+  uint16_t multiplicity;  ///< number of merged events (parrots), 1 for LIF neurons
+};
+static_assert(sizeof(SpikeRecord) == 12);
+
+/// Connectivity of one projection in CSR order (row = presynaptic neuron).
+struct Projection {
+  ProjectionSpec spec;
+  std::vector<int32_t> row_begin;  ///< size n_pre + 1
+  std::vector<int32_t> post;       ///< target local indices
+  std::vector<double>
+      weight_nS;  ///< static weights (plastic: initial weights; live ones in the rule)
+  std::vector<int16_t> delay_steps;
+  int max_delay_steps{1};
+  bool constant_delay{true};
+  PfPcPlasticity* pfpc{nullptr};  ///< non-null if spec.plasticity == kPfPc
+  MfVnPlasticity* mfvn{nullptr};  ///< non-null if spec.plasticity == kMfVn
+  int64_t Count() const { return static_cast<int64_t>(post.size()); }
+};
+
+struct PoissonDevice {
+  PoissonSpec spec;
+  int total_delay_steps{3};          ///< relay + target delay
+  std::vector<double> rate_Hz;       ///< per source, held for the window
+  std::vector<double> mu;            ///< rate * h
+  std::vector<double> p0;            ///< exp(-mu)
+  std::vector<Xoshiro256pp> stream;  ///< one independent stream per source
+};
+
+struct Readout {
+  ReadoutSpec spec;
+  int delay_steps{1};
+  double weight_pA{1000.0};
+  double p11_{0.0}, p22_{0.0}, p21_{0.0};  ///< exact propagators of (I, V) over h
+  double i_pA{0.0};
+  double v_mV{0.0};
+  std::vector<double> ring_pA;  ///< power-of-two ring of input per step
+};
+
+/// Called after every step (e.g. to record membrane potentials). Not on the default path.
+class StepObserver {
+ public:
+  virtual ~StepObserver() = default;
+  virtual void OnStep(int64_t step) = 0;
+};
+
+class Network {
+ public:
+  /// Builds all populations, draws connectivity from the spec's seed and allocates every buffer.
+  /// Throws std::invalid_argument (with the projection/population name) for inconsistent specs and
+  /// ConfigError-derived messages when plasticity is requested but not built.
+  explicit Network(const NetworkSpec& spec);
+  ~Network();
+  Network(const Network&) = delete;
+  Network& operator=(const Network&) = delete;
+
+  // --- per-window inputs -----------------------------------------------------------------------
+  /// Rates (Hz, each in [0, 1e6]) of all sources of Poisson device `device` for the next window.
+  /// Throws std::invalid_argument on a size mismatch or an out-of-range rate (not in the step
+  /// loop).
+  void SetPoissonRates(int device, std::span<const double> rates_Hz);
+  /// A spike of parrot `index` of population `pop` at `tick` (time tick * h) within the next
+  /// window (current_step() < tick <= current_step() + steps_per_window). Returns false (and does
+  /// nothing) if the target is not a parrot, the index or tick is out of range, or the preallocated
+  /// queue is full.
+  bool InjectSpike(int pop, int index, int64_t tick);
+
+  // --- advance ---------------------------------------------------------------------------------
+  void AdvanceWindow(StepObserver* observer = nullptr);
+  /// Returns to t = 0: initial state, initial plastic weights, reseeded Poisson streams.
+  void Reset();
+
+  // --- outputs ---------------------------------------------------------------------------------
+  std::span<const SpikeRecord> window_spikes() const {
+    return {window_spikes_.data(), static_cast<size_t>(n_window_spikes_)};
+  }
+  /// Read-out values (mV) in config order, sampled at the end of the last window.
+  std::span<const double> readouts() const { return readout_values_; }
+  int64_t current_step() const { return step_; }
+  int64_t window_index() const { return step_ / spec_.steps_per_window; }
+
+  // --- introspection ---------------------------------------------------------------------------
+  const NetworkSpec& spec() const { return spec_; }
+  int num_populations() const { return static_cast<int>(populations_.size()); }
+  const Population& population(int p) const { return *populations_[p]; }
+  const Projection& projection(int j) const { return projections_[j]; }
+  int num_projections() const { return static_cast<int>(projections_.size()); }
+  int num_neurons() const;
+  int64_t num_synapses() const;
+  /// Current weights of projection j (plastic: from the rule, in CSR order).
+  std::span<const double> weights(int projection) const;
+  /// Cumulative counters since Reset.
+  int64_t spike_count(int pop) const { return spike_count_[pop]; }
+  int64_t synaptic_events() const { return synaptic_events_; }
+  /// Index of a device / read-out by name, or -1.
+  int FindPoisson(const std::string& name) const;
+  int FindReadout(const std::string& name) const;
+  int num_poisson() const { return static_cast<int>(poisson_.size()); }
+  const PoissonDevice& poisson(int d) const { return poisson_[d]; }
+
+ private:
+  struct Injection {
+    int64_t tick;
+    int pop;
+    int index;
+  };
+  void BuildProjection(Projection& proj, uint64_t stream_id);
+  void Step(int64_t k);
+  /// Adds m * w_e to the post ring at step k + D_e for every synapse e of row `pre`.
+  void DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int64_t k, const double* w);
+
+  NetworkSpec spec_;
+  std::vector<std::unique_ptr<Population>> populations_;
+  std::vector<Projection> projections_;
+  std::vector<std::unique_ptr<PfPcPlasticity>> pfpc_;
+  std::vector<std::unique_ptr<MfVnPlasticity>> mfvn_;
+  std::vector<int> teaching_projections_;  ///< port-3 projections, processed first (step c)
+  std::vector<int> other_projections_;     ///< step d
+  std::vector<PoissonDevice> poisson_;
+  std::vector<Readout> readouts_;
+  std::vector<double> readout_values_;
+
+  std::vector<StepSpikes> step_spikes_;  ///< per population, spikes of the current step
+  std::vector<SpikeRecord> window_spikes_;
+  int n_window_spikes_{0};
+  std::vector<Injection> injections_;  ///< preallocated queue, sorted at AdvanceWindow
+  int n_injections_{0};
+  int64_t step_{0};
+  std::vector<int64_t> spike_count_;
+  int64_t synaptic_events_{0};
+};
+
+}  // namespace vorloop::brain

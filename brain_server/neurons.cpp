@@ -1,0 +1,212 @@
+#include "brain_server/neurons.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <sstream>
+#include <stdexcept>
+
+namespace vorloop::brain {
+
+bool ParseNeuronModel(const std::string& name, NeuronModel* model) {
+  if (name == "parrot") {
+    *model = NeuronModel::kParrot;
+  } else if (name == "iaf_cond_alpha") {
+    *model = NeuronModel::kIafCondAlpha;
+  } else if (name == "iaf_cond_exp_cs") {
+    *model = NeuronModel::kIafCondExpCs;
+  } else if (name == "iaf_cond_exp_cos") {
+    *model = NeuronModel::kIafCondExpCos;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+const char* NeuronModelName(NeuronModel model) {
+  switch (model) {
+    case NeuronModel::kParrot:
+      return "parrot";
+    case NeuronModel::kIafCondAlpha:
+      return "iaf_cond_alpha";
+    case NeuronModel::kIafCondExpCs:
+      return "iaf_cond_exp_cs";
+    case NeuronModel::kIafCondExpCos:
+      return "iaf_cond_exp_cos";
+  }
+  return "?";
+}
+
+std::string LifParams::Validate() const {
+  std::ostringstream m;
+  auto positive = [&m](const char* name, double v) {
+    if (!(v > 0.0) || !std::isfinite(v)) m << name << " = " << v << " must be > 0; ";
+  };
+  positive("C_m_pF", C_m_pF);
+  positive("g_L_nS", g_L_nS);
+  positive("tau_ex_ms", tau_ex_ms);
+  positive("tau_in_ms", tau_in_ms);
+  positive("tau_3_ms", tau_3_ms);
+  if (!(t_ref_ms >= 0.0)) m << "t_ref_ms = " << t_ref_ms << " must be >= 0; ";
+  if (!(V_reset_mV < V_th_mV)) {
+    m << "V_reset_mV (" << V_reset_mV << ") must be < V_th_mV (" << V_th_mV << "); ";
+  }
+  return m.str();
+}
+
+void InputRing::Init(int n_slots, int n_neurons, int n_channels) {
+  slots = static_cast<int>(std::bit_ceil(static_cast<unsigned>(std::max(n_slots, 2))));
+  size = n_neurons;
+  channels = n_channels;
+  value.assign(static_cast<size_t>(channels) * slots * size, 0.0);
+}
+
+Population::Population(std::string name, NeuronModel model, int size, const LifParams& params,
+                       double h_ms, int substeps, int ring_slots)
+    : name_(std::move(name)),
+      model_(model),
+      size_(size),
+      params_(params),
+      h_ms_(h_ms),
+      substeps_(substeps) {
+  const std::string err = IsLif(model) ? params.Validate() : std::string();
+  if (!err.empty()) throw std::invalid_argument("population '" + name_ + "': " + err);
+  dt_sub_ms_ = h_ms_ / substeps_;
+  n_ref_steps_ = static_cast<int>(std::floor(params_.t_ref_ms / h_ms_ + 0.5));
+  const double tau[kNumChannels] = {params_.tau_ex_ms, params_.tau_in_ms, params_.tau_3_ms};
+  for (int c = 0; c < kNumChannels; ++c) {
+    decay_sub_[c] = std::exp(-dt_sub_ms_ / tau[c]);
+    decay_half_[c] = std::exp(-0.5 * dt_sub_ms_ / tau[c]);
+    decay_step_[c] = std::exp(-h_ms_ / tau[c]);
+    alpha_jump_[c] = std::exp(1.0) / tau[c];
+  }
+  leak_decay_step_ = std::exp(-h_ms_ * params_.g_L_nS / params_.C_m_pF);
+  // A neuron is "quiet" when its remaining synaptic drive cannot move V by more than 1e-12 mV in
+  // one step: sum(g) * h * 200 mV / C_m < 1e-12 mV (200 mV bounds |V - E_x|). Its conductances are
+  // then set to exactly 0 and V follows the leak propagator: this saves the sub-step loop for
+  // silent cells and keeps decayed conductances out of the denormal range. The total error is
+  // below 1e-11 mV (geometric decay of the discarded remainder).
+  quiet_bound_ = 1e-12 * params_.C_m_pF / (h_ms_ * 200.0);
+  const int channels = IsLif(model) ? (IsAlpha(model) ? 2 : 3) : 1;
+  input_.Init(ring_slots, size_, channels);
+  Reset();
+}
+
+void Population::Reset() {
+  const auto n = static_cast<size_t>(size_);
+  v_mV_.assign(IsLif(model_) ? n : 0, params_.V_init_mV);
+  for (auto& g : g_nS_) g.assign(IsLif(model_) ? n : 0, 0.0);
+  for (auto& g : gamma_nS_per_ms_) g.assign(IsAlpha(model_) ? n : 0, 0.0);
+  ref_steps_left_.assign(IsLif(model_) ? n : 0, 0);
+  std::fill(input_.value.begin(), input_.value.end(), 0.0);
+}
+
+void Population::Evolve(int64_t step, StepSpikes& out) {
+  out.count = 0;
+  if (model_ == NeuronModel::kParrot) {
+    EvolveParrot(step, out);
+  } else {
+    EvolveLif(step, out);
+  }
+}
+
+void Population::EvolveParrot(int64_t step, StepSpikes& out) {
+  double* count = input_.Slot(0, step);
+  for (int i = 0; i < size_; ++i) {
+    if (count[i] > 0.0) {
+      // Multiplicity is stored in 16 bits; 65535 events in one 0.5 ms step is far beyond any rate
+      // this model produces (it would be a 131 MHz source).
+      out.Push(i, static_cast<uint16_t>(std::min(count[i], 65535.0)));
+      count[i] = 0.0;
+    }
+  }
+}
+
+void Population::EvolveLif(int64_t step, StepSpikes& out) {
+  const LifParams& p = params_;
+  const bool alpha = IsAlpha(model_);
+  const int n_ch = input_.channels;
+  double* in_ch[kNumChannels] = {nullptr, nullptr, nullptr};
+  for (int c = 0; c < n_ch; ++c) in_ch[c] = input_.Slot(c, step);
+  const double e_rev[kNumChannels] = {p.E_ex_mV, p.E_in_mV, p.E_3_mV};
+  const double tau[kNumChannels] = {p.tau_ex_ms, p.tau_in_ms, p.tau_3_ms};
+  const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
+  const double gl_el_ie = p.g_L_nS * p.E_L_mV + p.I_e_pA;
+  const double dt_over_c = dt_sub_ms_ / p.C_m_pF;
+  const double half_dt = 0.5 * dt_sub_ms_;
+
+  for (int i = 0; i < size_; ++i) {
+    double v = v_mV_[i];
+    double g[kNumChannels] = {0.0, 0.0, 0.0};
+    double gam[2] = {0.0, 0.0};
+    for (int c = 0; c < n_ch; ++c) g[c] = g_nS_[c][i];
+    if (alpha) {
+      gam[0] = gamma_nS_per_ms_[0][i];
+      gam[1] = gamma_nS_per_ms_[1][i];
+    }
+    // 1. Integrate (k h, (k+1) h] with no input inside the step (spec 3.5, 3.6).
+    const double drive = g[0] + g[1] + g[2] + gam[0] * tau[0] + gam[1] * tau[1];
+    if (drive < quiet_bound_) {
+      g[0] = g[1] = g[2] = 0.0;
+      gam[0] = gam[1] = 0.0;
+      v = v_inf_leak + (v - v_inf_leak) * leak_decay_step_;
+    } else if (alpha) {
+      for (int s = 0; s < substeps_; ++s) {
+        // g(t + u) = (g + gamma u) e^{-u/tau}, gamma(t + u) = gamma e^{-u/tau}; midpoint u =
+        // delta/2.
+        const double g_ex_mid = (g[0] + gam[0] * half_dt) * decay_half_[0];
+        const double g_in_mid = (g[1] + gam[1] * half_dt) * decay_half_[1];
+        g[0] = (g[0] + gam[0] * dt_sub_ms_) * decay_sub_[0];
+        g[1] = (g[1] + gam[1] * dt_sub_ms_) * decay_sub_[1];
+        gam[0] *= decay_sub_[0];
+        gam[1] *= decay_sub_[1];
+        const double g_tot = p.g_L_nS + g_ex_mid + g_in_mid;
+        const double v_inf = (gl_el_ie + g_ex_mid * e_rev[0] + g_in_mid * e_rev[1]) / g_tot;
+        v = v_inf + (v - v_inf) * std::exp(-dt_over_c * g_tot);
+      }
+    } else {
+      for (int s = 0; s < substeps_; ++s) {
+        const double g_ex_mid = g[0] * decay_half_[0];
+        const double g_in_mid = g[1] * decay_half_[1];
+        const double g_3_mid = g[2] * decay_half_[2];
+        g[0] *= decay_sub_[0];
+        g[1] *= decay_sub_[1];
+        g[2] *= decay_sub_[2];
+        const double g_tot = p.g_L_nS + g_ex_mid + g_in_mid + g_3_mid;
+        const double v_inf =
+            (gl_el_ie + g_ex_mid * e_rev[0] + g_in_mid * e_rev[1] + g_3_mid * e_rev[2]) / g_tot;
+        v = v_inf + (v - v_inf) * std::exp(-dt_over_c * g_tot);
+      }
+    }
+    // 2. Exponential models: input jumps of step k before the threshold test.
+    if (!alpha) {
+      for (int c = 0; c < n_ch; ++c) {
+        g[c] += in_ch[c][i];
+        in_ch[c][i] = 0.0;
+      }
+    }
+    // 3. Refractory clamp, else threshold test at the grid point.
+    if (ref_steps_left_[i] > 0) {
+      --ref_steps_left_[i];
+      v = p.V_reset_mV;
+    } else if (v >= p.V_th_mV) {
+      ref_steps_left_[i] = static_cast<int16_t>(n_ref_steps_);
+      v = p.V_reset_mV;
+      out.Push(i, 1);
+    }
+    // 4. Alpha model: input jumps after the threshold test (gamma += n w e / tau).
+    if (alpha) {
+      for (int c = 0; c < 2; ++c) {
+        gam[c] += in_ch[c][i] * alpha_jump_[c];
+        in_ch[c][i] = 0.0;
+      }
+      gamma_nS_per_ms_[0][i] = gam[0];
+      gamma_nS_per_ms_[1][i] = gam[1];
+    }
+    v_mV_[i] = v;
+    for (int c = 0; c < n_ch; ++c) g_nS_[c][i] = g[c];
+  }
+}
+
+}  // namespace vorloop::brain

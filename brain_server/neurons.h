@@ -1,0 +1,152 @@
+// Neuron models of the cerebellum (spec section 3): parrots and three conductance-based LIF models.
+//
+// Time is integer steps of h (ms). Step k is the interval (k h, (k+1) h]; a spike emitted in step k
+// has tick k+1 (time (k+1) h). State is SoA per population; every member is a plain vector or
+// scalar so that the full state can be serialised.
+//
+// Threads: a population is used by one thread at a time. Evolve() is the hot path: it allocates,
+// locks and throws nothing.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace vorloop::brain {
+
+/// Which NEST model a population reproduces.
+enum class NeuronModel {
+  kParrot,         ///< parrot_neuron: re-emits its input count as one event with multiplicity
+  kIafCondAlpha,   ///< iaf_cond_alpha (GrC, GoC): alpha conductances, channels ex / in
+  kIafCondExpCs,   ///< iaf_cond_exp_cs (PC): exponential conductances ex / in / cs
+  kIafCondExpCos,  ///< iaf_cond_exp_cos (VN): exponential conductances ex / in / ts
+};
+
+/// Parses "parrot", "iaf_cond_alpha", "iaf_cond_exp_cs", "iaf_cond_exp_cos".
+bool ParseNeuronModel(const std::string& name, NeuronModel* model);
+const char* NeuronModelName(NeuronModel model);
+inline bool IsLif(NeuronModel m) { return m != NeuronModel::kParrot; }
+inline bool IsAlpha(NeuronModel m) { return m == NeuronModel::kIafCondAlpha; }
+
+/// Receptor channel of a synaptic event. kThird is the complex-spike port of iaf_cond_exp_cs and
+/// the teaching port of iaf_cond_exp_cos (port 3); the alpha model has no third channel.
+enum class Channel : int { kEx = 0, kIn = 1, kThird = 2 };
+inline constexpr int kNumChannels = 3;
+
+/// Parameters of the three LIF models in NEST units (spec 3.2-3.4, Appendix A).
+/// | name        | unit | meaning                                        |
+/// | C_m_pF      | pF   | membrane capacitance                           |
+/// | g_L_nS      | nS   | leak conductance                               |
+/// | E_L_mV      | mV   | leak reversal potential                        |
+/// | V_th_mV     | mV   | threshold (tested at grid points only)         |
+/// | V_reset_mV  | mV   | reset and refractory clamp value               |
+/// | t_ref_ms    | ms   | refractory time, n_ref = round(t_ref / h) steps |
+/// | I_e_pA      | pA   | constant input current                         |
+/// | E_x_mV      | mV   | reversal potential of channel x (ex, in, 3)    |
+/// | tau_x_ms    | ms   | synaptic time constant of channel x            |
+/// | V_init_mV   | mV   | initial membrane potential                     |
+struct LifParams {
+  double C_m_pF{2.0};
+  double g_L_nS{0.02};
+  double E_L_mV{-70.0};
+  double V_th_mV{-40.0};
+  double V_reset_mV{-70.0};
+  double t_ref_ms{1.0};
+  double I_e_pA{0.0};
+  double E_ex_mV{0.0};
+  double E_in_mV{-75.0};
+  double E_3_mV{0.0};
+  double tau_ex_ms{0.5};
+  double tau_in_ms{2.0};
+  double tau_3_ms{0.85};
+  double V_init_mV{-65.0};
+  /// Returns "" if valid, else a message naming the offending field and value.
+  std::string Validate() const;
+};
+
+/// Spikes of one population in one step: local indices and multiplicities, preallocated to the
+/// population size.
+struct StepSpikes {
+  std::vector<int32_t> index;
+  std::vector<uint16_t> multiplicity;
+  int count{0};
+  void Reserve(int n) {
+    index.assign(static_cast<size_t>(n), 0);
+    multiplicity.assign(static_cast<size_t>(n), 0);
+    count = 0;
+  }
+  void Push(int32_t i, uint16_t m) {
+    index[static_cast<size_t>(count)] = i;
+    multiplicity[static_cast<size_t>(count)] = m;
+    ++count;
+  }
+};
+
+/// Input ring buffer of one population: `slots` (a power of two) x size values per channel.
+/// Events for step k are accumulated in slot k mod slots, read in step k and then cleared.
+/// Amounts are sum of n*w (nS) for conductance channels and event counts for parrots.
+struct InputRing {
+  int slots{0};
+  int size{0};
+  int channels{0};
+  std::vector<double> value;  // [channel][slot][neuron]
+  void Init(int n_slots, int n_neurons, int n_channels);
+  double* Slot(int channel, int64_t step) {
+    const int s = static_cast<int>(step & (slots - 1));
+    return value.data() + (static_cast<size_t>(channel) * slots + s) * size;
+  }
+};
+
+/// One population of any model. For parrots only the input ring (channel 0 = event count) is used.
+class Population {
+ public:
+  /// `h_ms` grid step, `substeps` membrane sub-steps per grid step (spec 3.6: 10),
+  /// `ring_slots` >= largest incoming delay + 1 (rounded up to a power of two inside).
+  Population(std::string name, NeuronModel model, int size, const LifParams& params, double h_ms,
+             int substeps, int ring_slots);
+
+  /// Advances step k (spec 3.5) and appends the spikes of this step to `out` (cleared first).
+  void Evolve(int64_t step, StepSpikes& out);
+
+  /// Resets the state to the initial conditions (spec 3.2-3.4) and clears the input ring.
+  void Reset();
+
+  const std::string& name() const { return name_; }
+  NeuronModel model() const { return model_; }
+  int size() const { return size_; }
+  const LifParams& params() const { return params_; }
+  InputRing& input() { return input_; }
+  std::span<const double> v_mV() const { return v_mV_; }
+  std::span<const double> g_nS(Channel c) const { return g_nS_[static_cast<int>(c)]; }
+
+ private:
+  void EvolveParrot(int64_t step, StepSpikes& out);
+  void EvolveLif(int64_t step, StepSpikes& out);
+
+  std::string name_;
+  NeuronModel model_;
+  int size_;
+  LifParams params_;
+
+  // Derived values (recomputed only in the constructor).
+  double h_ms_;
+  int substeps_;
+  double dt_sub_ms_;
+  int n_ref_steps_;
+  double decay_sub_[kNumChannels];   // exp(-delta / tau_x)
+  double decay_half_[kNumChannels];  // exp(-delta / (2 tau_x))
+  double decay_step_[kNumChannels];  // exp(-h / tau_x)
+  double alpha_jump_[kNumChannels];  // e / tau_x (alpha: gamma jump per nS of weight)
+  double leak_decay_step_;           // exp(-h g_L / C_m)
+  double quiet_bound_;               // see EvolveLif
+
+  // State (SoA).
+  std::vector<double> v_mV_;
+  std::vector<double> g_nS_[kNumChannels];
+  std::vector<double> gamma_nS_per_ms_[2];  // alpha model only: d g / dt driving terms
+  std::vector<int16_t> ref_steps_left_;
+  InputRing input_;
+};
+
+}  // namespace vorloop::brain

@@ -1,0 +1,48 @@
+// Offline runs of the brain engine without DDS (the `brain_server --offline` mode).
+//
+//   brain_server --offline --config FILE --out DIR [--seed N] [--duration-s S]
+//                [--rates FILE.csv] [--spikes FILE.csv] [--drive open-loop-vor]
+//                [--record-v POP:INDEX,...] [--quiet]
+//
+// Inputs: a rates CSV (header = device channel names "<device>_<index>", one row per window;
+// absent channels are 0 Hz; after the last row the last rates are held) and/or an injected-spikes
+// CSV (header time_ms,population,index; parrot populations only, times on the h grid), or the
+// open-loop VOR drive (head p_h = -0.8 sin 2 pi t, v_h = dp_h/dt, eye at rest; MF/CF rates from the
+// transfer-function library, sampled like the closed loop at T_n + 9 ms and applied in window n+1).
+// Outputs in DIR: spikes.csv, spikes.bin, rates.csv, vm.csv (with --record-v), weights_pfpc.bin /
+// weights_mfvn.bin (plastic projections) and summary.json (formats in docs/brain.md).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <ostream>
+#include <string>
+#include <vector>
+
+namespace vorloop::brain {
+
+struct OfflineOptions {
+  std::filesystem::path config;
+  std::filesystem::path out_dir;
+  std::optional<uint64_t> seed;
+  std::optional<double> duration_s;
+  std::filesystem::path rates_csv;
+  std::filesystem::path spikes_csv;
+  std::string drive;     ///< "" or "open-loop-vor"
+  std::string record_v;  ///< "POP:INDEX,POP:INDEX"
+  bool write_spikes_csv{true};
+  bool progress{true};
+};
+
+/// Parses the command line (after the program name). Returns "" on success, else the error.
+std::string ParseOfflineArgs(const std::vector<std::string>& args, OfflineOptions* options);
+
+/// Runs the offline simulation. All user errors (config, CSV, options) are reported on `err` with
+/// file/line/field and give exit code 2; I/O failures give 3; success 0.
+int RunOffline(const OfflineOptions& options, std::ostream& out, std::ostream& err);
+
+/// Usage text of the offline mode.
+const char* OfflineUsage();
+
+}  // namespace vorloop::brain

@@ -1,0 +1,84 @@
+// Seeded random streams of the brain (spec 1.4, 6.5).
+//
+// Every purpose gets its own documented stream derived from the master seed:
+//   StreamSeed(master, purpose, id) = SplitMix64 finaliser applied to master, purpose and id in
+//   turn.
+// Purposes: kConnectivity (one stream per projection, id = projection index: weights then delays
+// drawn per synapse in CSR order) and kPoisson (one stream per Poisson source, id = device index
+// * 2^32 + channel). Each stream is a xoshiro256++ engine seeded from SplitMix64 as its authors
+// recommend. Streams never depend on thread count or evaluation order.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+namespace vorloop::brain {
+
+enum class StreamPurpose : uint64_t { kConnectivity = 1, kPoisson = 2 };
+
+/// SplitMix64 step (Steele, Lea, Flood 2014): advances *state and returns the next output.
+inline uint64_t SplitMix64(uint64_t* state) {
+  uint64_t z = (*state += 0x9e3779b97f4a7c15ULL);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+/// Seed of one stream; distinct (purpose, id) pairs give unrelated seeds.
+inline uint64_t StreamSeed(uint64_t master_seed, StreamPurpose purpose, uint64_t id) {
+  uint64_t s = master_seed;
+  uint64_t a = SplitMix64(&s);
+  s = a ^ static_cast<uint64_t>(purpose);
+  a = SplitMix64(&s);
+  s = a ^ id;
+  return SplitMix64(&s);
+}
+
+/// xoshiro256++ (Blackman, Vigna 2019): 256-bit state, period 2^256 - 1.
+class Xoshiro256pp {
+ public:
+  explicit Xoshiro256pp(uint64_t seed = 0) { Seed(seed); }
+  void Seed(uint64_t seed) {
+    uint64_t sm = seed;
+    for (uint64_t& w : s_) w = SplitMix64(&sm);
+  }
+  uint64_t Next() {
+    const uint64_t result = Rotl(s_[0] + s_[3], 23) + s_[0];
+    const uint64_t t = s_[1] << 17;
+    s_[2] ^= s_[0];
+    s_[3] ^= s_[1];
+    s_[1] ^= s_[2];
+    s_[0] ^= s_[3];
+    s_[2] ^= t;
+    s_[3] = Rotl(s_[3], 45);
+    return result;
+  }
+  /// Uniform on [0, 1) with 53 random bits.
+  double Uniform() { return static_cast<double>(Next() >> 11) * 0x1.0p-53; }
+  /// Uniform on [lo, hi).
+  double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
+  const uint64_t* state() const { return s_; }
+
+ private:
+  static uint64_t Rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+  uint64_t s_[4];
+};
+
+/// Poisson count with mean mu = exp(-log_p0) given p0 = exp(-mu), by sequential inversion of one
+/// uniform (exact; expected mu + 1 iterations, fine for the mu <= 1 of this model). The count is
+/// capped at 65535 (16-bit multiplicity).
+inline int PoissonCount(double mu, double p0, double u) {
+  int n = 0;
+  double p = p0;
+  double cdf = p0;
+  while (u >= cdf && n < 65535) {
+    ++n;
+    p *= mu / n;
+    const double next = cdf + p;
+    if (next == cdf) break;  // the remaining tail is below double resolution
+    cdf = next;
+  }
+  return n;
+}
+
+}  // namespace vorloop::brain
