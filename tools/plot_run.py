@@ -104,7 +104,8 @@ def _locate_csv_error(path, lines, header, first_data_line):
         fields = line.split(",")
         if len(fields) != len(header):
             raise RunFormatError(
-                f"{path}:{line_no}: {len(fields)} fields, expected {len(header)} (as in the header)")
+                f"{path}:{line_no}: {len(fields)} fields, expected {len(header)} "
+                "(as in the header)")
         for col, (name, value) in enumerate(zip(header, fields), start=1):
             try:
                 float(value)
@@ -141,7 +142,7 @@ def load_csv(path, required, notes):
     missing = [name for name in required if name not in seen]
     if missing:
         raise RunFormatError(f"{path}:1: header lacks required column(s) {', '.join(missing)}")
-    rows = [line for line in all_lines[1:]]
+    rows = all_lines[1:]
     while rows and not rows[-1].strip():
         rows.pop()
     if rows and not complete_last_line:
@@ -293,7 +294,7 @@ def trial_ms_range(k):
 
 
 def group_rate_hz(spikes, name, k, lo, hi):
-    """Mean rate (Hz) of local cells [lo, hi) of a population during trial k (multiplicity counted)."""
+    """Mean rate (Hz) of local cells [lo, hi) of a population in trial k, multiplicity counted."""
     t_ms, index, mult = spikes.of(name)
     t0, t1 = trial_ms_range(k)
     sel = (t_ms >= t0) & (t_ms < t1) & (index >= lo) & (index < hi)
@@ -359,8 +360,8 @@ def fig3a_mae(trials, chosen, title, out_dir, written):
 
 
 def fig3b_velocities(cycles, chosen, n_trials, title, out_dir, written):
-    fig, axes = plt.subplots(1, len(chosen), figsize=(4.6 * len(chosen), 4.2), sharey=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(1, len(chosen), figsize=(max(8.0, 4.6 * len(chosen)), 4.2),
+                             sharey=True, squeeze=False)
     axes = axes[0]
     for ax, k in zip(axes, chosen):
         rows = trial_slice(k)
@@ -391,6 +392,7 @@ def raster(ax, spikes, name, k, groups, marker_size):
     ax.set_xlim(t0 / 1000.0, t1 / 1000.0)
     if info is None:
         ax.text(0.5, 0.5, f"{name} not recorded", ha="center", va="center", transform=ax.transAxes)
+        ax.set_yticks([])
         return ""
     _, size = info
     t_ms, index, _ = spikes.of(name)
@@ -410,10 +412,17 @@ def raster(ax, spikes, name, k, groups, marker_size):
 
 
 def fig_rasters(spikes, chosen, n_trials, partial_last, title, rows_spec, fig_title, out_dir,
-                file_name, written):
-    """rows_spec: [(population name, y label, groups, marker size)]; one column per chosen trial."""
+                file_name, written, notes):
+    """rows_spec: [(population name, y label, groups, marker size)]; one column per chosen trial.
+
+    Skipped with a note if spikes.bin has none of the populations.
+    """
+    names = [name for name, _, _, _ in rows_spec]
+    if not any(spikes.population(name) for name in names):
+        notes.append(f"spikes.bin has no {', '.join(names)} population: {file_name} skipped")
+        return
     n_rows, n_cols = len(rows_spec), len(chosen)
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.6 * n_cols, 2.7 * n_rows + 0.8),
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(max(8.0, 4.6 * n_cols), 2.7 * n_rows + 0.8),
                              squeeze=False)
     for col, k in enumerate(chosen):
         for row, (name, ylabel, groups, ms) in enumerate(rows_spec):
@@ -448,7 +457,7 @@ MICRO_COMPLEXES = [(0, 100, COLOR_AG, "agonist (local 0-99)"),
                    (100, 200, COLOR_AN, "antagonist (100-199)")]
 
 
-def fig3c_rasters(spikes, chosen, n_trials, partial_last, title, out_dir, written):
+def fig3c_rasters(spikes, chosen, n_trials, partial_last, title, out_dir, written, notes):
     rows_spec = [
         ("IO", "CF (IO) cell", MICRO_COMPLEXES, 2.0),
         ("PC", "PC cell", MICRO_COMPLEXES, 1.2),
@@ -456,10 +465,10 @@ def fig3c_rasters(spikes, chosen, n_trials, partial_last, title, out_dir, writte
     ]
     fig_rasters(spikes, chosen, n_trials, partial_last, title, rows_spec,
                 "Fig. 3C  CF, PC and VN spikes (mean rates per micro-complex)", out_dir,
-                "fig3c_rasters.png", written)
+                "fig3c_rasters.png", written, notes)
 
 
-def fig3d_rasters(spikes, chosen, n_trials, partial_last, title, out_dir, written):
+def fig3d_rasters(spikes, chosen, n_trials, partial_last, title, out_dir, written, notes):
     rows_spec = [
         ("MF", "MF cell", [(0, 50, "tab:green", "MF position"),
                            (50, 100, "tab:purple", "MF velocity")], 1.5),
@@ -468,7 +477,7 @@ def fig3d_rasters(spikes, chosen, n_trials, partial_last, title, out_dir, writte
     ]
     fig_rasters(spikes, chosen, n_trials, partial_last, title, rows_spec,
                 "Fig. 3D  MF, GoC and GrC spikes (mean rates)", out_dir, "fig3d_rasters.png",
-                written)
+                written, notes)
 
 
 def page_direction(yaw_rad):
@@ -528,10 +537,9 @@ def fig4_topview(cycles, first, last, n_trials, title, out_dir, written):
             if col == 0:
                 ax.set_ylabel(f"trial {k}\n{stage}", fontsize=10)
             if n >= t.size:
-                ax.text(0.5, 0.5, "trial ended earlier", ha="center", va="center",
-                        transform=ax.transAxes)
-                ax.set_xticks([])
-                ax.set_yticks([])
+                ax.text(0.5, 0.5, f"t = {k - 1 + phase:.2f} s\nnot reached (run ended)",
+                        ha="center", va="center", transform=ax.transAxes, fontsize=9)
+                ax.axis("off")
                 continue
             draw_head(ax, p_h[n], p_e[n])
             ax.set_title(f"t = {t[n]:.2f} s\nhead {degrees_label(p_h[n])}, "
@@ -662,8 +670,8 @@ def plot_run(run_dir, out_dir):
     else:
         notes.append("no complete trial: fig3a_mae.png, rates and weights skipped")
     fig3b_velocities(cycles, chosen, n_trace_trials, title, out_dir, written)
-    fig3c_rasters(spikes, chosen, n_trace_trials, partial_last, title, out_dir, written)
-    fig3d_rasters(spikes, chosen, n_trace_trials, partial_last, title, out_dir, written)
+    fig3c_rasters(spikes, chosen, n_trace_trials, partial_last, title, out_dir, written, notes)
+    fig3d_rasters(spikes, chosen, n_trace_trials, partial_last, title, out_dir, written, notes)
     fig4_topview(cycles, chosen[0], chosen[-1], n_trace_trials, title, out_dir, written)
     if n_trials > 0:
         fig_rates(trials, title, out_dir, written)
@@ -680,7 +688,8 @@ def plot_run(run_dir, out_dir):
                 f"{float(trials['rate_cf'][0]):.1f} -> {float(trials['rate_cf'][-1]):.1f} Hz, "
                 f"{len(written)} figures")
     else:
-        line = f"{run_dir}: {status}, 0 complete trials, {n_windows} windows, {len(written)} figures"
+        line = (f"{run_dir}: {status}, 0 complete trials, {n_windows} windows, "
+                f"{len(written)} figures")
     return line, notes, written
 
 

@@ -107,12 +107,24 @@ def main():
         check(code == 0, f"aborted run: exit status {code} ({err.strip()})")
         check("aborted, 3 trials" in out, f"aborted run: summary line in {out!r}")
         check("run aborted at window 340" in out, "aborted run: reports the aborted window")
-        check("trial 4 is partial (40 of 100 windows in cycles.csv)" in out, "aborted run: partial trial noted")
+        check("trial 4 is partial (40 of 100 windows in cycles.csv)" in out,
+              "aborted run: partial trial noted")
         check("weights.png skipped" in out, "aborted run: notes the missing weight columns")
         check(not os.path.exists(os.path.join(out_dir, "weights.png")), "aborted: no weights.png")
         check(not os.path.exists(os.path.join(aborted, "figures")), "aborted: nothing in RUN_DIR")
         for fig in FIGURES[:-1]:
             check_png(os.path.join(out_dir, fig))
+
+        # 2b. Aborted inside the first trial: no complete trial, the traces are still drawn.
+        early = os.path.join(tmp, "early")
+        make(early, "--trials", "60", "--windows", "40", "--aborted")
+        code, out, err = run([TOOL, early])
+        check(code == 0, f"early abort: exit status {code} ({err.strip()})")
+        check("aborted, 0 complete trials, 40 windows" in out, f"early abort: summary in {out!r}")
+        check("no complete trial: fig3a_mae.png" in out, "early abort: notes skipped figures")
+        check(not os.path.exists(os.path.join(early, "figures", "fig3a_mae.png")),
+              "early abort: no fig3a_mae.png")
+        check_png(os.path.join(early, "figures", "fig3b_velocities.png"))
 
         # 3. Missing required file.
         missing = os.path.join(tmp, "missing")
