@@ -1,5 +1,7 @@
 #include "brain_server/neurons.h"
 
+#include "brain_server/fast_exp.h"
+
 #include <algorithm>
 #include <bit>
 #include <cmath>
@@ -99,6 +101,8 @@ void Population::Reset() {
   for (auto& g : g_nS_) g.assign(IsLif(model_) ? n : 0, 0.0);
   for (auto& g : gamma_nS_per_ms_) g.assign(IsAlpha(model_) ? n : 0, 0.0);
   ref_steps_left_.assign(IsLif(model_) ? n : 0, 0);
+  active_.assign(IsLif(model_) ? n : 0, 0);
+  for (auto& sc : scratch_) sc.assign(IsLif(model_) ? n : 0, 0.0);
   std::fill(input_.value.begin(), input_.value.end(), 0.0);
 }
 
@@ -123,89 +127,151 @@ void Population::EvolveParrot(int64_t step, StepSpikes& out) {
   }
 }
 
+namespace {
+
+// Membrane integration of the active neurons of one step, SoA over neurons with the sub-step loop
+// outside so that the neuron loop vectorises (ExpNonPositive has no branches). target_clones lets
+// the same source run with AVX2 where available; every operation is IEEE and FMA contraction is
+// off (ISO C++ mode), so all clones give bit-identical results.
+struct SubstepConsts {
+  int substeps;
+  double dt_ms, half_dt_ms, dt_over_c, g_l, gl_el_ie;
+  double e_rev[kNumChannels];
+  double decay_sub[kNumChannels];
+  double decay_half[kNumChannels];
+};
+
+__attribute__((target_clones("avx2", "default"))) void IntegrateAlpha(
+    const SubstepConsts& c, int n, double* __restrict v, double* __restrict g0,
+    double* __restrict g1, double* __restrict gam0, double* __restrict gam1) {
+  for (int s = 0; s < c.substeps; ++s) {
+    for (int j = 0; j < n; ++j) {
+      // g(t + u) = (g + gamma u) e^{-u/tau}, gamma(t + u) = gamma e^{-u/tau}; midpoint u = delta/2.
+      const double g_ex_mid = (g0[j] + gam0[j] * c.half_dt_ms) * c.decay_half[0];
+      const double g_in_mid = (g1[j] + gam1[j] * c.half_dt_ms) * c.decay_half[1];
+      g0[j] = (g0[j] + gam0[j] * c.dt_ms) * c.decay_sub[0];
+      g1[j] = (g1[j] + gam1[j] * c.dt_ms) * c.decay_sub[1];
+      gam0[j] *= c.decay_sub[0];
+      gam1[j] *= c.decay_sub[1];
+      const double g_tot = c.g_l + g_ex_mid + g_in_mid;
+      const double v_inf = (c.gl_el_ie + g_ex_mid * c.e_rev[0] + g_in_mid * c.e_rev[1]) / g_tot;
+      v[j] = v_inf + (v[j] - v_inf) * ExpNonPositive(-c.dt_over_c * g_tot);
+    }
+  }
+}
+
+__attribute__((target_clones("avx2", "default"))) void IntegrateExp(const SubstepConsts& c, int n,
+                                                                    double* __restrict v,
+                                                                    double* __restrict g0,
+                                                                    double* __restrict g1,
+                                                                    double* __restrict g2) {
+  for (int s = 0; s < c.substeps; ++s) {
+    for (int j = 0; j < n; ++j) {
+      const double g_ex_mid = g0[j] * c.decay_half[0];
+      const double g_in_mid = g1[j] * c.decay_half[1];
+      const double g_3_mid = g2[j] * c.decay_half[2];
+      g0[j] *= c.decay_sub[0];
+      g1[j] *= c.decay_sub[1];
+      g2[j] *= c.decay_sub[2];
+      const double g_tot = c.g_l + g_ex_mid + g_in_mid + g_3_mid;
+      const double v_inf =
+          (c.gl_el_ie + g_ex_mid * c.e_rev[0] + g_in_mid * c.e_rev[1] + g_3_mid * c.e_rev[2]) /
+          g_tot;
+      v[j] = v_inf + (v[j] - v_inf) * ExpNonPositive(-c.dt_over_c * g_tot);
+    }
+  }
+}
+
+}  // namespace
+
 void Population::EvolveLif(int64_t step, StepSpikes& out) {
   const LifParams& p = params_;
   const bool alpha = IsAlpha(model_);
   const int n_ch = input_.channels;
   double* in_ch[kNumChannels] = {nullptr, nullptr, nullptr};
   for (int c = 0; c < n_ch; ++c) in_ch[c] = input_.Slot(c, step);
-  const double e_rev[kNumChannels] = {p.E_ex_mV, p.E_in_mV, p.E_3_mV};
   const double tau[kNumChannels] = {p.tau_ex_ms, p.tau_in_ms, p.tau_3_ms};
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
-  const double gl_el_ie = p.g_L_nS * p.E_L_mV + p.I_e_pA;
-  const double dt_over_c = dt_sub_ms_ / p.C_m_pF;
-  const double half_dt = 0.5 * dt_sub_ms_;
+  double* g[kNumChannels] = {g_nS_[0].data(), g_nS_[1].data(),
+                             n_ch > 2 ? g_nS_[2].data() : nullptr};
+  double* gam[2] = {alpha ? gamma_nS_per_ms_[0].data() : nullptr,
+                    alpha ? gamma_nS_per_ms_[1].data() : nullptr};
+  double* v = v_mV_.data();
+
+  // 1. Integrate (k h, (k+1) h] with no input inside the step (spec 3.5, 3.6). Quiet neurons
+  // (see quiet_bound_) take the exact leak propagator; the others are gathered into scratch arrays
+  // and integrated with the sub-step exponential scheme.
+  int n_active = 0;
+  for (int i = 0; i < size_; ++i) {
+    const double drive = alpha ? g[0][i] + g[1][i] + gam[0][i] * tau[0] + gam[1][i] * tau[1]
+                               : g[0][i] + g[1][i] + g[2][i];
+    if (drive < quiet_bound_) {
+      for (int c = 0; c < n_ch; ++c) g[c][i] = 0.0;
+      if (alpha) gam[0][i] = gam[1][i] = 0.0;
+      v[i] = v_inf_leak + (v[i] - v_inf_leak) * leak_decay_step_;
+      continue;
+    }
+    active_[n_active] = i;
+    scratch_[0][n_active] = v[i];
+    scratch_[1][n_active] = g[0][i];
+    scratch_[2][n_active] = g[1][i];
+    scratch_[3][n_active] = alpha ? gam[0][i] : g[2][i];
+    if (alpha) scratch_[4][n_active] = gam[1][i];
+    ++n_active;
+  }
+  SubstepConsts c{substeps_,
+                  dt_sub_ms_,
+                  0.5 * dt_sub_ms_,
+                  dt_sub_ms_ / p.C_m_pF,
+                  p.g_L_nS,
+                  p.g_L_nS * p.E_L_mV + p.I_e_pA,
+                  {p.E_ex_mV, p.E_in_mV, p.E_3_mV},
+                  {decay_sub_[0], decay_sub_[1], decay_sub_[2]},
+                  {decay_half_[0], decay_half_[1], decay_half_[2]}};
+  if (alpha) {
+    IntegrateAlpha(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data(),
+                   scratch_[3].data(), scratch_[4].data());
+  } else {
+    IntegrateExp(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data(),
+                 scratch_[3].data());
+  }
+  for (int j = 0; j < n_active; ++j) {
+    const int i = active_[j];
+    v[i] = scratch_[0][j];
+    g[0][i] = scratch_[1][j];
+    g[1][i] = scratch_[2][j];
+    if (alpha) {
+      gam[0][i] = scratch_[3][j];
+      gam[1][i] = scratch_[4][j];
+    } else {
+      g[2][i] = scratch_[3][j];
+    }
+  }
 
   for (int i = 0; i < size_; ++i) {
-    double v = v_mV_[i];
-    double g[kNumChannels] = {0.0, 0.0, 0.0};
-    double gam[2] = {0.0, 0.0};
-    for (int c = 0; c < n_ch; ++c) g[c] = g_nS_[c][i];
-    if (alpha) {
-      gam[0] = gamma_nS_per_ms_[0][i];
-      gam[1] = gamma_nS_per_ms_[1][i];
-    }
-    // 1. Integrate (k h, (k+1) h] with no input inside the step (spec 3.5, 3.6).
-    const double drive = g[0] + g[1] + g[2] + gam[0] * tau[0] + gam[1] * tau[1];
-    if (drive < quiet_bound_) {
-      g[0] = g[1] = g[2] = 0.0;
-      gam[0] = gam[1] = 0.0;
-      v = v_inf_leak + (v - v_inf_leak) * leak_decay_step_;
-    } else if (alpha) {
-      for (int s = 0; s < substeps_; ++s) {
-        // g(t + u) = (g + gamma u) e^{-u/tau}, gamma(t + u) = gamma e^{-u/tau}; midpoint u =
-        // delta/2.
-        const double g_ex_mid = (g[0] + gam[0] * half_dt) * decay_half_[0];
-        const double g_in_mid = (g[1] + gam[1] * half_dt) * decay_half_[1];
-        g[0] = (g[0] + gam[0] * dt_sub_ms_) * decay_sub_[0];
-        g[1] = (g[1] + gam[1] * dt_sub_ms_) * decay_sub_[1];
-        gam[0] *= decay_sub_[0];
-        gam[1] *= decay_sub_[1];
-        const double g_tot = p.g_L_nS + g_ex_mid + g_in_mid;
-        const double v_inf = (gl_el_ie + g_ex_mid * e_rev[0] + g_in_mid * e_rev[1]) / g_tot;
-        v = v_inf + (v - v_inf) * std::exp(-dt_over_c * g_tot);
-      }
-    } else {
-      for (int s = 0; s < substeps_; ++s) {
-        const double g_ex_mid = g[0] * decay_half_[0];
-        const double g_in_mid = g[1] * decay_half_[1];
-        const double g_3_mid = g[2] * decay_half_[2];
-        g[0] *= decay_sub_[0];
-        g[1] *= decay_sub_[1];
-        g[2] *= decay_sub_[2];
-        const double g_tot = p.g_L_nS + g_ex_mid + g_in_mid + g_3_mid;
-        const double v_inf =
-            (gl_el_ie + g_ex_mid * e_rev[0] + g_in_mid * e_rev[1] + g_3_mid * e_rev[2]) / g_tot;
-        v = v_inf + (v - v_inf) * std::exp(-dt_over_c * g_tot);
-      }
-    }
     // 2. Exponential models: input jumps of step k before the threshold test.
     if (!alpha) {
-      for (int c = 0; c < n_ch; ++c) {
-        g[c] += in_ch[c][i];
-        in_ch[c][i] = 0.0;
+      for (int ch = 0; ch < n_ch; ++ch) {
+        g[ch][i] += in_ch[ch][i];
+        in_ch[ch][i] = 0.0;
       }
     }
     // 3. Refractory clamp, else threshold test at the grid point.
     if (ref_steps_left_[i] > 0) {
       --ref_steps_left_[i];
-      v = p.V_reset_mV;
-    } else if (v >= p.V_th_mV) {
+      v[i] = p.V_reset_mV;
+    } else if (v[i] >= p.V_th_mV) {
       ref_steps_left_[i] = static_cast<int16_t>(n_ref_steps_);
-      v = p.V_reset_mV;
+      v[i] = p.V_reset_mV;
       out.Push(i, 1);
     }
     // 4. Alpha model: input jumps after the threshold test (gamma += n w e / tau).
     if (alpha) {
-      for (int c = 0; c < 2; ++c) {
-        gam[c] += in_ch[c][i] * alpha_jump_[c];
-        in_ch[c][i] = 0.0;
+      for (int ch = 0; ch < 2; ++ch) {
+        gam[ch][i] += in_ch[ch][i] * alpha_jump_[ch];
+        in_ch[ch][i] = 0.0;
       }
-      gamma_nS_per_ms_[0][i] = gam[0];
-      gamma_nS_per_ms_[1][i] = gam[1];
     }
-    v_mV_[i] = v;
-    for (int c = 0; c < n_ch; ++c) g_nS_[c][i] = g[c];
   }
 }
 

@@ -147,6 +147,9 @@ class Population {
   std::vector<double> gamma_nS_per_ms_[2];  // alpha model only: d g / dt driving terms
   std::vector<int16_t> ref_steps_left_;
   InputRing input_;
+  // Per-step scratch (no state between steps): indices and gathered state of active neurons.
+  std::vector<int32_t> active_;
+  std::vector<double> scratch_[5];
 };
 
 }  // namespace vorloop::brain

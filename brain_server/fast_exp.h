@@ -1,0 +1,46 @@
+// exp(x) for the membrane propagator, written so that the compiler can vectorise loops calling it
+// (no branches, no libm call). Accuracy: a few ulp for x in [-708, 0] (checked against std::exp
+// in tests/brain/neurons_test.cpp). Deterministic: the same IEEE operations in scalar and SIMD
+// code, so results do not depend on the instruction set chosen at run time.
+#pragma once
+
+#include <bit>
+#include <cstdint>
+
+namespace vorloop::brain {
+
+/// e^x for x <= 0 (x is clamped to [-708, 0]).
+inline double ExpNonPositive(double x) {
+  x = x < -708.0 ? -708.0 : x;
+  x = x > 0.0 ? 0.0 : x;
+  // x = k ln2 + r, |r| <= ln2 / 2, k = nearest integer to x / ln2 (round-to-nearest via the
+  // 1.5 * 2^52 shift, which also leaves k in the low mantissa bits).
+  constexpr double kLog2e = 1.4426950408889634074;
+  constexpr double kLn2Hi = 6.93147180369123816490e-01;
+  constexpr double kLn2Lo = 1.90821492927058770002e-10;
+  constexpr double kShift = 0x1.8p52;
+  const double t = x * kLog2e + kShift;
+  const double kd = t - kShift;
+  const double r = (x - kd * kLn2Hi) - kd * kLn2Lo;
+  // Taylor polynomial of degree 13: truncation error < 5e-18 for |r| <= 0.347.
+  double p = 1.0 / 6227020800.0;
+  p = p * r + 1.0 / 479001600.0;
+  p = p * r + 1.0 / 39916800.0;
+  p = p * r + 1.0 / 3628800.0;
+  p = p * r + 1.0 / 362880.0;
+  p = p * r + 1.0 / 40320.0;
+  p = p * r + 1.0 / 5040.0;
+  p = p * r + 1.0 / 720.0;
+  p = p * r + 1.0 / 120.0;
+  p = p * r + 1.0 / 24.0;
+  p = p * r + 1.0 / 6.0;
+  p = p * r + 0.5;
+  p = p * r + 1.0;
+  p = p * r + 1.0;
+  // 2^k from the low bits of t (k in [-1022, 0]).
+  const uint64_t k_bits = std::bit_cast<uint64_t>(t) + 1023u;
+  const double scale = std::bit_cast<double>(k_bits << 52);
+  return p * scale;
+}
+
+}  // namespace vorloop::brain
