@@ -1,0 +1,198 @@
+// The two long-term plasticity rules of the cerebellar VOR model (spec section 5):
+//   PfPcPlasticity  — `stdp_sin_synapse`, PF→PC, LTD driven by complex spikes (spec 5.1);
+//   MfVnPlasticity  — `stdp_cos_synapse` + VN teaching trace, MF→VN, LTD driven by PC spikes
+//   (spec 5.2).
+//
+// Time is integer ticks of h (default 0.5 ms). A spike emitted in neural step k has tick k+1 (time
+// (k+1)·h); a teaching stamp (τ_CS, τ_T) is the teaching spike's tick + 1 (spike time + 0.5 ms,
+// spec 5 preamble). Weights are NEST weight units (nS) and live in CSR order of the projection: row
+// = presynaptic neuron, entries = its targets (spec 4.1 order is the caller's business).
+//
+// Calling contract (the brain's per-step schedule, spec 5 preamble): after neural step k,
+//   1. Record*() for every teaching event of step k (stamp tick k+2),
+//   2. OnPreSpike() for every presynaptic spike of step k (tick k+1).
+// Stamps are non-decreasing over all calls of one object, spike ticks of one presynaptic neuron are
+// non-decreasing, and every OnPreSpike tick is ≥ (latest recorded stamp − 1). Calls that break this
+// contract are not applied and are counted in rejected_calls() (a hot path never throws).
+//
+// Representation (why it is exact, see README.md): a trace that depends only on the presynaptic
+// train is kept once per presynaptic neuron; per synapse only w (and Δw_p for MF–VN). Kernel and
+// advance factors are tabulated per tick lag up to the history cut-off of spec 5.4 (beyond it a
+// trace is exactly zero). Each postsynaptic cell keeps its stamps in a fixed-capacity ring whose
+// size follows from the cut-off.
+//
+// Threads: an object is not thread-safe; all calls from one thread. Nothing allocates after
+// construction.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace vorloop::brain {
+
+/// Parameters of `stdp_sin_synapse` (spec 5.1 table; defaults are the script values).
+struct PfPcParams {
+  int exponent{10};        ///< n, even integer in [2, 20] (paper: 20).
+  double peak_ms{100.0};   ///< T_p, lag τ_CS − t_PF of the kernel maximum.
+  double a_plus{1.4e-5};   ///< LTP per PF spike [nS], applied at the next PF spike of the synapse.
+  double a_minus{8.0e-5};  ///< LTD scale per complex spike [nS].
+  double w_min_nS{0.0};    ///< lower clip.
+  double w_max_nS{0.010};  ///< upper clip.
+  bool counts_multiplicity{false};  ///< spec 3.1 switch: a multiplicity-m event counts as m spikes.
+  bool emulate_luts{
+      false};        ///< spec 5.4: floor-quantised exp table, 2^20 trig table, float kernels.
+  double h_ms{0.5};  ///< length of one tick.
+  /// Throws std::invalid_argument naming the field, its value and the allowed range.
+  void Validate() const;
+};
+
+/// Parameters of `stdp_cos_synapse` (synapse side, spec 5.2) and of the VN teaching trace (neuron
+/// side).
+struct MfVnParams {
+  double n_s{2.0};         ///< synapse-side exponent (decay rate n_s/τ_s).
+  double tau_s_ms{5.0};    ///< synapse-side width τ_s (MF before teaching); kernel zero at τ_s.
+  double n_v{2.0};         ///< VN-side exponent.
+  double tau_v_ms{10.0};   ///< VN-side width τ_v (teaching before MF).
+  double a_plus{9.0e-7};   ///< LTP per MF spike [nS] (deferred to the next MF spike).
+  double a_minus{1.0e-5};  ///< LTD scale [nS].
+  double w_min_nS{0.0005};
+  double w_max_nS{0.007};
+  bool mfvn_pre_side_ltd{true};  ///< spec 5.2 caveat / Q2: off = no MF-before-teaching LTD.
+  bool counts_multiplicity{false};
+  bool emulate_luts{false};
+  double h_ms{0.5};
+  void Validate() const;
+};
+
+/// Synapses of one projection in CSR order: the targets of presynaptic neuron i are
+/// post[row_begin[i] .. row_begin[i+1]). row_begin.size() == n_pre + 1.
+struct CsrTopology {
+  std::vector<int32_t> row_begin;
+  std::vector<int32_t> post;
+};
+
+/// Per-lag tables of one trace family, shared by the rules. Built once from the parameters.
+struct LagTables {
+  int dim{0};  ///< state size (1 + 2m for PF–PC, 3 for P, Q, R).
+  int64_t cutoff_ticks{
+      0};  ///< largest lag whose decay exponent is ≤ 20 (spec 5.4); beyond: trace = 0.
+  std::vector<double> advance;  ///< (cutoff_ticks+1) × dim factors of the state advance by a lag.
+  std::vector<double> readout;  ///< (cutoff_ticks+1) × dim: kernel read-out a(lag) = row · state.
+};
+
+/// PF→PC plasticity (stdp_sin_synapse). Kernel K_PF(Δ) = F e^{−βΔ} sin^n(βΔ), Δ = τ_CS − t_PF > 0.
+class PfPcPlasticity {
+ public:
+  /// Throws std::invalid_argument for bad parameters, topology or initial weight.
+  PfPcPlasticity(const PfPcParams& p, CsrTopology topo, int n_post, double w_init_nS);
+
+  /// Records a complex-spike stamp τ_CS (tick) of PC `post`. May apply the pending changes of
+  /// presynaptic neurons whose LTD window (t_last, t_last + cut-off] has closed (exact, see
+  /// README).
+  void RecordComplexSpike(int32_t post, int64_t stamp_tick);
+  /// Runs the rule for a spike of `pre` at tick t; returns the row's up-to-date weights (CSR order)
+  /// to transmit. `multiplicity` is used only if counts_multiplicity.
+  std::span<const double> OnPreSpike(int32_t pre, int64_t t_tick, int multiplicity);
+
+  std::span<const double> weights() const { return w_nS_; }
+  const CsrTopology& topology() const { return topo_; }
+  const PfPcParams& params() const { return p_; }
+  /// K_PF at a lag of `lag_ticks` as used by the rule (tabulated; 0 for lag ≤ 0 or beyond the
+  /// cut-off).
+  double Kernel(int64_t lag_ticks) const;
+  int64_t cutoff_ticks() const { return tables_.cutoff_ticks; }
+  int stamp_capacity() const { return ring_capacity_; }
+  int64_t rejected_calls() const { return rejected_calls_; }
+
+ private:
+  double ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_tick, const double* x,
+                        double w) const;
+  void CloseWindowsBefore(int64_t tick);
+  void Unlink(int32_t pre);
+  void AppendToTail(int32_t pre);
+
+  PfPcParams p_;
+  CsrTopology topo_;
+  int n_pre_;
+  int n_post_;
+  LagTables tables_;
+  // Per presynaptic neuron (GrC): trace (E, C_1..C_m, S_1..S_m) at t_last, flags, open-window list
+  // links.
+  std::vector<double> x_;
+  std::vector<int64_t> t_last_;
+  std::vector<uint8_t> ltp_pending_;  // an LTP quantum of the last spike is not yet applied
+  std::vector<uint8_t> window_open_;  // stamps in (t_last, t_last + cut-off] not yet applied
+  std::vector<int32_t> prev_, next_;  // doubly linked list of open windows, oldest t_last first
+  int32_t head_{-1}, tail_{-1};
+  // Per synapse.
+  std::vector<double> w_nS_;
+  // Per postsynaptic neuron (PC): ring of distinct stamp ticks with their counts.
+  int ring_capacity_;
+  std::vector<int64_t> ring_tick_;
+  std::vector<int32_t> ring_count_;
+  std::vector<int64_t> n_written_;
+  std::vector<int64_t> newest_tick_;
+  int64_t latest_stamp_;
+  int64_t latest_spike_{0};
+  int64_t rejected_calls_{0};
+};
+
+/// MF→VN plasticity (stdp_cos_synapse and the VN teaching trace).
+/// K_s(Δ) = e^{−n_s Δ/τ_s} cos²(1.5708 Δ/τ_s) (MF before teaching), K_v likewise with (n_v, τ_v).
+class MfVnPlasticity {
+ public:
+  MfVnPlasticity(const MfVnParams& p, CsrTopology topo, int n_post, double w_init_nS);
+
+  /// Records a teaching stamp τ_T (tick) of VN `post` and updates that VN's teaching trace.
+  void RecordTeaching(int32_t post, int64_t stamp_tick);
+  std::span<const double> OnPreSpike(int32_t pre, int64_t t_tick, int multiplicity);
+
+  std::span<const double> weights() const { return w_nS_; }
+  const CsrTopology& topology() const { return topo_; }
+  const MfVnParams& params() const { return p_; }
+  /// K_post(t) of VN `post` = Σ_{τ_T < t} K_v(t − τ_T) (uses the stored snapshots; t ≥ latest stamp
+  /// − 1).
+  double TeachingTrace(int32_t post, int64_t t_tick) const;
+  /// Tabulated kernels, 0 beyond their cut-off: K_s(lag) and K_v(lag), lag in ticks ≥ 0.
+  double KernelPre(int64_t lag_ticks) const;
+  double KernelPost(int64_t lag_ticks) const;
+  int64_t cutoff_pre_ticks() const { return pre_.cutoff_ticks; }
+  int64_t cutoff_post_ticks() const { return post_.cutoff_ticks; }
+  int64_t rejected_calls() const { return rejected_calls_; }
+
+ private:
+  double ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_tick, const double* x,
+                        double w) const;
+  void CloseWindowsBefore(int64_t tick);
+  void Unlink(int32_t pre);
+  void AppendToTail(int32_t pre);
+
+  MfVnParams p_;
+  CsrTopology topo_;
+  int n_pre_;
+  int n_post_;
+  LagTables pre_;   // (n_s, τ_s): MF trace P_s, Q_s, R_s
+  LagTables post_;  // (n_v, τ_v): VN teaching trace P_v, Q_v, R_v
+  // Per presynaptic neuron (MF).
+  std::vector<double> x_;  // P_s, Q_s, R_s at t_last
+  std::vector<int64_t> t_last_;
+  std::vector<uint8_t> window_open_;
+  std::vector<int32_t> prev_, next_;
+  int32_t head_{-1}, tail_{-1};
+  // Per synapse.
+  std::vector<double> w_nS_;
+  std::vector<double> dw_pending_nS_;
+  // Per postsynaptic neuron (VN): ring of teaching snapshots (tick, count, P_v, Q_v, R_v).
+  int ring_capacity_;
+  std::vector<int64_t> ring_tick_;
+  std::vector<int32_t> ring_count_;
+  std::vector<double> ring_pqr_;
+  std::vector<int64_t> n_written_;
+  std::vector<int64_t> newest_tick_;
+  int64_t latest_stamp_;
+  int64_t latest_spike_{0};
+  int64_t rejected_calls_{0};
+};
+
+}  // namespace vorloop::brain
