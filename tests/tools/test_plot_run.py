@@ -133,7 +133,7 @@ def main():
         expect_error(missing, ["cycles.csv", "not found"], "missing cycles.csv")
 
         # 4. Truncated spikes.bin: 5 bytes of a 12-byte record cut off.
-        truncated = os.path.join(tmp, "truncated")
+        truncated = os.path.join(tmp, "cut")
         shutil.copytree(full, truncated)
         spikes = os.path.join(truncated, "spikes.bin")
         with open(spikes, "rb") as f:
