@@ -212,6 +212,17 @@ void ConfigNode::Read(std::string_view key, std::vector<double>* value, double l
   *value = std::move(out);
 }
 
+std::string ConfigNode::SubtreeYaml(std::string_view key, int* line) const {
+  YAML::Node n = Get(key);
+  if (!n.IsDefined()) return {};
+  for (const std::string& k : ConfigNode(n, file_, KeyPath(key), used_).Keys())
+    used_->insert(KeyPath(key) + "." + k);
+  if (line) *line = LineOf(n);
+  YAML::Emitter out;
+  out << n;
+  return out.c_str();
+}
+
 double ConfigNode::RequireDouble(std::string_view key, double lo, double hi) const {
   if (!Has(key)) Fail(key, "is required but missing; expected a number in " + RangeText(lo, hi));
   double v = 0;

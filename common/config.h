@@ -69,6 +69,12 @@ class ConfigNode {
   int64_t RequireInt(std::string_view key, int64_t lo, int64_t hi) const;
   std::string RequireString(std::string_view key) const;
 
+  /// The subtree under `key` as YAML text ("" if absent), marked used as a whole: for sub-configs that
+  /// another component validates itself (e.g. a plugin's parameters). `line` receives its line (1-based).
+  std::string SubtreeYaml(std::string_view key, int* line = nullptr) const;
+  /// Line (1-based) of this node in its file.
+  int line() const { return LineOf(node_); }
+
   /// This node as a scalar (for sequence elements).
   double AsDouble(double lo, double hi) const;
   int64_t AsInt(int64_t lo, int64_t hi) const;
