@@ -9,37 +9,6 @@ namespace vorloop::brain {
 
 namespace {
 
-/// Model defaults (spec 3.2-3.4): the values a population gets for every absent params key.
-LifParams DefaultParams(NeuronModel model) {
-  LifParams p;  // iaf_cond_alpha: GrC/GoC values, V(0) = -65 mV
-  if (model == NeuronModel::kIafCondExpCs) {
-    p.C_m_pF = 0.314;
-    p.g_L_nS = 0.012;
-    p.E_L_mV = -70.0;
-    p.V_th_mV = -52.0;
-    p.V_reset_mV = -70.0;
-    p.E_in_mV = -75.0;
-    p.E_3_mV = 0.0;
-    p.tau_ex_ms = 0.85;
-    p.tau_in_ms = 5.45;
-    p.tau_3_ms = 0.85;
-    p.V_init_mV = -70.0;
-  } else if (model == NeuronModel::kIafCondExpCos) {
-    p.C_m_pF = 0.002;
-    p.g_L_nS = 0.0002;
-    p.E_L_mV = -70.0;
-    p.V_th_mV = -40.0;
-    p.V_reset_mV = -70.5;
-    p.E_in_mV = -80.0;
-    p.E_3_mV = 0.0;
-    p.tau_ex_ms = 0.5;
-    p.tau_in_ms = 7.0;
-    p.tau_3_ms = 0.85;
-    p.V_init_mV = -70.0;
-  }
-  return p;
-}
-
 void ReadLifParams(const ConfigNode& n, LifParams* p) {
   n.Read("C_m_pF", &p->C_m_pF, 1e-9, 1e9);
   n.Read("g_L_nS", &p->g_L_nS, 1e-12, 1e9);
@@ -129,7 +98,7 @@ NetworkSpec ReadNetworkSpec(const ConfigNode& root) {
                  "' is not one of parrot, iaf_cond_alpha, iaf_cond_exp_cs, iaf_cond_exp_cos");
     }
     ps.size = static_cast<int>(n.RequireInt("size", 1, 1000000));
-    ps.params = DefaultParams(ps.model);
+    ps.params = DefaultLifParams(ps.model);
     if (n.Has("params")) {
       if (ps.model == NeuronModel::kParrot) n.Fail("params", "parrot neurons have no parameters");
       ReadLifParams(n.Child("params"), &ps.params);

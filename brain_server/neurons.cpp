@@ -40,6 +40,36 @@ const char* NeuronModelName(NeuronModel model) {
   return "?";
 }
 
+LifParams DefaultLifParams(NeuronModel model) {
+  LifParams p;  // iaf_cond_alpha: GrC/GoC values, V(0) = -65 mV
+  if (model == NeuronModel::kIafCondExpCs) {
+    p.C_m_pF = 0.314;
+    p.g_L_nS = 0.012;
+    p.E_L_mV = -70.0;
+    p.V_th_mV = -52.0;
+    p.V_reset_mV = -70.0;
+    p.E_in_mV = -75.0;
+    p.E_3_mV = 0.0;
+    p.tau_ex_ms = 0.85;
+    p.tau_in_ms = 5.45;
+    p.tau_3_ms = 0.85;
+    p.V_init_mV = -70.0;
+  } else if (model == NeuronModel::kIafCondExpCos) {
+    p.C_m_pF = 0.002;
+    p.g_L_nS = 0.0002;
+    p.E_L_mV = -70.0;
+    p.V_th_mV = -40.0;
+    p.V_reset_mV = -70.5;
+    p.E_in_mV = -80.0;
+    p.E_3_mV = 0.0;
+    p.tau_ex_ms = 0.5;
+    p.tau_in_ms = 7.0;
+    p.tau_3_ms = 0.85;
+    p.V_init_mV = -70.0;
+  }
+  return p;
+}
+
 std::string LifParams::Validate() const {
   std::ostringstream m;
   auto positive = [&m](const char* name, double v) {

@@ -65,6 +65,10 @@ struct LifParams {
   std::string Validate() const;
 };
 
+/// Spec defaults of a model (3.2-3.4): GrC/GoC values (V(0) = -65 mV) for iaf_cond_alpha, the
+/// PC values for iaf_cond_exp_cs, the VN values for iaf_cond_exp_cos.
+LifParams DefaultLifParams(NeuronModel model);
+
 /// Spikes of one population in one step: local indices and multiplicities, preallocated to the
 /// population size.
 struct StepSpikes {

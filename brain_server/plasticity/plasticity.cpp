@@ -230,10 +230,19 @@ void AdvanceCos(const LagTables& t, int64_t lag, double* pqr) {
   pqr[2] = a[3] * r + a[4] * (p - q);
 }
 
+// Dot product with four independent partial sums: the kernel read-out is on the critical path of
+// every LTD event, and a single accumulator would chain all 11 additions.
 double Dot(const double* a, const double* b, int n) {
-  double s = 0.0;
-  for (int i = 0; i < n; ++i) s += a[i] * b[i];
-  return s;
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    s0 += a[i] * b[i];
+    s1 += a[i + 1] * b[i + 1];
+    s2 += a[i + 2] * b[i + 2];
+    s3 += a[i + 3] * b[i + 3];
+  }
+  for (; i < n; ++i) s0 += a[i] * b[i];
+  return (s0 + s1) + (s2 + s3);
 }
 
 void ValidateTopology(const char* type, const CsrTopology& topo, int n_post) {
@@ -341,12 +350,98 @@ PfPcPlasticity::PfPcPlasticity(const PfPcParams& p, CsrTopology topo, int n_post
   prev_.assign(n_pre, -1);
   next_.assign(n_pre, -1);
   w_nS_.assign(topo_.post.size(), w_init_nS);
-  ring_capacity_ = RingCapacity(tables_.cutoff_ticks);
-  const size_t ring = static_cast<size_t>(n_post) * static_cast<size_t>(ring_capacity_);
-  ring_tick_.assign(ring, kNoStamp);
-  ring_count_.assign(ring, 0);
-  n_written_.assign(static_cast<size_t>(n_post), 0);
   newest_tick_.assign(static_cast<size_t>(n_post), kNoStamp);
+  const int64_t pairs = static_cast<int64_t>(n_pre_) * n_post;
+  dense_ = pairs <= (int64_t{1} << 26);
+  if (dense_) {
+    pair_syn_.assign(static_cast<size_t>(pairs), -1);
+    for (int32_t i = 0; i < n_pre_ && dense_; ++i) {
+      for (int32_t j = topo_.row_begin[static_cast<size_t>(i)];
+           j < topo_.row_begin[static_cast<size_t>(i) + 1]; ++j) {
+        int32_t& slot = pair_syn_[static_cast<size_t>(i) * static_cast<size_t>(n_post) +
+                                  static_cast<size_t>(topo_.post[static_cast<size_t>(j)])];
+        if (slot >= 0) dense_ = false;  // a multapse: the pair map cannot hold it
+        slot = j;
+      }
+    }
+  }
+  ring_capacity_ = RingCapacity(tables_.cutoff_ticks);
+  if (dense_) {
+    // Every stamp an open window can need lies in the last cut-off+1 ticks; one entry per PC and
+    // tick.
+    log_capacity_ = (tables_.cutoff_ticks + 2) * static_cast<int64_t>(n_post);
+    log_tick_.assign(static_cast<size_t>(log_capacity_), kNoStamp);
+    log_post_.assign(static_cast<size_t>(log_capacity_), 0);
+    log_count_.assign(static_cast<size_t>(log_capacity_), 0);
+    log_count_upto_.assign(static_cast<size_t>(tables_.cutoff_ticks) + 2, 0);
+    log_last_entry_.assign(static_cast<size_t>(n_post), -1);
+  } else {
+    pair_syn_.clear();
+    pair_syn_.shrink_to_fit();
+    const size_t ring = static_cast<size_t>(n_post) * static_cast<size_t>(ring_capacity_);
+    ring_tick_.assign(ring, kNoStamp);
+    ring_count_.assign(ring, 0);
+    n_written_.assign(static_cast<size_t>(n_post), 0);
+  }
+}
+
+// Number of log entries with tick ≤ `tick`, i.e. the log index of the first entry after it. Exact
+// for ticks ≥ newest entry − (cut-off + 1), which covers the start of every open window.
+int64_t PfPcPlasticity::FirstLogEntryAfter(int64_t tick) const {
+  if (tick >= log_latest_tick_) return log_written_;
+  const int64_t w = static_cast<int64_t>(log_count_upto_.size());
+  if (tick <= log_latest_tick_ - w) return std::max<int64_t>(0, log_written_ - log_capacity_);
+  return log_count_upto_[static_cast<size_t>(tick % w)];
+}
+
+// Dense path: the LTD of all stamps in (lo, hi] for every synapse of `pre`, walking the stamp log
+// once in chronological order (per synapse this is the literal order). a(τ) depends only on the
+// presynaptic trace and τ, so it is computed once per distinct tick and shared by all PCs stamped
+// at that tick.
+void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) {
+  const size_t g = static_cast<size_t>(pre);
+  const int dim = tables_.dim;
+  const double* x = &x_[g * static_cast<size_t>(dim)];
+  const int32_t* pair = &pair_syn_[g * static_cast<size_t>(n_post_)];
+  int64_t i = FirstLogEntryAfter(lo_tick);
+  int64_t slot = i % log_capacity_;
+  int64_t a_tick = kNoStamp;
+  double a = 0.0;
+  for (; i < log_written_; ++i) {
+    const int64_t tau = log_tick_[static_cast<size_t>(slot)];
+    if (tau > hi_tick) break;
+    const int32_t j = pair[log_post_[static_cast<size_t>(slot)]];
+    if (j >= 0) {
+      if (tau != a_tick) {
+        a = Dot(&tables_.readout[static_cast<size_t>(tau - lo_tick) * static_cast<size_t>(dim)], x,
+                dim);
+        a_tick = tau;
+      }
+      double w = w_nS_[static_cast<size_t>(j)];
+      for (int32_t c = 0; c < log_count_[static_cast<size_t>(slot)]; ++c) {
+        w = Clip(w - p_.a_minus * a, p_.w_min_nS, p_.w_max_nS);
+      }
+      w_nS_[static_cast<size_t>(j)] = w;
+    }
+    if (++slot == log_capacity_) slot = 0;
+  }
+}
+
+// The LTD of the stamps in (lo, hi] on all synapses of `pre` (after their pending LTP).
+void PfPcPlasticity::LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick) {
+  const size_t g = static_cast<size_t>(pre);
+  if (dense_) {
+    ApplyLogLtd(pre, lo_tick, hi_tick);
+    return;
+  }
+  const double* x = &x_[g * static_cast<size_t>(tables_.dim)];
+  for (int32_t j = topo_.row_begin[g]; j < topo_.row_begin[g + 1]; ++j) {
+    const int32_t post = topo_.post[static_cast<size_t>(j)];
+    if (newest_tick_[static_cast<size_t>(post)] > lo_tick) {
+      w_nS_[static_cast<size_t>(j)] =
+          ApplyWindowLtd(post, lo_tick, hi_tick, x, w_nS_[static_cast<size_t>(j)]);
+    }
+  }
 }
 
 double PfPcPlasticity::Kernel(int64_t lag_ticks) const {
@@ -417,16 +512,13 @@ void PfPcPlasticity::CloseWindowsBefore(int64_t tick) {
     const int32_t pre = head_;
     const size_t g = static_cast<size_t>(pre);
     const int64_t lo = t_last_[g];
-    const int64_t hi = lo + tables_.cutoff_ticks;
-    const double* x = &x_[g * static_cast<size_t>(tables_.dim)];
-    const bool ltp = ltp_pending_[g] != 0;
-    for (int32_t j = topo_.row_begin[g]; j < topo_.row_begin[g + 1]; ++j) {
-      double w = w_nS_[static_cast<size_t>(j)];
-      if (ltp) w = Clip(w + p_.a_plus, p_.w_min_nS, p_.w_max_nS);
-      const int32_t post = topo_.post[static_cast<size_t>(j)];
-      if (newest_tick_[static_cast<size_t>(post)] > lo) w = ApplyWindowLtd(post, lo, hi, x, w);
-      w_nS_[static_cast<size_t>(j)] = w;
+    if (ltp_pending_[g]) {
+      for (int32_t j = topo_.row_begin[g]; j < topo_.row_begin[g + 1]; ++j) {
+        w_nS_[static_cast<size_t>(j)] =
+            Clip(w_nS_[static_cast<size_t>(j)] + p_.a_plus, p_.w_min_nS, p_.w_max_nS);
+      }
     }
+    LtdOfWindow(pre, lo, lo + tables_.cutoff_ticks);
     ltp_pending_[g] = 0;
     window_open_[g] = 0;
     Unlink(pre);
@@ -444,6 +536,27 @@ void PfPcPlasticity::RecordComplexSpike(int32_t post, int64_t stamp_tick) {
   // ring.
   CloseWindowsBefore(stamp_tick - 1);
   const size_t p = static_cast<size_t>(post);
+  if (dense_) {
+    if (newest_tick_[p] == stamp_tick) {  // a repeated stamp of this PC at this tick
+      ++log_count_[static_cast<size_t>(log_last_entry_[p] % log_capacity_)];
+      return;
+    }
+    // Entries-up-to-tick for the ticks since the previous stamp (none of them has entries).
+    const int64_t w = static_cast<int64_t>(log_count_upto_.size());
+    for (int64_t tk = std::max(log_latest_tick_ + 1, stamp_tick - w + 1); tk < stamp_tick; ++tk) {
+      log_count_upto_[static_cast<size_t>(tk % w)] = log_written_;
+    }
+    const size_t slot = static_cast<size_t>(log_written_ % log_capacity_);
+    log_tick_[slot] = stamp_tick;
+    log_post_[slot] = post;
+    log_count_[slot] = 1;
+    log_last_entry_[p] = log_written_;
+    ++log_written_;
+    log_count_upto_[static_cast<size_t>(stamp_tick % w)] = log_written_;
+    log_latest_tick_ = stamp_tick;
+    newest_tick_[p] = stamp_tick;
+    return;
+  }
   const size_t base = p * static_cast<size_t>(ring_capacity_);
   const int64_t mask = ring_capacity_ - 1;
   if (newest_tick_[p] == stamp_tick) {

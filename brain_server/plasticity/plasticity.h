@@ -102,12 +102,17 @@ class PfPcPlasticity {
   /// cut-off).
   double Kernel(int64_t lag_ticks) const;
   int64_t cutoff_ticks() const { return tables_.cutoff_ticks; }
-  int stamp_capacity() const { return ring_capacity_; }
+  /// True if the projection has at most one synapse per (pre, post) pair and a dense pair map fits
+  /// (≤ 2^26 pairs): then the LTD runs over one chronological log of all stamps (see README).
+  bool uses_stamp_log() const { return dense_; }
   int64_t rejected_calls() const { return rejected_calls_; }
 
  private:
   double ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_tick, const double* x,
                         double w) const;
+  void ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick);
+  void LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick);
+  int64_t FirstLogEntryAfter(int64_t tick) const;
   void CloseWindowsBefore(int64_t tick);
   void Unlink(int32_t pre);
   void AppendToTail(int32_t pre);
@@ -127,7 +132,19 @@ class PfPcPlasticity {
   int32_t head_{-1}, tail_{-1};
   // Per synapse.
   std::vector<double> w_nS_;
-  // Per postsynaptic neuron (PC): ring of distinct stamp ticks with their counts.
+  // Dense path: synapse index of each (pre, post) pair (−1: none) and one chronological log of all
+  // stamps (tick, post, count) of all PCs, with the number of entries up to each recent tick.
+  bool dense_{false};
+  std::vector<int32_t> pair_syn_;
+  int64_t log_capacity_{0};
+  std::vector<int64_t> log_tick_;
+  std::vector<int32_t> log_post_;
+  std::vector<int32_t> log_count_;
+  int64_t log_written_{0};
+  int64_t log_latest_tick_{INT64_MIN / 4};  // tick of the newest log entry
+  std::vector<int64_t> log_count_upto_;  // [T mod (cut-off+2)]: entries with tick ≤ T, for recent T
+  std::vector<int64_t> log_last_entry_;  // per PC: log index of its newest stamp (merges repeats)
+  // Sparse path, per postsynaptic neuron (PC): ring of distinct stamp ticks with their counts.
   int ring_capacity_;
   std::vector<int64_t> ring_tick_;
   std::vector<int32_t> ring_count_;
@@ -190,6 +207,10 @@ class MfVnPlasticity {
   std::vector<double> ring_pqr_;
   std::vector<int64_t> n_written_;
   std::vector<int64_t> newest_tick_;
+  // K_post(t) of every VN for the tick of the current presynaptic spikes (all MFs of a step share
+  // it); invalidated by every RecordTeaching.
+  int64_t k_post_tick_{-1};
+  std::vector<double> k_post_;
   int64_t latest_stamp_;
   int64_t latest_spike_{0};
   int64_t rejected_calls_{0};
