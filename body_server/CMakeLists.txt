@@ -1,1 +1,22 @@
-# body_server: filled in by its issue.
+# vorloop::body: URDF -> Simbody plant with PID servos and sensors, plus the thin body_server main.
+find_package(tinyxml2 REQUIRED)  # the URDF pre-check (line numbers); urdfdom itself uses tinyxml
+
+# Simbody 3.7's headers do not compile as C++20 with g++ 12 (ambiguous reversed operator== of
+# SimTK index types), so the one TU that includes Simbody is built as C++17 behind a Simbody-free
+# header (body_plant.h). vorloop::simbody adds -UNDEBUG (toolchain note §0 #1).
+add_library(vorloop_body_simbody OBJECT body_plant.cpp)
+set_target_properties(vorloop_body_simbody PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+target_include_directories(vorloop_body_simbody PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(vorloop_body_simbody PRIVATE vorloop::simbody vorloop::build_flags yaml-cpp)
+
+add_library(vorloop_body STATIC urdf_model.cpp body_config.cpp offline.cpp
+                                $<TARGET_OBJECTS:vorloop_body_simbody>)
+add_library(vorloop::body ALIAS vorloop_body)
+target_include_directories(vorloop_body PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_features(vorloop_body PUBLIC cxx_std_20)
+target_link_libraries(vorloop_body
+  PUBLIC vorloop::common
+  PRIVATE vorloop::simbody urdfdom::urdfdom_model tinyxml2::tinyxml2 vorloop::build_flags)
+
+add_executable(body_server main.cpp)
+target_link_libraries(body_server PRIVATE vorloop::body vorloop::build_flags)

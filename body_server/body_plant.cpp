@@ -1,0 +1,745 @@
+#include "body_server/body_plant.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <stdexcept>
+
+#include <Simbody.h>
+
+namespace vorloop::body {
+namespace {
+
+using SimTK::MobilizedBody;
+using SimTK::Rotation;
+using SimTK::Stage;
+using SimTK::Transform;
+using SimTK::Vec3;
+
+constexpr std::string_view kVersion = "eye_version";
+constexpr std::string_view kVergence = "eye_vergence";
+
+Transform ToTransform(const UrdfPose& X) {
+  const SimTK::Quaternion quat(X.quat_wxyz[0], X.quat_wxyz[1], X.quat_wxyz[2], X.quat_wxyz[3]);
+  return Transform(Rotation(quat), Vec3(X.p_m[0], X.p_m[1], X.p_m[2]));
+}
+
+// Mass properties about the link origin, in the link frame, from the URDF inertial (about the COM,
+// in the inertial frame I).
+SimTK::MassProperties ToMassProperties(const UrdfLink& link) {
+  const Transform X_LI = ToTransform(link.X_LI);
+  const auto& in = link.inertia_kg_m2;         // ixx, iyy, izz, ixy, ixz, iyz
+  const SimTK::Mat33 I_I(in[0], in[3], in[4],  //
+                         in[3], in[1], in[5],  //
+                         in[4], in[5], in[2]);
+  const SimTK::Mat33 I_L = X_LI.R().asMat33() * I_I * X_LI.R().transpose().asMat33();
+  const Vec3 p_LoCm = X_LI.p();
+  const SimTK::Inertia I_com(
+      SimTK::SymMat33(I_L[0][0], I_L[1][0], I_L[1][1], I_L[2][0], I_L[2][1], I_L[2][2]));
+  return SimTK::MassProperties(link.mass_kg, p_LoCm,
+                               I_com.shiftFromMassCenter(-p_LoCm, link.mass_kg));
+}
+
+void AddVisuals(const UrdfLink& link, const Transform& X_BL, SimTK::Body* body) {
+  for (const UrdfVisual& v : link.visuals) {
+    const Transform X_BV = X_BL * ToTransform(v.X_LV);
+    const Vec3 color(v.rgba[0], v.rgba[1], v.rgba[2]);
+    switch (v.shape) {
+      case UrdfShape::kSphere:
+        body->addDecoration(X_BV, SimTK::DecorativeSphere(v.size_m[0]).setColor(color));
+        break;
+      case UrdfShape::kBox:
+        body->addDecoration(X_BV,
+                            SimTK::DecorativeBrick(Vec3(v.size_m[0], v.size_m[1], v.size_m[2]) / 2)
+                                .setColor(color));
+        break;
+      case UrdfShape::kCylinder:  // URDF cylinders run along z, Simbody's along y
+        body->addDecoration(
+            X_BV * Transform(Rotation(SimTK::Pi / 2, SimTK::XAxis)),
+            SimTK::DecorativeCylinder(v.size_m[0], v.size_m[1] / 2).setColor(color));
+        break;
+      case UrdfShape::kMesh:  // meshes are not loaded (drawing only; see docs/body.md)
+        break;
+    }
+  }
+}
+
+[[noreturn]] void FailConfig(const std::string& where, const std::string& message) {
+  throw ConfigError(where + ": " + message);
+}
+
+}  // namespace
+
+struct BodyState::Impl {
+  enum class Mode : uint8_t { kPosition, kVelocity, kEffort };
+  struct Pid {
+    double i_acc{0.0};   // ∫e dt
+    double e_prev{0.0};  // error of the previous evaluation
+  };
+  SimTK::State state_;
+  // Per movable joint (index = joint index):
+  std::vector<Mode> mode_;
+  std::vector<double> target_;     // rad, rad/s or N·m depending on mode_
+  std::vector<Pid> position_pid_;  // separate PID memories per mode, never reset (spec 7.5)
+  std::vector<Pid> velocity_pid_;
+  std::vector<double> tau_N_m_;  // torque applied during the current/last step
+  // Working copies of q and u during a window (the SimTK::State is updated at the window end).
+  std::vector<double> q_, u_;
+  // Fast path (semi_implicit_euler_window): frozen dynamics of the current window, sized once.
+  SimTK::Matrix M_;                                // mass matrix, kg·m²
+  std::vector<double> chol_;                       // its Cholesky factor L (row-major n×n)
+  SimTK::Vector bias_;                             // c(q, u) − τ_gravity, N·m
+  SimTK::Vector zero_u_;                           // zeros (no applied mobility forces / no q̈)
+  SimTK::Vector_<SimTK::SpatialVec> body_forces_;  // gravity per body
+  SimTK::RowVector_<SimTK::SpatialVec> J_gyro_;  // gyro frame Jacobian, angular rows in gyro frame
+  std::vector<double> udot_;                     // scratch: forces, then q̈
+  // RK option only: Simbody's integrator, re-initialised from state_ every physics step, so it
+  // carries nothing between steps (copies of a BodyState may share it; one thread at a time).
+  std::shared_ptr<SimTK::Integrator> rk_;
+  int64_t step_{0};
+  int64_t window_{0};
+};
+
+struct BodyPlant::Impl {
+  struct Joint {
+    std::string name;
+    bool locked{false};
+    bool has_limits{false};
+    double lower{0.0}, upper{0.0};
+    double damping{0.0};  // N·m·s/rad
+    int servo{-1};        // index into config_.servos, or -1 (passive)
+    SimTK::MobilizedBodyIndex mobod;
+    SimTK::QIndex q;  // invalid for locked joints
+    SimTK::UIndex u;
+  };
+  using State = BodyState::Impl;
+
+  Impl(const UrdfModel& urdf, const BodyConfig& config);
+  int joint_index(std::string_view name) const;
+  int num_joints() const { return static_cast<int>(joint_names_.size()); }
+  void InitState(State* s) const;
+  bool ApplyCommands(const JointCommand* commands, size_t count, State* state) const;
+  void ComputeTorques(State* state) const;
+  void ApplyHardStops(State* state) const;
+  void LoadBuffers(State* state) const;
+  void StoreBuffers(State* state) const;
+  void HoldTorques(State* state) const;
+  SimTK::Vec3 CalcGyro(const SimTK::State& s) const;
+  void StepExact(State* state, JointState* sample) const;
+  void FreezeDynamics(State* state) const;
+  void StepFrozen(State* state, JointState* sample) const;
+  void Sample(const State& state, const SimTK::Vec3& w_WG_G, JointState* out) const;
+  void AdvanceWindow(State* state, JointState* sample) const;
+
+  BodyConfig config_;
+  double h_s_{0.001};
+  SimTK::MultibodySystem system_;
+  SimTK::SimbodyMatterSubsystem matter_;
+  SimTK::GeneralForceSubsystem forces_;
+  SimTK::Force::DiscreteForces discrete_;
+  std::vector<Joint> joints_;             // movable URDF joints, file order
+  std::vector<std::string> joint_names_;  // joints_ names, then the virtual ones
+  int version_index_{-1}, vergence_index_{-1};
+  int left_eye_{-1}, right_eye_{-1};
+  SimTK::MobilizedBodyIndex gyro_body_;  // body carrying the gyro link (may be Ground)
+  SimTK::Rotation R_CG_;                 // gyro link frame in that body's frame
+  SimTK::State default_state_;
+};
+
+BodyPlant::Impl::Impl(const UrdfModel& urdf, const BodyConfig& config)
+    : config_(config),
+      h_s_(static_cast<double>(config.physics_step_ns) * 1e-9),
+      matter_(system_),
+      forces_(system_),
+      discrete_(forces_, matter_) {
+  const std::string urdf_name = urdf.source.empty() ? urdf.name : urdf.source;
+  auto movable_names = [&] {
+    std::string names;
+    for (const UrdfJoint& j : urdf.joints) {
+      if (j.type != UrdfJointType::kFixed) names += (names.empty() ? "" : ", ") + j.name;
+    }
+    return names;
+  };
+  auto find_movable = [&](const std::string& name, const std::string& where) -> const UrdfJoint& {
+    const int i = urdf.FindJoint(name);
+    if (i < 0) {
+      FailConfig(where, "no joint '" + name + "' in " + urdf_name + "; known: " + movable_names());
+    }
+    if (urdf.joints[i].type == UrdfJointType::kFixed) {
+      FailConfig(where, "joint '" + name + "' is a fixed joint in " + urdf_name +
+                            "; only movable joints can be " + "locked, servoed or paired");
+    }
+    return urdf.joints[i];
+  };
+
+  std::map<std::string, bool> locked;
+  for (const std::string& name : config.locked_joints) {
+    find_movable(name, config.locked_where);
+    locked[name] = true;
+  }
+  std::map<std::string, int> servo_of;
+  for (size_t i = 0; i < config.servos.size(); ++i) {
+    const ServoConfig& s = config.servos[i];
+    find_movable(s.joint, s.where);
+    if (locked.count(s.joint)) FailConfig(s.where, "joint '" + s.joint + "' is locked");
+    servo_of[s.joint] = static_cast<int>(i);
+  }
+  for (const UrdfJoint& j : urdf.joints) {
+    if (j.name == kVersion || j.name == kVergence) {
+      throw UrdfError(urdf_name + ":" + std::to_string(j.line) + ": joint '" + j.name +
+                      "': this name is reserved for the virtual eye joints");
+    }
+  }
+
+  // Joints in tree order (parents first); the checker guaranteed a tree.
+  std::vector<const UrdfJoint*> order;
+  {
+    std::map<std::string, bool> reached{{urdf.links[urdf.root_link].name, true}};
+    std::vector<const UrdfJoint*> pending;
+    for (const UrdfJoint& j : urdf.joints) pending.push_back(&j);
+    while (!pending.empty()) {
+      const size_t before = pending.size();
+      for (auto it = pending.begin(); it != pending.end();) {
+        if (!reached.count((*it)->parent)) {
+          ++it;
+          continue;
+        }
+        reached[(*it)->child] = true;
+        order.push_back(*it);
+        it = pending.erase(it);
+      }
+      if (pending.size() == before) {
+        throw UrdfError(urdf_name + ": joint '" + pending.front()->name +
+                        "' cannot be reached from the root link");
+      }
+    }
+  }
+
+  // Welded links (fixed or locked joints) are merged into the nearest moving ancestor, their
+  // "carrier" (or Ground): one rigid body per moving joint. This is exact for rigid welds and
+  // keeps the per-step cost proportional to the moving joints only.
+  struct Carried {
+    std::string carrier;  // link name of the carrier body ("" = Ground)
+    Transform X_CL;       // link frame in the carrier frame
+  };
+  std::map<std::string, Carried> carried{{urdf.links[urdf.root_link].name, {"", Transform()}}};
+  std::map<std::string, SimTK::MassProperties> mass_of;  // per carrier, about its origin
+  std::map<std::string, SimTK::Body::Rigid> body_of;
+  auto is_moving = [&](const UrdfJoint& j) {
+    return j.type != UrdfJointType::kFixed && !locked.count(j.name);
+  };
+  for (const UrdfJoint* j : order) {
+    const Carried& parent = carried.at(j->parent);
+    carried[j->child] = is_moving(*j) ? Carried{j->child, Transform()}
+                                      : Carried{parent.carrier, parent.X_CL * ToTransform(j->X_PJ)};
+  }
+  for (const UrdfLink& link : urdf.links) {
+    const Carried& c = carried.at(link.name);
+    if (c.carrier.empty()) continue;  // welded to the world: no dynamics
+    SimTK::MassProperties m;
+    try {
+      m = ToMassProperties(link).calcTransformedMassProps(~c.X_CL);
+    } catch (const std::exception& e) {
+      throw UrdfError(urdf_name + ":" + std::to_string(link.line) + ": link '" + link.name +
+                      "': invalid mass/inertia (" + e.what() + ")");
+    }
+    if (mass_of.count(c.carrier)) {
+      const SimTK::MassProperties& a = mass_of.at(c.carrier);
+      const double total = a.getMass() + m.getMass();
+      const Vec3 com =
+          total > 0 ? (a.getMass() * a.getMassCenter() + m.getMass() * m.getMassCenter()) / total
+                    : Vec3(0);
+      mass_of[c.carrier] = SimTK::MassProperties(total, com, a.getInertia() + m.getInertia());
+    } else {
+      mass_of[c.carrier] = m;
+    }
+  }
+  for (const auto& [carrier, m] : mass_of) body_of[carrier] = SimTK::Body::Rigid(m);
+  for (const UrdfLink& link : urdf.links) {
+    const Carried& c = carried.at(link.name);
+    if (!c.carrier.empty()) AddVisuals(link, c.X_CL, &body_of.at(c.carrier));
+  }
+
+  system_.setUpDirection(SimTK::ZAxis);
+  SimTK::Force::Gravity(
+      forces_, matter_,
+      Vec3(config.gravity_m_s2[0], config.gravity_m_s2[1], config.gravity_m_s2[2]));
+  std::map<std::string, SimTK::MobilizedBodyIndex> mobod_of{{"", SimTK::GroundIndex}};
+  std::map<std::string, size_t> joint_slot;
+  for (const UrdfJoint* jp : order) {
+    const UrdfJoint& j = *jp;
+    joint_slot[j.name] = static_cast<size_t>(jp - urdf.joints.data());
+    SimTK::MobilizedBodyIndex index;
+    if (is_moving(j)) {
+      const Carried& parent = carried.at(j.parent);
+      MobilizedBody& parent_body = matter_.updMobilizedBody(mobod_of.at(parent.carrier));
+      const Transform X_CJ = parent.X_CL * ToTransform(j.X_PJ);  // joint frame in parent carrier
+      const SimTK::UnitVec3 axis(Vec3(j.axis_J[0], j.axis_J[1], j.axis_J[2]));
+      const SimTK::Body::Rigid& body = body_of.at(j.child);
+      if (j.type == UrdfJointType::kPrismatic) {
+        const Rotation R_JM(axis, SimTK::XAxis);  // a Slider moves along M's x axis
+        index = MobilizedBody::Slider(parent_body, X_CJ * Transform(R_JM), body, Transform(R_JM))
+                    .getMobilizedBodyIndex();
+      } else {
+        const Rotation R_JM(axis, SimTK::ZAxis);  // a Pin turns about M's z axis
+        index = MobilizedBody::Pin(parent_body, X_CJ * Transform(R_JM), body, Transform(R_JM))
+                    .getMobilizedBodyIndex();
+      }
+      mobod_of[j.child] = index;
+      if (j.damping > 0.0) {
+        SimTK::Force::MobilityLinearDamper(forces_, matter_.getMobilizedBody(index),
+                                           SimTK::MobilizerUIndex(0), j.damping);
+      }
+    }
+    if (j.type == UrdfJointType::kFixed) continue;
+    Joint joint;
+    joint.name = j.name;
+    joint.locked = !is_moving(j);
+    joint.has_limits = j.has_limits;
+    joint.lower = j.lower;
+    joint.upper = j.upper;
+    joint.damping = j.damping;
+    joint.servo = servo_of.count(j.name) ? servo_of.at(j.name) : -1;
+    joint.mobod = index;
+    joints_.push_back(std::move(joint));
+  }
+  // Keep the file order of the joints for the joint list.
+  std::sort(joints_.begin(), joints_.end(), [&](const Joint& a, const Joint& b) {
+    return joint_slot.at(a.name) < joint_slot.at(b.name);
+  });
+  for (const Joint& j : joints_) joint_names_.push_back(j.name);
+
+  if (config.eye_version.enabled) {
+    const EyeVersionConfig& e = config.eye_version;
+    for (const std::string* name : {&e.left_joint, &e.right_joint}) {
+      find_movable(*name, e.where);
+      if (locked.count(*name)) FailConfig(e.where, "eye joint '" + *name + "' is locked");
+      if (!servo_of.count(*name)) {
+        FailConfig(e.where, "eye joint '" + *name + "' has no servo (add it under 'servos')");
+      }
+    }
+    if (e.left_joint == e.right_joint) FailConfig(e.where, "left and right are the same joint");
+    left_eye_ = joint_index(e.left_joint);
+    right_eye_ = joint_index(e.right_joint);
+    version_index_ = num_joints();
+    joint_names_.emplace_back(kVersion);
+    vergence_index_ = num_joints();
+    joint_names_.emplace_back(kVergence);
+  }
+  if (!config.gyro_link.empty()) {
+    if (!carried.count(config.gyro_link)) {
+      std::string names;
+      for (const UrdfLink& l : urdf.links) names += (names.empty() ? "" : ", ") + l.name;
+      FailConfig("sensors.gyro_link",
+                 "no link '" + config.gyro_link + "' in " + urdf_name + "; known: " + names);
+    }
+    const Carried& c = carried.at(config.gyro_link);
+    gyro_body_ = mobod_of.at(c.carrier);
+    R_CG_ = c.X_CL.R();
+  }
+
+  default_state_ = system_.realizeTopology();
+  system_.realizeModel(default_state_);
+  for (Joint& j : joints_) {
+    if (j.locked) continue;
+    const MobilizedBody& b = matter_.getMobilizedBody(j.mobod);
+    j.q = b.getFirstQIndex(default_state_);
+    j.u = b.getFirstUIndex(default_state_);
+  }
+  system_.realize(default_state_, Stage::Instance);
+}
+
+int BodyPlant::Impl::joint_index(std::string_view name) const {
+  for (size_t i = 0; i < joint_names_.size(); ++i) {
+    if (joint_names_[i] == name) return static_cast<int>(i);
+  }
+  std::string known;
+  for (const std::string& n : joint_names_) known += (known.empty() ? "" : ", ") + n;
+  throw std::invalid_argument("no joint '" + std::string(name) + "'; known: " + known);
+}
+
+bool BodyPlant::Impl::ApplyCommands(const JointCommand* commands, size_t count,
+                                    State* state) const {
+  using Mode = State::Mode;
+  bool ok = true;
+  const SimTK::Vector& q = state->state_.getQ();
+  const SimTK::Vector& u = state->state_.getU();
+  for (size_t n = 0; n < count; ++n) {
+    const JointCommand& c = commands[n];
+    if (c.joint < 0 || c.joint >= num_joints() || !std::isfinite(c.value)) {
+      ok = false;
+      continue;
+    }
+    if (c.joint == version_index_ || c.joint == vergence_index_) {
+      if (c.mode == CommandMode::kEffort) {
+        ok = false;
+        continue;
+      }
+      const Joint& l = joints_[left_eye_];
+      const Joint& r = joints_[right_eye_];
+      const bool velocity = c.mode == CommandMode::kVelocity;
+      const double x_l = velocity ? u[l.u] : q[l.q];
+      const double x_r = velocity ? u[r.u] : q[r.q];
+      double target_l = 0.0, target_r = 0.0;
+      if (c.joint == version_index_) {
+        // Spec 7.4: both pans get ω (default), or ω ± current vergence/2 (preserve_vergence).
+        const double half_vergence =
+            (velocity && !config_.eye_version.preserve_vergence) ? 0.0 : (x_l - x_r) / 2;
+        target_l = c.value + half_vergence;
+        target_r = c.value - half_vergence;
+      } else {
+        const double version = (x_l + x_r) / 2;
+        target_l = version + c.value / 2;
+        target_r = version - c.value / 2;
+      }
+      const Mode mode = velocity ? Mode::kVelocity : Mode::kPosition;
+      state->mode_[left_eye_] = state->mode_[right_eye_] = mode;
+      state->target_[left_eye_] = target_l;
+      state->target_[right_eye_] = target_r;
+      continue;
+    }
+    const Joint& j = joints_[c.joint];
+    if (j.locked || (c.mode != CommandMode::kEffort && j.servo < 0)) {
+      ok = false;
+      continue;
+    }
+    state->mode_[c.joint] = c.mode == CommandMode::kPosition   ? Mode::kPosition
+                            : c.mode == CommandMode::kVelocity ? Mode::kVelocity
+                                                               : Mode::kEffort;
+    state->target_[c.joint] = c.value;
+  }
+  return ok;
+}
+
+// Spec 7.5: e = measured − target; I ← I + h·e; i_term = K_i·I clamped to [i_min, i_max] (and I
+// set back to i_limit/K_i); d_term = K_d·(e − e_prev)/h; τ = −(K_p·e + i_term + d_term), clipped.
+// Reads q, u from the state's buffers q_/u_ (start of the step); writes tau_N_m_.
+void BodyPlant::Impl::ComputeTorques(State* state) const {
+  for (size_t i = 0; i < joints_.size(); ++i) {
+    const Joint& j = joints_[i];
+    if (j.locked) continue;
+    double tau = 0.0;
+    if (state->mode_[i] == State::Mode::kEffort) {
+      tau = state->target_[i];
+      if (j.servo >= 0) {
+        const double limit = config_.servos[j.servo].torque_limit_N_m;
+        tau = std::clamp(tau, -limit, limit);
+      }
+    } else {
+      const ServoConfig& servo = config_.servos[j.servo];
+      const bool position = state->mode_[i] == State::Mode::kPosition;
+      const PidGains& g = position ? servo.position : servo.velocity;
+      State::Pid& pid = position ? state->position_pid_[i] : state->velocity_pid_[i];
+      const double e = (position ? state->q_[j.q] : state->u_[j.u]) - state->target_[i];
+      pid.i_acc += h_s_ * e;
+      double i_term = g.ki * pid.i_acc;
+      if (i_term > servo.i_max_N_m) {
+        i_term = servo.i_max_N_m;
+        pid.i_acc = servo.i_max_N_m / g.ki;
+      } else if (i_term < servo.i_min_N_m) {
+        i_term = servo.i_min_N_m;
+        pid.i_acc = servo.i_min_N_m / g.ki;
+      }
+      const double d_term = g.kd * (e - pid.e_prev) / h_s_;
+      pid.e_prev = e;
+      tau = std::clamp(-(g.kp * e + i_term + d_term), -servo.torque_limit_N_m,
+                       servo.torque_limit_N_m);
+    }
+    state->tau_N_m_[i] = tau;
+  }
+}
+
+// Hard stops on the buffers: a coordinate past a limit is put back on it, an outward speed zeroed.
+void BodyPlant::Impl::ApplyHardStops(State* state) const {
+  for (const Joint& j : joints_) {
+    if (j.locked || !j.has_limits) continue;
+    double& q = state->q_[j.q];
+    double& u = state->u_[j.u];
+    if (q > j.upper) {
+      q = j.upper;
+      u = std::min(u, 0.0);
+    } else if (q < j.lower) {
+      q = j.lower;
+      u = std::max(u, 0.0);
+    }
+  }
+}
+
+void BodyPlant::Impl::LoadBuffers(State* state) const {
+  const SimTK::Vector& q = state->state_.getQ();
+  const SimTK::Vector& u = state->state_.getU();
+  for (int i = 0; i < q.size(); ++i) state->q_[i] = q[i];
+  for (int i = 0; i < u.size(); ++i) state->u_[i] = u[i];
+}
+
+void BodyPlant::Impl::StoreBuffers(State* state) const {
+  SimTK::State& s = state->state_;
+  s.setTime(static_cast<double>(state->step_) * h_s_);  // from the integer step count
+  SimTK::Vector& q = s.updQ();
+  for (int i = 0; i < q.size(); ++i) q[i] = state->q_[i];
+  SimTK::Vector& u = s.updU();
+  for (int i = 0; i < u.size(); ++i) u[i] = state->u_[i];
+}
+
+// Puts the held torques into the Simbody force subsystem (Force::DiscreteForces).
+void BodyPlant::Impl::HoldTorques(State* state) const {
+  for (size_t i = 0; i < joints_.size(); ++i) {
+    if (joints_[i].locked) continue;
+    discrete_.setOneMobilityForce(state->state_, matter_.getMobilizedBody(joints_[i].mobod),
+                                  SimTK::MobilizerUIndex(0), state->tau_N_m_[i]);
+  }
+}
+
+// Gyro from a realized (Velocity) Simbody state.
+SimTK::Vec3 BodyPlant::Impl::CalcGyro(const SimTK::State& s) const {
+  if (!gyro_body_.isValid()) return Vec3(0);
+  const MobilizedBody& g = matter_.getMobilizedBody(gyro_body_);
+  return ~R_CG_ * (~g.getBodyRotation(s) * g.getBodyAngularVelocity(s));
+}
+
+// Reference path, one physics step with Simbody's forward dynamics at the step's own state.
+void BodyPlant::Impl::StepExact(State* state, JointState* sample) const {
+  SimTK::State& s = state->state_;
+  ComputeTorques(state);
+  HoldTorques(state);
+  const bool euler = config_.integrator == IntegratorKind::kSemiImplicitEuler;
+  system_.realize(s, euler ? Stage::Acceleration : Stage::Velocity);
+  if (sample != nullptr) Sample(*state, CalcGyro(s), sample);  // spec 7.5: before the step
+  if (euler) {
+    const SimTK::Vector& udot = s.getUDot();
+    for (int i = 0; i < udot.size(); ++i) state->u_[i] += h_s_ * udot[i];
+    for (const Joint& j : joints_) {
+      if (!j.locked) state->q_[j.q] += h_s_ * state->u_[j.u];
+    }
+  } else {
+    SimTK::Integrator& rk = *state->rk_;
+    const double t_end = static_cast<double>(state->step_ + 1) * h_s_;
+    rk.initialize(s);
+    // The first stepTo after initialize() only reports the start (toolchain note §0 #3).
+    while (rk.getTime() < t_end - 1e-9 * h_s_) rk.stepTo(t_end, t_end);
+    const SimTK::Vector& q = rk.getState().getQ();
+    const SimTK::Vector& u = rk.getState().getU();
+    for (int i = 0; i < q.size(); ++i) state->q_[i] = q[i];
+    for (int i = 0; i < u.size(); ++i) state->u_[i] = u[i];
+  }
+  ApplyHardStops(state);
+  ++state->step_;
+  StoreBuffers(state);
+}
+
+// Fast path, setup per window: the mass matrix M(q), the bias b(q, u) = c(q, u) − τ_gravity(q)
+// and the gyro Jacobian, all from Simbody at the window's start state; M is Cholesky-factored.
+void BodyPlant::Impl::FreezeDynamics(State* state) const {
+  SimTK::State& s = state->state_;
+  system_.realize(s, Stage::Velocity);
+  matter_.calcM(s, state->M_);
+  const int n = state->M_.nrow();
+  std::vector<double>& L = state->chol_;
+  for (int r = 0; r < n; ++r) {
+    for (int c = 0; c < n; ++c) L[r * n + c] = state->M_(r, c);
+  }
+  for (int c = 0; c < n; ++c) {  // in-place Cholesky, M = L·Lᵀ (M is SPD for a valid model)
+    for (int k = 0; k < c; ++k) L[c * n + c] -= L[c * n + k] * L[c * n + k];
+    L[c * n + c] = std::sqrt(L[c * n + c]);
+    for (int r = c + 1; r < n; ++r) {
+      for (int k = 0; k < c; ++k) L[r * n + c] -= L[r * n + k] * L[c * n + k];
+      L[r * n + c] /= L[c * n + c];
+    }
+  }
+  state->body_forces_.setToZero();
+  const Vec3 g(config_.gravity_m_s2[0], config_.gravity_m_s2[1], config_.gravity_m_s2[2]);
+  for (SimTK::MobilizedBodyIndex b(1); b < matter_.getNumBodies(); ++b) {
+    const MobilizedBody& body = matter_.getMobilizedBody(b);
+    matter_.addInStationForce(s, b, body.getBodyMassCenterStation(s), body.getBodyMass(s) * g,
+                              state->body_forces_);
+  }
+  matter_.calcResidualForceIgnoringConstraints(s, state->zero_u_, state->body_forces_,
+                                               state->zero_u_, state->bias_);
+  if (gyro_body_.isValid() && gyro_body_ != SimTK::GroundIndex) {
+    matter_.calcFrameJacobian(s, gyro_body_, Vec3(0), state->J_gyro_);
+    const Rotation R_GW = ~R_CG_ * ~matter_.getMobilizedBody(gyro_body_).getBodyRotation(s);
+    for (int i = 0; i < n; ++i) state->J_gyro_[i][0] = R_GW * state->J_gyro_[i][0];
+  }
+}
+
+// Fast path, one physics step: u ← u + h·M⁻¹(τ − b·u − bias), q ← q + h·u, with M and bias frozen.
+void BodyPlant::Impl::StepFrozen(State* state, JointState* sample) const {
+  ComputeTorques(state);
+  if (sample != nullptr) {  // spec 7.5: the state before the step
+    Vec3 w(0);
+    if (gyro_body_.isValid() && gyro_body_ != SimTK::GroundIndex) {
+      for (int i = 0; i < state->M_.nrow(); ++i) w += state->J_gyro_[i][0] * state->u_[i];
+    }
+    Sample(*state, w, sample);
+  }
+  const int n = state->M_.nrow();
+  std::vector<double>& f = state->udot_;
+  for (int i = 0; i < n; ++i) f[i] = -state->bias_[i];
+  for (size_t i = 0; i < joints_.size(); ++i) {
+    const Joint& j = joints_[i];
+    if (!j.locked) f[j.u] += state->tau_N_m_[i] - j.damping * state->u_[j.u];
+  }
+  const std::vector<double>& L = state->chol_;
+  for (int r = 0; r < n; ++r) {  // L·y = f
+    for (int k = 0; k < r; ++k) f[r] -= L[r * n + k] * f[k];
+    f[r] /= L[r * n + r];
+  }
+  for (int r = n - 1; r >= 0; --r) {  // Lᵀ·u̇ = y
+    for (int k = r + 1; k < n; ++k) f[r] -= L[k * n + r] * f[k];
+    f[r] /= L[r * n + r];
+  }
+  for (int i = 0; i < n; ++i) state->u_[i] += h_s_ * f[i];
+  for (const Joint& j : joints_) {
+    if (!j.locked) state->q_[j.q] += h_s_ * state->u_[j.u];
+  }
+  ApplyHardStops(state);
+  ++state->step_;
+}
+
+void BodyPlant::Impl::Sample(const State& state, const SimTK::Vec3& w_WG_G, JointState* out) const {
+  for (size_t i = 0; i < joints_.size(); ++i) {
+    const Joint& j = joints_[i];
+    out->position[i] = j.locked ? 0.0 : state.q_[j.q];
+    out->velocity[i] = j.locked ? 0.0 : state.u_[j.u];
+    out->effort[i] = j.locked ? 0.0 : state.tau_N_m_[i];
+  }
+  if (version_index_ >= 0) {  // spec 7.4: version = mean, vergence = difference of the pans
+    for (std::vector<double>* x : {&out->position, &out->velocity, &out->effort}) {
+      const double l = (*x)[left_eye_], r = (*x)[right_eye_];
+      (*x)[version_index_] = (l + r) / 2;
+      (*x)[vergence_index_] = l - r;
+    }
+  }
+  out->sample_step = state.step_;
+  out->w_WG_G_rad_s = {w_WG_G[0], w_WG_G[1], w_WG_G[2]};
+}
+
+void BodyPlant::Impl::AdvanceWindow(State* state, JointState* sample) const {
+  const int sample_at = config_.window_steps - config_.joint_state_lag_steps;
+  LoadBuffers(state);
+  if (config_.integrator == IntegratorKind::kSemiImplicitEulerWindow) {
+    FreezeDynamics(state);
+    for (int k = 0; k < config_.window_steps; ++k) {
+      StepFrozen(state, k == sample_at ? sample : nullptr);
+    }
+    StoreBuffers(state);
+  } else {
+    for (int k = 0; k < config_.window_steps; ++k) {
+      StepExact(state, k == sample_at ? sample : nullptr);
+    }
+  }
+  if (sample_at == config_.window_steps) {  // lag 0: the state at the end of the window
+    SimTK::State& s = state->state_;
+    system_.realize(s, Stage::Velocity);
+    Sample(*state, CalcGyro(s), sample);
+  }
+  sample->window = state->window_;
+  ++state->window_;
+}
+
+void BodyPlant::Impl::InitState(State* s) const {
+  s->state_ = default_state_;
+  const size_t n = joints_.size();
+  s->mode_.assign(n, State::Mode::kEffort);
+  for (size_t i = 0; i < n; ++i) {
+    if (joints_[i].servo >= 0) s->mode_[i] = State::Mode::kPosition;
+  }
+  s->target_.assign(n, 0.0);
+  s->position_pid_.assign(n, {});
+  s->velocity_pid_.assign(n, {});
+  s->tau_N_m_.assign(n, 0.0);
+  const int nq = default_state_.getNQ(), nu = default_state_.getNU();
+  s->q_.assign(static_cast<size_t>(nq), 0.0);
+  s->u_.assign(static_cast<size_t>(nu), 0.0);
+  s->M_.resize(nu, nu);
+  s->chol_.assign(static_cast<size_t>(nu * nu), 0.0);
+  s->bias_.resize(nu);
+  s->zero_u_.resize(nu);
+  s->zero_u_.setToZero();
+  s->body_forces_.resize(matter_.getNumBodies());
+  s->J_gyro_.resize(nu);
+  s->udot_.assign(static_cast<size_t>(nu), 0.0);
+  s->step_ = 0;
+  s->window_ = 0;
+  s->rk_.reset();
+  if (config_.integrator == IntegratorKind::kRungeKuttaMerson) {
+    auto rk = std::make_shared<SimTK::RungeKuttaMersonIntegrator>(system_);
+    rk->setAccuracy(config_.rk_accuracy);
+    rk->setMaximumStepSize(h_s_);
+    s->rk_ = std::move(rk);
+  }
+}
+
+// ---- BodyState (value semantics over the opaque Impl) -------------------------------------
+
+BodyState::BodyState() : impl_(std::make_unique<Impl>()) {}
+BodyState::~BodyState() = default;
+BodyState::BodyState(const BodyState& other) : impl_(std::make_unique<Impl>(*other.impl_)) {}
+BodyState& BodyState::operator=(const BodyState& other) {
+  *impl_ = *other.impl_;
+  return *this;
+}
+BodyState::BodyState(BodyState&& other) noexcept = default;
+BodyState& BodyState::operator=(BodyState&& other) noexcept = default;
+int64_t BodyState::step() const { return impl_->step_; }
+int64_t BodyState::window() const { return impl_->window_; }
+
+// ---- BodyPlant: thin forwarding to the Impl ------------------------------------------------
+
+BodyPlant::BodyPlant(std::unique_ptr<const Impl> impl) : impl_(std::move(impl)) {}
+BodyPlant::~BodyPlant() = default;
+
+std::unique_ptr<BodyPlant> BodyPlant::Build(const UrdfModel& urdf, const BodyConfig& config) {
+  return std::unique_ptr<BodyPlant>(new BodyPlant(std::make_unique<const Impl>(urdf, config)));
+}
+
+int BodyPlant::joint_index(std::string_view name) const { return impl_->joint_index(name); }
+const std::vector<std::string>& BodyPlant::joint_names() const { return impl_->joint_names_; }
+const BodyConfig& BodyPlant::config() const { return impl_->config_; }
+
+bool BodyPlant::is_locked(int joint) const {
+  return joint >= 0 && joint < static_cast<int>(impl_->joints_.size()) &&
+         impl_->joints_[joint].locked;
+}
+
+BodyState BodyPlant::MakeInitialState() const {
+  BodyState s;
+  impl_->InitState(s.impl_.get());
+  return s;
+}
+
+JointState BodyPlant::MakeJointState() const {
+  JointState js;
+  js.position.assign(impl_->joint_names_.size(), 0.0);
+  js.velocity.assign(impl_->joint_names_.size(), 0.0);
+  js.effort.assign(impl_->joint_names_.size(), 0.0);
+  return js;
+}
+
+bool BodyPlant::ApplyCommands(const JointCommand* commands, size_t count, BodyState* state) const {
+  return impl_->ApplyCommands(commands, count, state->impl_.get());
+}
+
+void BodyPlant::AdvanceWindow(BodyState* state, JointState* sample) const {
+  impl_->AdvanceWindow(state->impl_.get(), sample);
+}
+
+void BodyPlant::SetPosition(int joint, double q, BodyState* state) const {
+  const Impl::Joint& j = impl_->joints_.at(static_cast<size_t>(joint));
+  if (j.locked) throw std::invalid_argument("joint '" + j.name + "' is locked");
+  state->impl_->state_.updQ()[j.q] = q;
+}
+
+void BodyPlant::SetVelocity(int joint, double u, BodyState* state) const {
+  const Impl::Joint& j = impl_->joints_.at(static_cast<size_t>(joint));
+  if (j.locked) throw std::invalid_argument("joint '" + j.name + "' is locked");
+  state->impl_->state_.updU()[j.u] = u;
+}
+
+double BodyPlant::CalcMechanicalEnergy(const BodyState& state) const {
+  SimTK::State s = state.impl_->state_;
+  impl_->system_.realize(s, SimTK::Stage::Dynamics);
+  return impl_->system_.calcKineticEnergy(s) + impl_->system_.calcPotentialEnergy(s);
+}
+
+}  // namespace vorloop::body
