@@ -1,0 +1,73 @@
+// TF plugin "error_activity" (spec 6.3): head + eye state -> 200 CF Poisson rates.
+//   input  joint_state : vorloop::msg::JointState  (head_joint and eye_joint: position, velocity)
+//   output rates       : vorloop::msg::DeviceRates (device `device`, 200 rates in Hz)
+// Params (all optional): head_joint (neck_yaw), eye_joint (eye_version, the body server's virtual
+// joint, spec 7.4), device (cf), and the keys of CfParams.
+#include <array>
+#include <string>
+
+#include "common/config.h"
+#include "transfer_functions/sdk/plugin.h"
+#include "transfer_functions/sdk/vorloop_msgs_cdr.h"
+#include "transfer_functions/vor_tfs.h"
+
+namespace vorloop::tf {
+namespace {
+
+class ErrorActivityTf {
+ public:
+  static constexpr const char* kId = "org.vorloop.tf.error_activity";
+  static constexpr const char* kVersion = "1.0.0";
+
+  ErrorActivityTf(const sdk::HostLog& log, std::string_view params, std::string_view origin)
+      : log_(log) {
+    const ConfigNode root = ConfigNode::LoadString(params, std::string(origin));
+    root.Read("head_joint", &head_joint_);
+    root.Read("eye_joint", &eye_joint_);
+    root.Read("device", &device_);
+    params_ = ReadCfParams(root);
+    sdk::CdrWriter measure({});
+    sdk::WriteDeviceRates(measure, device_, rates_hz_);
+    ports_[1].max_size = static_cast<uint32_t>(measure.size());
+  }
+
+  std::span<const vl_tf_port> Ports() const { return ports_; }
+
+  vl_tf_status Step(const vl_tf_step_io& io) {
+    if (!sdk::CheckIo(io, 1, 1, log_)) return VL_TF_ERROR;
+    const std::span<const uint8_t> state{io.inputs[0].data, io.inputs[0].size};
+    sdk::JointSampleView head, eye;
+    const char* why = nullptr;
+    if (!sdk::FindJointSample(state, head_joint_, &head, &why)) {
+      log_.Printf(VL_TF_LOG_ERROR, "joint_state: joint '%s': %s", head_joint_.c_str(), why);
+      return VL_TF_ERROR;
+    }
+    if (!sdk::FindJointSample(state, eye_joint_, &eye, &why)) {
+      log_.Printf(VL_TF_LOG_ERROR, "joint_state: joint '%s': %s", eye_joint_.c_str(), why);
+      return VL_TF_ERROR;
+    }
+    CfRates(head.position, eye.position, head.velocity, eye.velocity, params_, rates_hz_);
+    sdk::CdrWriter w = sdk::OutputWriter(io.outputs[0]);
+    sdk::WriteDeviceRates(w, device_, rates_hz_);
+    if (!sdk::Finish(w, io.outputs[0])) {
+      log_.Printf(VL_TF_LOG_ERROR, "rates: %s", w.error());
+      return VL_TF_ERROR;
+    }
+    return VL_TF_OK;
+  }
+
+ private:
+  sdk::HostLog log_;
+  std::string head_joint_{"neck_yaw"};
+  std::string eye_joint_{"eye_version"};
+  std::string device_{"cf"};
+  CfParams params_;
+  std::array<double, kNumCf> rates_hz_{};
+  std::array<vl_tf_port, 2> ports_{{{"joint_state", sdk::kJointStateType, VL_TF_INPUT, 0},
+                                    {"rates", sdk::kDeviceRatesType, VL_TF_OUTPUT, 0}}};
+};
+
+}  // namespace
+}  // namespace vorloop::tf
+
+VL_TF_DEFINE_PLUGIN(vorloop::tf::ErrorActivityTf)
