@@ -284,6 +284,10 @@ int RingCapacity(int64_t cutoff_ticks) {
 
 constexpr int64_t kNoStamp = INT64_MIN / 4;
 
+// Index of tick `t` in a ring of `w` ticks; ticks may be ≤ 0 (stamps and the fill-in loop start
+// anywhere).
+size_t TickSlot(int64_t t, int64_t w) { return static_cast<size_t>(((t % w) + w) % w); }
+
 }  // namespace
 
 // ---- parameters
@@ -391,7 +395,7 @@ int64_t PfPcPlasticity::FirstLogEntryAfter(int64_t tick) const {
   if (tick >= log_latest_tick_) return log_written_;
   const int64_t w = static_cast<int64_t>(log_count_upto_.size());
   if (tick <= log_latest_tick_ - w) return std::max<int64_t>(0, log_written_ - log_capacity_);
-  return log_count_upto_[static_cast<size_t>(tick % w)];
+  return log_count_upto_[TickSlot(tick, w)];
 }
 
 // Dense path: the LTD of all stamps in (lo, hi] for every synapse of `pre`, walking the stamp log
@@ -544,7 +548,7 @@ void PfPcPlasticity::RecordComplexSpike(int32_t post, int64_t stamp_tick) {
     // Entries-up-to-tick for the ticks since the previous stamp (none of them has entries).
     const int64_t w = static_cast<int64_t>(log_count_upto_.size());
     for (int64_t tk = std::max(log_latest_tick_ + 1, stamp_tick - w + 1); tk < stamp_tick; ++tk) {
-      log_count_upto_[static_cast<size_t>(tk % w)] = log_written_;
+      log_count_upto_[TickSlot(tk, w)] = log_written_;
     }
     const size_t slot = static_cast<size_t>(log_written_ % log_capacity_);
     log_tick_[slot] = stamp_tick;
@@ -552,7 +556,7 @@ void PfPcPlasticity::RecordComplexSpike(int32_t post, int64_t stamp_tick) {
     log_count_[slot] = 1;
     log_last_entry_[p] = log_written_;
     ++log_written_;
-    log_count_upto_[static_cast<size_t>(stamp_tick % w)] = log_written_;
+    log_count_upto_[TickSlot(stamp_tick, w)] = log_written_;
     log_latest_tick_ = stamp_tick;
     newest_tick_[p] = stamp_tick;
     return;
@@ -592,19 +596,15 @@ std::span<const double> PfPcPlasticity::OnPreSpike(int32_t pre, int64_t t_tick, 
   double* x = &x_[g * static_cast<size_t>(dim)];
   const double a_plus = ltp_pending_[g] ? p_.a_plus : 0.0;
   const double lo_w = p_.w_min_nS, hi_w = p_.w_max_nS;
-  // 1.+2. pending LTP, then the LTD of each new complex spike of the target PC (most rows have
-  // none).
-  if (window_open_[g]) {
+  // 1. pending LTP of the previous spike (one vectorisable pass), 2. the LTD of the new complex
+  // spikes of the target PCs in chronological order. Per synapse this is the literal order LTP,
+  // LTD, LTD, …
+  if (a_plus != 0.0) {
     for (int32_t j = b; j < e; ++j) {
-      double w = Clip(w_nS_[static_cast<size_t>(j)] + a_plus, lo_w, hi_w);
-      const int32_t post = topo_.post[static_cast<size_t>(j)];
-      if (newest_tick_[static_cast<size_t>(post)] > lo) w = ApplyWindowLtd(post, lo, hi, x, w);
-      w_nS_[static_cast<size_t>(j)] = w;
-    }
-  } else if (a_plus != 0.0) {
-    for (int32_t j = b; j < e; ++j)
       w_nS_[static_cast<size_t>(j)] = Clip(w_nS_[static_cast<size_t>(j)] + a_plus, lo_w, hi_w);
+    }
   }
+  if (window_open_[g]) LtdOfWindow(pre, lo, hi);
   // Extra spikes of a multiplicity event: each is a spike at the same tick, i.e. one more LTP
   // quantum.
   for (int r = 1; r < spikes; ++r) {
@@ -658,6 +658,8 @@ MfVnPlasticity::MfVnPlasticity(const MfVnParams& p, CsrTopology topo, int n_post
   next_.assign(n_pre, -1);
   w_nS_.assign(topo_.post.size(), w_init_nS);
   dw_pending_nS_.assign(topo_.post.size(), 0.0);
+  k_post_tick_.assign(static_cast<size_t>(n_post), -1);
+  k_post_.assign(static_cast<size_t>(n_post), 0.0);
   ring_capacity_ = RingCapacity(pre_.cutoff_ticks);
   const size_t ring = static_cast<size_t>(n_post) * static_cast<size_t>(ring_capacity_);
   ring_tick_.assign(ring, kNoStamp);
@@ -773,6 +775,7 @@ void MfVnPlasticity::RecordTeaching(int32_t post, int64_t stamp_tick) {
   latest_stamp_ = stamp_tick;
   if (p_.mfvn_pre_side_ltd) CloseWindowsBefore(stamp_tick - 1);
   const size_t p = static_cast<size_t>(post);
+  k_post_tick_[p] = -1;
   const size_t base = p * static_cast<size_t>(ring_capacity_);
   const int64_t mask = ring_capacity_ - 1;
   const int64_t n = n_written_[p];
@@ -835,7 +838,12 @@ std::span<const double> MfVnPlasticity::OnPreSpike(int32_t pre, int64_t t_tick, 
   // once.
   for (int32_t j = b; j < e; ++j) {
     const size_t sj = static_cast<size_t>(j);
-    const double dw = p_.a_plus - p_.a_minus * TeachingTrace(topo_.post[sj], t_tick);
+    const size_t post = static_cast<size_t>(topo_.post[sj]);
+    if (k_post_tick_[post] != t_tick) {
+      k_post_[post] = TeachingTrace(static_cast<int32_t>(post), t_tick);
+      k_post_tick_[post] = t_tick;
+    }
+    const double dw = p_.a_plus - p_.a_minus * k_post_[post];
     dw_pending_nS_[sj] = dw;
     for (int r = 1; r < spikes; ++r) w_nS_[sj] = Clip(w_nS_[sj] + dw, lo_w, hi_w);
   }

@@ -207,9 +207,9 @@ class MfVnPlasticity {
   std::vector<double> ring_pqr_;
   std::vector<int64_t> n_written_;
   std::vector<int64_t> newest_tick_;
-  // K_post(t) of every VN for the tick of the current presynaptic spikes (all MFs of a step share
-  // it); invalidated by every RecordTeaching.
-  int64_t k_post_tick_{-1};
+  // Per VN: K_post at tick k_post_tick_[post] (all MF spikes of a step share it); RecordTeaching
+  // invalidates its VN's entry.
+  std::vector<int64_t> k_post_tick_;
   std::vector<double> k_post_;
   int64_t latest_stamp_;
   int64_t latest_spike_{0};
