@@ -1,0 +1,131 @@
+#include "common/transport/dds.h"
+
+#include <limits>
+
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/log/Log.hpp>
+
+namespace vorloop::transport {
+namespace {
+
+[[noreturn]] void Fail(const std::string& message) {
+  dds::Log::Flush();  // Fast DDS logs asynchronously: print its reason before ours
+  throw DdsError(message);
+}
+
+// The XML file is parsed once per process; later loads of the same file are no-ops.
+void LoadProfiles(const std::filesystem::path& xml) {
+  static std::set<std::string> loaded;
+  const std::string key = std::filesystem::absolute(xml).lexically_normal().string();
+  if (loaded.count(key) != 0) return;
+  if (!std::filesystem::exists(xml)) {
+    Fail("DDS profiles file '" + xml.string() + "' does not exist");
+  }
+  auto* factory = dds::DomainParticipantFactory::get_instance();
+  if (factory->load_XML_profiles_file(key) != ReturnCode::RETCODE_OK) {
+    Fail("DDS profiles file '" + xml.string() +
+         "' could not be parsed as Fast DDS 2.9 XML profiles (see the Fast DDS error above)");
+  }
+  loaded.insert(key);
+}
+
+}  // namespace
+
+Duration ToDdsDuration(std::chrono::nanoseconds d) {
+  if (d <= std::chrono::nanoseconds::zero()) return Duration(0, 0);
+  const int64_t ns = d.count();
+  const int64_t sec = ns / 1'000'000'000;
+  if (sec >= std::numeric_limits<int32_t>::max()) return eprosima::fastrtps::c_TimeInfinite;
+  return Duration(static_cast<int32_t>(sec), static_cast<uint32_t>(ns % 1'000'000'000));
+}
+
+Participant::Participant(const TransportConfig& cfg, std::string_view name) : cfg_(cfg) {
+  if (cfg.domain_id < 0 || cfg.domain_id > 232) {
+    Fail("DDS domain id " + std::to_string(cfg.domain_id) +
+         " is out of range [0, 232] (higher ids overflow the RTPS port numbers)");
+  }
+  LoadProfiles(cfg.profiles_xml);
+  auto* factory = dds::DomainParticipantFactory::get_instance();
+  dds::DomainParticipantQos qos;
+  if (factory->get_participant_qos_from_profile(cfg.participant_profile, qos) !=
+      ReturnCode::RETCODE_OK) {
+    Fail("DDS participant profile '" + cfg.participant_profile + "' is not defined in '" +
+         cfg.profiles_xml.string() + "' (expected e.g. 'shm' or 'udp_loopback')");
+  }
+  qos.name(std::string(name));
+  participant_ = factory->create_participant(static_cast<dds::DomainId_t>(cfg.domain_id), qos);
+  if (participant_ == nullptr) {
+    Fail("could not create DDS participant '" + std::string(name) + "' on domain " +
+         std::to_string(cfg.domain_id) + " with profile '" + cfg.participant_profile + "'");
+  }
+  publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  if (publisher_ == nullptr || subscriber_ == nullptr) {
+    participant_->delete_contained_entities();
+    factory->delete_participant(participant_);
+    Fail("could not create the DDS publisher/subscriber of participant '" + std::string(name) +
+         "'");
+  }
+}
+
+Participant::~Participant() {
+  participant_->delete_contained_entities();
+  dds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+}
+
+dds::Topic* Participant::GetTopic(std::string_view topic, dds::TypeSupport type) {
+  const auto it = topics_.find(topic);
+  if (it != topics_.end()) {
+    if (it->second->get_type_name() != type.get_type_name()) {
+      Fail("DDS topic '" + std::string(topic) + "' already has type '" +
+           it->second->get_type_name() + "', not '" + type.get_type_name() + "'");
+    }
+    return it->second;
+  }
+  const std::string type_name = type.get_type_name();
+  if (types_.count(type_name) == 0) {
+    if (type.register_type(participant_) != ReturnCode::RETCODE_OK) {
+      Fail("could not register DDS type '" + type_name + "'");
+    }
+    types_.insert(type_name);
+  }
+  dds::Topic* t = participant_->create_topic(std::string(topic), type_name, dds::TOPIC_QOS_DEFAULT);
+  if (t == nullptr) Fail("could not create DDS topic '" + std::string(topic) + "'");
+  topics_.emplace(std::string(topic), t);
+  return t;
+}
+
+dds::DataWriter* Participant::CreateWriter(dds::Topic* topic, std::string_view profile) {
+  const std::string p(profile.empty() ? cfg_.writer_profile : profile);
+  dds::DataWriterQos qos;
+  if (publisher_->get_datawriter_qos_from_profile(p, qos) != ReturnCode::RETCODE_OK) {
+    Fail("DDS data_writer profile '" + p + "' (topic '" + topic->get_name() +
+         "') is not defined in '" + cfg_.profiles_xml.string() + "'");
+  }
+  dds::DataWriter* w = publisher_->create_datawriter(topic, qos);
+  if (w == nullptr) {
+    Fail("could not create DDS writer on topic '" + topic->get_name() + "' with profile '" + p +
+         "' (inconsistent QoS? see the Fast DDS error above)");
+  }
+  return w;
+}
+
+dds::DataReader* Participant::CreateReader(dds::Topic* topic, std::string_view profile) {
+  const std::string p(profile.empty() ? cfg_.reader_profile : profile);
+  dds::DataReaderQos qos;
+  if (subscriber_->get_datareader_qos_from_profile(p, qos) != ReturnCode::RETCODE_OK) {
+    Fail("DDS data_reader profile '" + p + "' (topic '" + topic->get_name() +
+         "') is not defined in '" + cfg_.profiles_xml.string() + "'");
+  }
+  dds::DataReader* r = subscriber_->create_datareader(topic, qos);
+  if (r == nullptr) {
+    Fail("could not create DDS reader on topic '" + topic->get_name() + "' with profile '" + p +
+         "' (inconsistent QoS? see the Fast DDS error above)");
+  }
+  return r;
+}
+
+void Participant::DeleteWriter(dds::DataWriter* w) { publisher_->delete_datawriter(w); }
+void Participant::DeleteReader(dds::DataReader* r) { subscriber_->delete_datareader(r); }
+
+}  // namespace vorloop::transport

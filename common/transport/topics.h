@@ -1,0 +1,27 @@
+// DDS topic names of the lockstep protocol (docs/transport.md, "Topics").
+// Every server has its own topics, prefixed "vl/<server>/", so that a recorder can tell the
+// streams apart by topic name alone and the orchestrator can address one server without filters.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+namespace vorloop::transport::topics {
+
+inline std::string Hello(std::string_view server) { return "vl/" + std::string(server) + "/hello"; }
+inline std::string StepRequest(std::string_view server) {
+  return "vl/" + std::string(server) + "/step_request";
+}
+inline std::string StepReply(std::string_view server) {
+  return "vl/" + std::string(server) + "/step_reply";
+}
+inline std::string Input(std::string_view server) { return "vl/" + std::string(server) + "/input"; }
+inline std::string Output(std::string_view server) {
+  return "vl/" + std::string(server) + "/output";
+}
+/// Shared by all servers; Shutdown.server selects the addressee ("" = everybody).
+inline constexpr std::string_view kShutdown = "vl/shutdown";
+/// ROS 2 topic /icub/joints (the "rt/" prefix is ROS 2's mapping of topics to DDS).
+inline constexpr std::string_view kRos2Joints = "rt/icub/joints";
+
+}  // namespace vorloop::transport::topics

@@ -1,0 +1,404 @@
+// Lockstep protocol over real Fast DDS between real processes (transport_test_peer), once per
+// participant profile (shared memory, UDP loopback). Each test process uses its own DDS domain
+// (derived from its PID) and run id, so parallel ctest runs do not cross-talk.
+#include <signal.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "common/transport/barrier.h"
+#include "common/transport/step_server.h"
+#include "common/transport/transport_config.h"
+
+namespace vt = vorloop::transport;
+namespace msg = vorloop::msg;
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// Removes shared-memory segments left behind by crashed processes (toolchain note §0 #18/#19).
+// Segments still in use are kept by `fastdds shm clean`, so this is safe next to other tests.
+class ShmClean : public ::testing::Environment {
+ public:
+  void SetUp() override {
+    if (!fs::exists("/usr/bin/fastdds")) return;
+    vt::ChildSpec spec;
+    spec.executable = "/usr/bin/fastdds";
+    spec.args = {"shm", "clean"};
+    spec.stdout_file = "/dev/null";
+    spec.stderr_file = "/dev/null";
+    vt::ChildProcess p(spec);
+    p.WaitFor(20s);
+  }
+};
+[[maybe_unused]] ::testing::Environment* const kShmClean =
+    ::testing::AddGlobalTestEnvironment(new ShmClean);
+
+std::string ReadFile(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+class LockstepTest : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    cfg_.domain_id = vt::DomainIdFromPid();
+    cfg_.profiles_xml = VL_DDS_PROFILES_XML;
+    cfg_.participant_profile = GetParam();
+    run_id_ = 1000 + static_cast<uint64_t>(::getpid());
+    run_dir_ = fs::temp_directory_path() / ("vl_transport_" + std::to_string(::getpid()));
+    fs::create_directories(run_dir_);
+  }
+  void TearDown() override {
+    participant_.reset();
+    if (HasFailure()) {
+      for (const auto& e : fs::directory_iterator(run_dir_)) {
+        std::cout << "---- " << e.path().filename().string() << ":\n" << ReadFile(e.path());
+      }
+    }
+    fs::remove_all(run_dir_);
+  }
+
+  vt::Participant& Orchestrator() {
+    if (!participant_) participant_ = std::make_unique<vt::Participant>(cfg_, "vl_test_orch");
+    return *participant_;
+  }
+
+  std::unique_ptr<vt::ChildProcess> StartPeer(const std::string& mode, const std::string& role,
+                                              const std::string& name,
+                                              std::vector<std::string> extra = {}) {
+    vt::ChildSpec spec;
+    spec.executable = VL_TEST_PEER;
+    spec.args = {"--mode",    mode,
+                 "--name",    name,
+                 "--domain",  std::to_string(cfg_.domain_id),
+                 "--profile", cfg_.participant_profile,
+                 "--run-id",  std::to_string(run_id_)};
+    if (!role.empty()) spec.args.insert(spec.args.end(), {"--role", role});
+    spec.args.insert(spec.args.end(), extra.begin(), extra.end());
+    spec.stdout_file = run_dir_ / (name + "_" + mode + ".out");
+    spec.stderr_file = run_dir_ / (name + "_" + mode + ".err");
+    return std::make_unique<vt::ChildProcess>(spec);
+  }
+
+  vt::TransportConfig cfg_;
+  uint64_t run_id_{0};
+  fs::path run_dir_;
+  std::unique_ptr<vt::Participant> participant_;
+};
+
+// Fills the brain input of window k with values that depend on k.
+void FillBrainInput(uint64_t k, msg::BrainInput* in) {
+  in->devices().resize(2);
+  in->devices()[0].device("mf");
+  in->devices()[0].rates_hz() = {1.0 * k, 2.5, 100.0};
+  in->devices()[1].device("cf");
+  in->devices()[1].rates_hz() = {25.0, 0.5 * k};
+  in->spikes().clear();
+  for (uint32_t j = 0; j < 5; ++j) {
+    msg::InjectedSpike s;
+    s.tick(static_cast<uint32_t>((j + k) % 20));
+    s.pop(static_cast<uint16_t>(j % 2 == 0 ? 3 : 1));
+    s.index(static_cast<uint32_t>(10 * j + k));
+    in->spikes().push_back(s);
+  }
+}
+
+// The test peer's brain rule (see test_peer.cpp), recomputed from the input.
+void ExpectBrainOutput(uint64_t k, const msg::BrainInput& in, const msg::BrainOutput& out) {
+  ASSERT_EQ(out.window(), k);
+  ASSERT_EQ(out.readout_names().size(), in.devices().size());
+  for (size_t i = 0; i < in.devices().size(); ++i) {
+    double sum = 0;
+    for (double r : in.devices()[i].rates_hz()) sum += r;
+    EXPECT_EQ(out.readout_names()[i], in.devices()[i].device());
+    EXPECT_DOUBLE_EQ(out.readout_values()[i], sum + static_cast<double>(k));
+  }
+  std::map<uint16_t, std::vector<msg::InjectedSpike>> by_pop;
+  for (const auto& s : in.spikes()) by_pop[s.pop()].push_back(s);
+  ASSERT_EQ(out.populations().size(), by_pop.size());
+  size_t p = 0;
+  for (const auto& [pop, spikes] : by_pop) {
+    const msg::PopulationSpikes& ps = out.populations()[p++];
+    EXPECT_EQ(ps.pop(), pop);
+    EXPECT_EQ(ps.population(), "pop" + std::to_string(pop));
+    ASSERT_EQ(ps.tick().size(), spikes.size());
+    ASSERT_EQ(ps.index().size(), spikes.size());
+    ASSERT_EQ(ps.multiplicity().size(), spikes.size());
+    for (size_t j = 0; j < spikes.size(); ++j) {
+      EXPECT_EQ(ps.tick()[j], spikes[j].tick());
+      EXPECT_EQ(ps.index()[j], spikes[j].index() + 1);
+      EXPECT_EQ(ps.multiplicity()[j], 1 + spikes[j].index() % 2);
+    }
+  }
+}
+
+void FillJointCommands(uint64_t k, msg::JointCommands* in) {
+  in->commands().resize(3);
+  const char* names[] = {"neck_yaw", "eye_left_yaw", "eye_right_yaw"};
+  const msg::JointMode modes[] = {msg::JOINT_VELOCITY, msg::JOINT_POSITION, msg::JOINT_TORQUE};
+  for (size_t i = 0; i < 3; ++i) {
+    in->commands()[i].joint(names[i]);
+    in->commands()[i].mode(modes[i]);
+    in->commands()[i].value(0.25 * static_cast<double>(i) - 0.01 * static_cast<double>(k));
+  }
+}
+
+void ExpectJointState(uint64_t k, const msg::JointCommands& in, const msg::JointState& out) {
+  ASSERT_EQ(out.window(), k);
+  EXPECT_EQ(out.sim_time_ns(), (k + 1) * 10'000'000ull);
+  ASSERT_EQ(out.joints().size(), in.commands().size());
+  for (size_t i = 0; i < in.commands().size(); ++i) {
+    const auto& c = in.commands()[i];
+    const auto& j = out.joints()[i];
+    EXPECT_EQ(j.joint(), c.joint());
+    EXPECT_DOUBLE_EQ(j.position(), c.value() + static_cast<double>(k));
+    EXPECT_DOUBLE_EQ(j.velocity(), 2.0 * c.value());
+    EXPECT_DOUBLE_EQ(j.effort(), static_cast<double>(c.mode()));
+  }
+}
+
+TEST_P(LockstepTest, RoundTripOfEveryMessageType) {
+  auto brain_proc = StartPeer("serve", "brain", "brain");
+  auto body_proc = StartPeer("serve", "body", "body");
+  vt::Participant& p = Orchestrator();
+  auto ros = p.MakeReader<sensor_msgs::msg::JointState>(vt::topics::kRos2Joints);
+  EXPECT_EQ(vt::DdsTypeName<sensor_msgs::msg::JointState>(), "sensor_msgs::msg::dds_::JointState_");
+  EXPECT_EQ(std::string(ros->raw()->get_topicdescription()->get_type_name()),
+            "sensor_msgs::msg::dds_::JointState_");
+
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
+  vt::ServerClient<msg::JointCommands, msg::JointState> body(p, "body", run_id_);
+  brain.WatchProcess(brain_proc.get());
+  body.WatchProcess(body_proc.get());
+  vt::Barrier barrier({&brain, &body});
+  const vt::BarrierResult ready = barrier.WaitReady();
+  ASSERT_TRUE(ready.ok) << ready.detail;
+  EXPECT_EQ(brain.hello().pid(), brain_proc->pid());
+  EXPECT_EQ(body.hello().pid(), body_proc->pid());
+  EXPECT_EQ(brain.hello().role(), "brain");
+  EXPECT_EQ(brain.hello().config_sha256(), std::string(64, 'b'));
+  EXPECT_EQ(body.hello().state(), msg::SERVER_READY);
+  EXPECT_EQ(brain.hello().next_window(), 0u);
+
+  constexpr uint64_t kWindows = 20;
+  for (uint64_t k = 0; k < kWindows; ++k) {
+    FillBrainInput(k, &brain.next_input());
+    FillJointCommands(k, &body.next_input());
+    const vt::BarrierResult r = barrier.Step(k);
+    ASSERT_TRUE(r.ok) << r.detail;
+    ExpectBrainOutput(k, brain.next_input(), brain.output());
+    ExpectJointState(k, body.next_input(), body.output());
+    EXPECT_EQ(brain.output().run_id(), run_id_);
+
+    sensor_msgs::msg::JointState js;
+    ASSERT_TRUE(ros->WaitTake(&js, 2s)) << "no ROS 2 joint state for window " << k;
+    ASSERT_EQ(js.name().size(), 3u);
+    EXPECT_EQ(js.name()[0], "neck_yaw");
+    EXPECT_EQ(js.header().frame_id(), "icub");
+    EXPECT_EQ(static_cast<uint64_t>(js.header().stamp().sec()) * 1'000'000'000ull +
+                  js.header().stamp().nanosec(),
+              body.output().sim_time_ns());
+    EXPECT_DOUBLE_EQ(js.position()[1], body.output().joints()[1].position());
+  }
+  EXPECT_EQ(barrier.timings().round_trip.count(), kWindows);
+  EXPECT_EQ(barrier.timings().wait[1].count(), kWindows);
+
+  EXPECT_TRUE(barrier.Shutdown("test done").empty());
+  const auto b = brain_proc->WaitFor(5s);
+  const auto d = body_proc->WaitFor(5s);
+  ASSERT_TRUE(b && d);
+  EXPECT_TRUE(b->ok()) << b->Describe();
+  EXPECT_TRUE(d->ok()) << d->Describe();
+}
+
+// A raw request for the wrong window is refused (and nothing is simulated); the server then
+// still serves the expected window normally.
+TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
+  auto proc = StartPeer("serve", "brain", "brain");
+  vt::Participant& p = Orchestrator();
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
+  brain.WatchProcess(proc.get());
+  vt::Barrier barrier({&brain});
+  ASSERT_TRUE(barrier.WaitReady().ok);
+
+  // The test's own writer on the same topics: the orchestrator would never send this.
+  auto raw_in = p.MakeWriter<msg::BrainInput>(vt::topics::Input("brain"));
+  auto raw_req = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("brain"));
+  auto raw_reply = p.MakeReader<msg::StepReply>(vt::topics::StepReply("brain"));
+  const auto t0 = Clock::now();
+  while (raw_reply->matched_writers() == 0 || raw_req->matched_readers() == 0) {
+    ASSERT_LT(Clock::now() - t0, 10s) << "raw endpoints did not match";
+    std::this_thread::sleep_for(5ms);
+  }
+  msg::BrainInput in;
+  in.run_id(run_id_);
+  in.window(5);
+  ASSERT_TRUE(raw_in->Write(in));
+  msg::StepRequest req;
+  req.run_id(run_id_);
+  req.window(5);
+  req.server("brain");
+  ASSERT_TRUE(raw_req->Write(req));
+  msg::StepReply reply;
+  ASSERT_TRUE(raw_reply->WaitTake(&reply, 5s));
+  EXPECT_EQ(reply.status(), msg::STEP_REFUSED_OUT_OF_ORDER);
+  EXPECT_EQ(reply.window(), 5u);
+  EXPECT_EQ(reply.expected_window(), 0u);
+  EXPECT_NE(reply.detail().find("expected window 0"), std::string::npos) << reply.detail();
+
+  req.run_id(run_id_ + 1);  // another run's request
+  req.window(0);
+  ASSERT_TRUE(raw_req->Write(req));
+  ASSERT_TRUE(raw_reply->WaitTake(&reply, 5s));
+  EXPECT_EQ(reply.status(), msg::STEP_REFUSED_WRONG_RUN);
+
+  for (uint64_t k = 0; k < 3; ++k) {
+    FillBrainInput(k, &brain.next_input());
+    const vt::BarrierResult r = barrier.Step(k);
+    ASSERT_TRUE(r.ok) << r.detail;
+    ExpectBrainOutput(k, brain.next_input(), brain.output());
+  }
+  EXPECT_TRUE(barrier.Shutdown("test done").empty());
+  const auto st = proc->WaitFor(5s);
+  ASSERT_TRUE(st);
+  EXPECT_TRUE(st->ok()) << st->Describe();
+}
+
+// kill -9 of one server mid-run: the barrier reports it at once (pidfd), with name and window,
+// long before the reply timeout; the other server is then stopped cleanly.
+TEST_P(LockstepTest, KilledServerIsReportedWithNameAndWindow) {
+  auto brain_proc = StartPeer("serve", "brain", "brain");
+  auto body_proc = StartPeer("serve", "body", "body");
+  vt::Participant& p = Orchestrator();
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
+  vt::ServerClient<msg::JointCommands, msg::JointState> body(p, "body", run_id_);
+  brain.WatchProcess(brain_proc.get());
+  body.WatchProcess(body_proc.get());
+  vt::Barrier barrier({&brain, &body});
+  ASSERT_TRUE(barrier.WaitReady().ok);
+  for (uint64_t k = 0; k < 3; ++k) {
+    FillBrainInput(k, &brain.next_input());
+    FillJointCommands(k, &body.next_input());
+    ASSERT_TRUE(barrier.Step(k).ok);
+  }
+  ASSERT_EQ(::kill(body_proc->pid(), SIGKILL), 0);
+  const auto t0 = Clock::now();
+  const vt::BarrierResult r = barrier.Step(3);
+  const auto elapsed = Clock::now() - t0;
+  ASSERT_FALSE(r.ok);
+  EXPECT_EQ(r.server, "body");
+  EXPECT_EQ(r.window, 3u);
+  EXPECT_NE(r.detail.find("signal 9"), std::string::npos) << r.detail;
+  EXPECT_NE(r.detail.find("STEP_OK for window 2"), std::string::npos) << r.detail;
+  EXPECT_LT(elapsed, 1s) << r.detail;  // the reply timeout is 5 s
+  const auto pending = barrier.Shutdown("body died");
+  EXPECT_TRUE(pending.empty());
+  const auto st = brain_proc->WaitFor(5s);
+  ASSERT_TRUE(st);
+  EXPECT_TRUE(st->ok()) << st->Describe();
+}
+
+TEST_P(LockstepTest, LateServerIsReportedAfterTheReplyTimeout) {
+  auto proc = StartPeer("serve", "body", "body", {"--work-us", "1500000"});
+  vt::Participant& p = Orchestrator();
+  vt::ServerClient<msg::JointCommands, msg::JointState> body(p, "body", run_id_);
+  body.WatchProcess(proc.get());
+  vt::BarrierOptions opts;
+  opts.reply_timeout = 300ms;
+  vt::Barrier barrier({&body}, opts);
+  ASSERT_TRUE(barrier.WaitReady().ok);
+  FillJointCommands(0, &body.next_input());
+  const auto t0 = Clock::now();
+  const vt::BarrierResult r = barrier.Step(0);
+  const auto elapsed = Clock::now() - t0;
+  ASSERT_FALSE(r.ok);
+  EXPECT_EQ(r.server, "body");
+  EXPECT_NE(r.detail.find("did not complete window 0 within 300 ms"), std::string::npos)
+      << r.detail;
+  EXPECT_NE(r.detail.find("no reply yet"), std::string::npos) << r.detail;
+  EXPECT_GE(elapsed, 300ms);
+  EXPECT_LT(elapsed, 1200ms);
+  EXPECT_FALSE(barrier.Step(1).ok);  // a failed barrier stays failed
+}
+
+TEST_P(LockstepTest, HandlerFailureIsReportedWithItsDetail) {
+  auto proc = StartPeer("serve", "brain", "brain", {"--fail-at-window", "2"});
+  vt::Participant& p = Orchestrator();
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
+  brain.WatchProcess(proc.get());
+  vt::Barrier barrier({&brain});
+  ASSERT_TRUE(barrier.WaitReady().ok);
+  ASSERT_TRUE(barrier.Step(0).ok);
+  ASSERT_TRUE(barrier.Step(1).ok);
+  const vt::BarrierResult r = barrier.Step(2);
+  ASSERT_FALSE(r.ok);
+  EXPECT_EQ(r.server, "brain");
+  EXPECT_EQ(r.window, 2u);
+  EXPECT_NE(r.detail.find("STEP_HANDLER_FAILED for window 2"), std::string::npos) << r.detail;
+  EXPECT_NE(r.detail.find("test failure injected at window 2"), std::string::npos) << r.detail;
+}
+
+// The orchestrator's participant goes away cleanly: the server exits by itself (code 3).
+TEST_P(LockstepTest, ServerExitsWhenItsOrchestratorLeaves) {
+  auto proc = StartPeer("serve", "brain", "brain");
+  {
+    vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(Orchestrator(), "brain", run_id_);
+    vt::Barrier barrier({&brain});
+    ASSERT_TRUE(barrier.WaitReady().ok);
+    ASSERT_TRUE(barrier.Step(0).ok);
+  }
+  const auto t0 = Clock::now();
+  participant_.reset();
+  const auto st = proc->WaitFor(8s);
+  ASSERT_TRUE(st) << "server still running 8 s after its orchestrator left";
+  EXPECT_EQ(st->code, 3) << st->Describe();
+  EXPECT_LT(Clock::now() - t0, 5s);
+}
+
+// The orchestrator process is killed with SIGKILL (no goodbye): the server notices through DDS
+// liveliness / participant lease and exits by itself (code 3).
+TEST_P(LockstepTest, ServerExitsWhenItsOrchestratorIsKilled) {
+  auto server = StartPeer("serve", "brain", "brain");
+  auto client = StartPeer("client", "", "brain", {"--windows", "3"});
+  const fs::path client_out = run_dir_ / "brain_client.out";
+  const auto t0 = Clock::now();
+  while (ReadFile(client_out).find("stepped 3") == std::string::npos) {
+    ASSERT_FALSE(client->Poll().has_value()) << "client exited early";
+    ASSERT_LT(Clock::now() - t0, 20s) << "client did not step 3 windows";
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_EQ(::kill(client->pid(), SIGKILL), 0);
+  const auto t_kill = Clock::now();
+  const auto st = server->WaitFor(10s);
+  ASSERT_TRUE(st) << "server still running 10 s after its orchestrator was killed";
+  EXPECT_EQ(st->code, 3) << st->Describe();
+  EXPECT_LT(Clock::now() - t_kill, 5s);
+  EXPECT_NE(ReadFile(run_dir_ / "brain_serve.out").find("orchestrator lost"), std::string::npos);
+}
+
+// No orchestrator ever shows up: the idle timeout ends the server (code 4).
+TEST_P(LockstepTest, ServerWithoutOrchestratorExitsAfterIdleTimeout) {
+  auto proc = StartPeer("serve", "brain", "brain", {"--idle-timeout-ms", "400"});
+  const auto st = proc->WaitFor(10s);
+  ASSERT_TRUE(st);
+  EXPECT_EQ(st->code, 4) << st->Describe();
+}
+
+INSTANTIATE_TEST_SUITE_P(Profiles, LockstepTest, ::testing::Values("shm", "udp_loopback"),
+                         [](const auto& info) { return info.param; });
+
+}  // namespace
