@@ -1,0 +1,6 @@
+# Body engine tests (spec 7, Appendix B.4) and the bench_body benchmark.
+set(_body_test_defs VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+vl_add_gtest(body_reference_tests SOURCES test_reference.cpp LIBS vorloop::body
+             LABELS "unit;fast" TIMEOUT 120)
+target_compile_definitions(body_reference_tests PRIVATE ${_body_test_defs})
