@@ -9,6 +9,12 @@ namespace vorloop::brain {
 
 namespace {
 
+/// ConfigNode::Fail for `key` if present, else for the mapping itself (an absent key has no line).
+[[noreturn]] void FailAt(const ConfigNode& n, const char* key, const std::string& message) {
+  n.Fail(n.Has(key) ? std::string_view(key) : std::string_view(),
+         std::string(key) + ": " + message);
+}
+
 void ReadLifParams(const ConfigNode& n, LifParams* p) {
   n.Read("C_m_pF", &p->C_m_pF, 1e-9, 1e9);
   n.Read("g_L_nS", &p->g_L_nS, 1e-12, 1e9);
@@ -26,8 +32,9 @@ void ReadLifParams(const ConfigNode& n, LifParams* p) {
   n.Read("V_init_mV", &p->V_init_mV, -200.0, 200.0);
   n.RequireAllKeysUsed();
   if (!(p->V_reset_mV < p->V_th_mV)) {
-    n.Fail("V_reset_mV", "value " + std::to_string(p->V_reset_mV) + " must be below V_th_mV (" +
-                             std::to_string(p->V_th_mV) + ")");
+    FailAt(n, "V_reset_mV",
+           "value " + std::to_string(p->V_reset_mV) + " must be below V_th_mV (" +
+               std::to_string(p->V_th_mV) + ")");
   }
 }
 
@@ -48,8 +55,10 @@ void ReadValueOrUniform(const ConfigNode& n, const char* scalar_key, const char*
   const bool has_scalar = n.Has(scalar_key);
   const bool has_uniform = n.Has(uniform_key);
   if (has_scalar == has_uniform) {
-    n.Fail(scalar_key, std::string("give exactly one of '") + scalar_key + "' (constant) or '" +
-                           uniform_key + "' ([lo, hi], uniform)");
+    // Fail() on an absent key cannot name its line: point at the mapping instead.
+    n.Fail(has_scalar ? std::string_view(scalar_key) : std::string_view(),
+           std::string("give exactly one of '") + scalar_key + "' (constant) or '" + uniform_key +
+               "' ([lo, hi], uniform)");
   }
   if (has_scalar) {
     double v = 0.0;
@@ -106,7 +115,7 @@ NetworkSpec ReadNetworkSpec(const ConfigNode& root) {
     n.RequireAllKeysUsed();
     spec.populations.push_back(ps);
   }
-  if (spec.populations.empty()) root.Fail("populations", "at least one population is required");
+  if (spec.populations.empty()) FailAt(root, "populations", "at least one population is required");
   if (spec.populations.size() > 65535) root.Fail("populations", "at most 65535 populations");
 
   const bool have_plasticity = root.Has("plasticity");
@@ -206,7 +215,8 @@ NetworkSpec ReadNetworkSpec(const ConfigNode& root) {
       n.Read("tau_fall_ms", &rs.tau_fall_ms, 1e-3, 1e6);
       n.Read("C_m_pF", &rs.C_m_pF, 1e-6, 1e12);
       n.Read("delay_ms", &rs.delay_ms, spec.h_ms, 16000.0);
-      if (rs.tau_rise_ms == rs.tau_fall_ms) n.Fail("tau_fall_ms", "must differ from tau_rise_ms");
+      if (rs.tau_rise_ms == rs.tau_fall_ms)
+        FailAt(n, "tau_fall_ms", "must differ from tau_rise_ms");
       n.RequireAllKeysUsed();
       spec.readouts.push_back(rs);
     }

@@ -8,6 +8,15 @@
 
 namespace vorloop::brain {
 
+namespace {
+/// ConfigNode::Fail for `key` if present, else for the mapping itself (an absent key has no line).
+[[noreturn, maybe_unused]] void FailAt(const ConfigNode& n, const char* key,
+                                       const std::string& message) {
+  n.Fail(n.Has(key) ? std::string_view(key) : std::string_view(),
+         std::string(key) + ": " + message);
+}
+}  // namespace
+
 bool PlasticityAvailable() {
 #ifdef VL_HAVE_PLASTICITY
   return true;
@@ -35,13 +44,13 @@ void ReadPlasticityParams(const ConfigNode& node, bool present, NetworkSpec* spe
       n.Read("counts_multiplicity", &p->counts_multiplicity);
       n.Read("emulate_luts", &p->emulate_luts);
       n.RequireAllKeysUsed();
-      if (!(p->w_min_nS <= p->w_max_nS)) n.Fail("w_max_nS", "must be >= w_min_nS");
+      if (!(p->w_min_nS <= p->w_max_nS)) FailAt(n, "w_max_nS", "must be >= w_min_nS");
     }
     p->h_ms = spec->h_ms;
     try {
       p->Validate();
     } catch (const std::invalid_argument& e) {
-      node.Fail("pf_pc", e.what());
+      FailAt(node, "pf_pc", e.what());
     }
     spec->pfpc = std::move(p);
   }
@@ -61,13 +70,13 @@ void ReadPlasticityParams(const ConfigNode& node, bool present, NetworkSpec* spe
       n.Read("counts_multiplicity", &p->counts_multiplicity);
       n.Read("emulate_luts", &p->emulate_luts);
       n.RequireAllKeysUsed();
-      if (!(p->w_min_nS <= p->w_max_nS)) n.Fail("w_max_nS", "must be >= w_min_nS");
+      if (!(p->w_min_nS <= p->w_max_nS)) FailAt(n, "w_max_nS", "must be >= w_min_nS");
     }
     p->h_ms = spec->h_ms;
     try {
       p->Validate();
     } catch (const std::invalid_argument& e) {
-      node.Fail("mf_vn", e.what());
+      FailAt(node, "mf_vn", e.what());
     }
     spec->mfvn = std::move(p);
   }

@@ -8,3 +8,9 @@ if(VL_BUILD_TESTS)
   vl_add_gtest(brain_neurons_test SOURCES neurons_test.cpp LIBS vorloop::brain
                LABELS "unit;fast" TIMEOUT 120)
 endif()
+
+if(VL_BUILD_TESTS)
+  vl_add_gtest(brain_network_test SOURCES network_test.cpp alloc_counter.cpp LIBS vorloop::brain
+               LABELS "unit;fast" TIMEOUT 120)
+  target_compile_definitions(brain_network_test PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
