@@ -52,12 +52,13 @@ BodyConfig ReadBodyConfig(const ConfigNode& root) {
     s.RequireAllKeysUsed();
   }
   if (c.joint_state_lag_steps >= c.window_steps) {
-    root.Fail("sensors", "joint_state_lag_steps (" + std::to_string(c.joint_state_lag_steps) +
-                             ") must be < physics.window_steps (" + std::to_string(c.window_steps) +
-                             ")");
+    root.Fail(root.Has("sensors") ? "sensors" : "",
+              "joint_state_lag_steps (" + std::to_string(c.joint_state_lag_steps) +
+                  ") must be < physics.window_steps (" + std::to_string(c.window_steps) + ")");
   }
 
-  c.locked_where = root.Where("locked_joints");
+  // Where(key) only for present keys: ConfigNode::Where throws a YAML error for absent ones.
+  c.locked_where = root.Has("locked_joints") ? root.Where("locked_joints") : root.Where();
   for (const ConfigNode& j : root.Sequence("locked_joints"))
     c.locked_joints.push_back(j.AsString());
 

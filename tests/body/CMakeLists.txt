@@ -4,3 +4,6 @@ set(_body_test_defs VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 vl_add_gtest(body_reference_tests SOURCES test_reference.cpp LIBS vorloop::body
              LABELS "unit;fast" TIMEOUT 120)
 target_compile_definitions(body_reference_tests PRIVATE ${_body_test_defs})
+
+vl_add_gtest(body_tests SOURCES test_urdf.cpp LIBS vorloop::body LABELS "unit;fast" TIMEOUT 60)
+target_compile_definitions(body_tests PRIVATE ${_body_test_defs})
