@@ -245,6 +245,11 @@ double Dot(const double* a, const double* b, int n) {
   return (s0 + s1) + (s2 + s3);
 }
 
+// The P read-out of a cos² state: row · (P, Q, R).
+inline double Dot3(const double* row, const double* pqr) {
+  return row[0] * pqr[0] + row[1] * pqr[1] + row[2] * pqr[2];
+}
+
 void ValidateTopology(const char* type, const CsrTopology& topo, int n_post) {
   if (n_post < 1) Bad(type, "n_post", n_post, "an integer >= 1");
   if (topo.row_begin.empty()) Bad(type, "topology.row_begin.size", 0, "n_pre + 1 >= 2 entries");
@@ -288,6 +293,73 @@ constexpr int64_t kNoStamp = INT64_MIN / 4;
 // anywhere).
 size_t TickSlot(int64_t t, int64_t w) { return static_cast<size_t>(((t % w) + w) % w); }
 
+}  // namespace
+
+// ---- stamp log: see plasticity.h
+// ------------------------------------------------------------------
+
+void StampLog::Init(int64_t cutoff_ticks, int n_post) {
+  capacity_ = (cutoff_ticks + 2) * static_cast<int64_t>(n_post);
+  tick.assign(static_cast<size_t>(capacity_), kNoStamp);
+  post.assign(static_cast<size_t>(capacity_), 0);
+  count.assign(static_cast<size_t>(capacity_), 0);
+  count_upto_.assign(static_cast<size_t>(cutoff_ticks) + 2, 0);
+  last_entry_.assign(static_cast<size_t>(n_post), -1);
+  last_tick_.assign(static_cast<size_t>(n_post), kNoStamp);
+  written_ = 0;
+  latest_tick_ = kNoStamp;
+}
+
+void StampLog::Append(int32_t cell, int64_t stamp_tick) {
+  const size_t c = static_cast<size_t>(cell);
+  if (last_tick_[c] == stamp_tick) {  // a repeated stamp of this cell at this tick
+    ++count[Slot(last_entry_[c])];
+    return;
+  }
+  // Entries-up-to-tick for the ticks since the previous stamp (none of them has entries).
+  const int64_t w = static_cast<int64_t>(count_upto_.size());
+  for (int64_t tk = std::max(latest_tick_ + 1, stamp_tick - w + 1); tk < stamp_tick; ++tk) {
+    count_upto_[TickSlot(tk, w)] = written_;
+  }
+  const size_t slot = Slot(written_);
+  tick[slot] = stamp_tick;
+  post[slot] = cell;
+  count[slot] = 1;
+  last_entry_[c] = written_;
+  last_tick_[c] = stamp_tick;
+  ++written_;
+  count_upto_[TickSlot(stamp_tick, w)] = written_;
+  latest_tick_ = stamp_tick;
+}
+
+int64_t StampLog::FirstAfter(int64_t t) const {
+  if (t >= latest_tick_) return written_;
+  const int64_t w = static_cast<int64_t>(count_upto_.size());
+  if (t <= latest_tick_ - w) return std::max<int64_t>(0, written_ - capacity_);
+  return count_upto_[TickSlot(t, w)];
+}
+
+namespace {
+// Dense map (pre, post) → synapse index; false if the projection has multapses or too many pairs.
+bool BuildPairMap(const CsrTopology& topo, int n_pre, int n_post, std::vector<int32_t>* pair) {
+  const int64_t pairs = static_cast<int64_t>(n_pre) * n_post;
+  if (pairs > (int64_t{1} << 26)) return false;
+  pair->assign(static_cast<size_t>(pairs), -1);
+  for (int32_t i = 0; i < n_pre; ++i) {
+    const size_t row = static_cast<size_t>(i) * static_cast<size_t>(n_post);
+    for (int32_t j = topo.row_begin[static_cast<size_t>(i)];
+         j < topo.row_begin[static_cast<size_t>(i) + 1]; ++j) {
+      int32_t& slot = (*pair)[row + static_cast<size_t>(topo.post[static_cast<size_t>(j)])];
+      if (slot >= 0) {  // a multapse: the pair map cannot hold it
+        pair->clear();
+        pair->shrink_to_fit();
+        return false;
+      }
+      slot = j;
+    }
+  }
+  return true;
+}
 }  // namespace
 
 // ---- parameters
@@ -346,6 +418,16 @@ PfPcPlasticity::PfPcPlasticity(const PfPcParams& p, CsrTopology topo, int n_post
   ValidateInitialWeight("PfPcPlasticity", w_init_nS, p_.w_min_nS, p_.w_max_nS);
   n_pre_ = static_cast<int>(topo_.row_begin.size()) - 1;
   tables_ = BuildPfPcTables(p_);
+  {
+    const size_t rows = static_cast<size_t>(tables_.cutoff_ticks) + 1;
+    const size_t dim = static_cast<size_t>(tables_.dim);
+    readout_by_coeff_.assign(rows * dim, 0.0);
+    for (size_t lag = 0; lag < rows; ++lag) {
+      for (size_t c = 0; c < dim; ++c)
+        readout_by_coeff_[c * rows + lag] = tables_.readout[lag * dim + c];
+    }
+    activity_.assign(rows, 0.0);
+  }
   const size_t n_pre = static_cast<size_t>(n_pre_);
   x_.assign(n_pre * static_cast<size_t>(tables_.dim), 0.0);
   t_last_.assign(n_pre, 0);
@@ -355,47 +437,17 @@ PfPcPlasticity::PfPcPlasticity(const PfPcParams& p, CsrTopology topo, int n_post
   next_.assign(n_pre, -1);
   w_nS_.assign(topo_.post.size(), w_init_nS);
   newest_tick_.assign(static_cast<size_t>(n_post), kNoStamp);
-  const int64_t pairs = static_cast<int64_t>(n_pre_) * n_post;
-  dense_ = pairs <= (int64_t{1} << 26);
-  if (dense_) {
-    pair_syn_.assign(static_cast<size_t>(pairs), -1);
-    for (int32_t i = 0; i < n_pre_ && dense_; ++i) {
-      for (int32_t j = topo_.row_begin[static_cast<size_t>(i)];
-           j < topo_.row_begin[static_cast<size_t>(i) + 1]; ++j) {
-        int32_t& slot = pair_syn_[static_cast<size_t>(i) * static_cast<size_t>(n_post) +
-                                  static_cast<size_t>(topo_.post[static_cast<size_t>(j)])];
-        if (slot >= 0) dense_ = false;  // a multapse: the pair map cannot hold it
-        slot = j;
-      }
-    }
-  }
+  dense_ = BuildPairMap(topo_, n_pre_, n_post, &pair_syn_);
   ring_capacity_ = RingCapacity(tables_.cutoff_ticks);
   if (dense_) {
-    // Every stamp an open window can need lies in the last cut-off+1 ticks; one entry per PC and
-    // tick.
-    log_capacity_ = (tables_.cutoff_ticks + 2) * static_cast<int64_t>(n_post);
-    log_tick_.assign(static_cast<size_t>(log_capacity_), kNoStamp);
-    log_post_.assign(static_cast<size_t>(log_capacity_), 0);
-    log_count_.assign(static_cast<size_t>(log_capacity_), 0);
-    log_count_upto_.assign(static_cast<size_t>(tables_.cutoff_ticks) + 2, 0);
-    log_last_entry_.assign(static_cast<size_t>(n_post), -1);
+    // Every stamp an open window can need lies in the last cut-off+1 ticks (see README).
+    log_.Init(tables_.cutoff_ticks, n_post);
   } else {
-    pair_syn_.clear();
-    pair_syn_.shrink_to_fit();
     const size_t ring = static_cast<size_t>(n_post) * static_cast<size_t>(ring_capacity_);
     ring_tick_.assign(ring, kNoStamp);
     ring_count_.assign(ring, 0);
     n_written_.assign(static_cast<size_t>(n_post), 0);
   }
-}
-
-// Number of log entries with tick ≤ `tick`, i.e. the log index of the first entry after it. Exact
-// for ticks ≥ newest entry − (cut-off + 1), which covers the start of every open window.
-int64_t PfPcPlasticity::FirstLogEntryAfter(int64_t tick) const {
-  if (tick >= log_latest_tick_) return log_written_;
-  const int64_t w = static_cast<int64_t>(log_count_upto_.size());
-  if (tick <= log_latest_tick_ - w) return std::max<int64_t>(0, log_written_ - log_capacity_);
-  return log_count_upto_[TickSlot(tick, w)];
 }
 
 // Dense path: the LTD of all stamps in (lo, hi] for every synapse of `pre`, walking the stamp log
@@ -407,27 +459,42 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
   const int dim = tables_.dim;
   const double* x = &x_[g * static_cast<size_t>(dim)];
   const int32_t* pair = &pair_syn_[g * static_cast<size_t>(n_post_)];
-  int64_t i = FirstLogEntryAfter(lo_tick);
-  int64_t slot = i % log_capacity_;
-  int64_t a_tick = kNoStamp;
-  double a = 0.0;
-  for (; i < log_written_; ++i) {
-    const int64_t tau = log_tick_[static_cast<size_t>(slot)];
+  int64_t i = log_.FirstAfter(lo_tick);
+  if (i >= log_.written()) return;
+  size_t slot = log_.Slot(i);
+  const int64_t first_lag = log_.tick[slot] - lo_tick;
+  const int64_t last_lag = std::min(hi_tick, log_.latest_tick()) - lo_tick;
+  if (first_lag > last_lag) return;
+  // a(lo + L) for every lag of the window at once: Σ_c x_c·T_c[L] over contiguous lags (vectorises;
+  // the per-lag summation order is fixed, so the result does not depend on the vector width).
+  KernelActivities(x, first_lag, last_lag);
+  const double* a = activity_.data();
+  const size_t capacity = static_cast<size_t>(log_.capacity());
+  for (; i < log_.written(); ++i) {
+    const int64_t tau = log_.tick[slot];
     if (tau > hi_tick) break;
-    const int32_t j = pair[log_post_[static_cast<size_t>(slot)]];
+    const int32_t j = pair[log_.post[slot]];
     if (j >= 0) {
-      if (tau != a_tick) {
-        a = Dot(&tables_.readout[static_cast<size_t>(tau - lo_tick) * static_cast<size_t>(dim)], x,
-                dim);
-        a_tick = tau;
-      }
+      const double d = p_.a_minus * a[tau - lo_tick];
       double w = w_nS_[static_cast<size_t>(j)];
-      for (int32_t c = 0; c < log_count_[static_cast<size_t>(slot)]; ++c) {
-        w = Clip(w - p_.a_minus * a, p_.w_min_nS, p_.w_max_nS);
-      }
+      for (int32_t c = 0; c < log_.count[slot]; ++c) w = Clip(w - d, p_.w_min_nS, p_.w_max_nS);
       w_nS_[static_cast<size_t>(j)] = w;
     }
-    if (++slot == log_capacity_) slot = 0;
+    if (++slot == capacity) slot = 0;
+  }
+}
+
+__attribute__((target_clones("avx2", "default"))) void PfPcPlasticity::KernelActivities(
+    const double* x, int64_t first_lag, int64_t last_lag) {
+  const size_t rows = static_cast<size_t>(tables_.cutoff_ticks) + 1;
+  double* out = activity_.data();
+  const double* col0 = readout_by_coeff_.data();
+  const double x0 = x[0];
+  for (int64_t L = first_lag; L <= last_lag; ++L) out[L] = x0 * col0[L];
+  for (int c = 1; c < tables_.dim; ++c) {
+    const double* col = col0 + static_cast<size_t>(c) * rows;
+    const double xc = x[c];
+    for (int64_t L = first_lag; L <= last_lag; ++L) out[L] += xc * col[L];
   }
 }
 
@@ -541,23 +608,7 @@ void PfPcPlasticity::RecordComplexSpike(int32_t post, int64_t stamp_tick) {
   CloseWindowsBefore(stamp_tick - 1);
   const size_t p = static_cast<size_t>(post);
   if (dense_) {
-    if (newest_tick_[p] == stamp_tick) {  // a repeated stamp of this PC at this tick
-      ++log_count_[static_cast<size_t>(log_last_entry_[p] % log_capacity_)];
-      return;
-    }
-    // Entries-up-to-tick for the ticks since the previous stamp (none of them has entries).
-    const int64_t w = static_cast<int64_t>(log_count_upto_.size());
-    for (int64_t tk = std::max(log_latest_tick_ + 1, stamp_tick - w + 1); tk < stamp_tick; ++tk) {
-      log_count_upto_[TickSlot(tk, w)] = log_written_;
-    }
-    const size_t slot = static_cast<size_t>(log_written_ % log_capacity_);
-    log_tick_[slot] = stamp_tick;
-    log_post_[slot] = post;
-    log_count_[slot] = 1;
-    log_last_entry_[p] = log_written_;
-    ++log_written_;
-    log_count_upto_[TickSlot(stamp_tick, w)] = log_written_;
-    log_latest_tick_ = stamp_tick;
+    log_.Append(post, stamp_tick);
     newest_tick_[p] = stamp_tick;
     return;
   }
@@ -660,6 +711,8 @@ MfVnPlasticity::MfVnPlasticity(const MfVnParams& p, CsrTopology topo, int n_post
   dw_pending_nS_.assign(topo_.post.size(), 0.0);
   k_post_tick_.assign(static_cast<size_t>(n_post), -1);
   k_post_.assign(static_cast<size_t>(n_post), 0.0);
+  dense_ = p_.mfvn_pre_side_ltd && BuildPairMap(topo_, n_pre_, n_post, &pair_syn_);
+  if (dense_) log_.Init(pre_.cutoff_ticks, n_post);
   ring_capacity_ = RingCapacity(pre_.cutoff_ticks);
   const size_t ring = static_cast<size_t>(n_post) * static_cast<size_t>(ring_capacity_);
   ring_tick_.assign(ring, kNoStamp);
@@ -717,7 +770,7 @@ double MfVnPlasticity::TeachingTrace(int32_t post, int64_t t_tick) const {
     if (tau >= t_tick) continue;
     const int64_t lag = t_tick - tau;
     if (lag > post_.cutoff_ticks) return 0.0;
-    return Dot(&post_.readout[static_cast<size_t>(lag) * 3], &ring_pqr_[slot * 3], 3);
+    return Dot3(&post_.readout[static_cast<size_t>(lag) * 3], &ring_pqr_[slot * 3]);
   }
   return 0.0;
 }
@@ -725,8 +778,8 @@ double MfVnPlasticity::TeachingTrace(int32_t post, int64_t t_tick) const {
 // LTD of every teaching stamp τ of `post` with lo < τ ≤ hi: w ← clip(w − A_minus·P_s(τ)), P_s(τ) =
 // the MF trace at lo advanced to τ. A stamp at τ = t_s is a zero-lag pair: the new spike is not yet
 // in x, as in the module.
-double MfVnPlasticity::ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_tick,
-                                      const double* x, double w) const {
+inline double MfVnPlasticity::ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_tick,
+                                             const double* x, double w) const {
   const int64_t n = n_written_[static_cast<size_t>(post)];
   const int64_t oldest = std::max<int64_t>(0, n - ring_capacity_);
   const size_t base = static_cast<size_t>(post) * static_cast<size_t>(ring_capacity_);
@@ -737,11 +790,45 @@ double MfVnPlasticity::ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_
     const size_t slot = base + static_cast<size_t>(i & mask);
     const int64_t tau = ring_tick_[slot];
     if (tau > hi_tick) break;
-    const double p_s = Dot(&pre_.readout[static_cast<size_t>(tau - lo_tick) * 3], x, 3);
+    const double p_s = Dot3(&pre_.readout[static_cast<size_t>(tau - lo_tick) * 3], x);
     for (int32_t c = 0; c < ring_count_[slot]; ++c)
       w = Clip(w - p_.a_minus * p_s, p_.w_min_nS, p_.w_max_nS);
   }
   return w;
+}
+
+// The pre-side LTD of the stamps in (lo, hi] on all synapses of `pre` (after their deferred
+// change). Dense path: one chronological walk over the log of all VNs' stamps (per synapse the
+// literal order).
+void MfVnPlasticity::LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick) {
+  const size_t g = static_cast<size_t>(pre);
+  const double* x = &x_[g * 3];
+  if (!dense_) {
+    for (int32_t j = topo_.row_begin[g]; j < topo_.row_begin[g + 1]; ++j) {
+      const size_t sj = static_cast<size_t>(j);
+      const int32_t post = topo_.post[sj];
+      if (newest_tick_[static_cast<size_t>(post)] > lo_tick) {
+        w_nS_[sj] = ApplyWindowLtd(post, lo_tick, hi_tick, x, w_nS_[sj]);
+      }
+    }
+    return;
+  }
+  const int32_t* pair = &pair_syn_[g * static_cast<size_t>(n_post_)];
+  const size_t capacity = static_cast<size_t>(log_.capacity());
+  int64_t i = log_.FirstAfter(lo_tick);
+  size_t slot = log_.Slot(i);
+  for (; i < log_.written(); ++i) {
+    const int64_t tau = log_.tick[slot];
+    if (tau > hi_tick) break;
+    const int32_t j = pair[log_.post[slot]];
+    if (j >= 0) {
+      const double d = p_.a_minus * Dot3(&pre_.readout[static_cast<size_t>(tau - lo_tick) * 3], x);
+      double w = w_nS_[static_cast<size_t>(j)];
+      for (int32_t c = 0; c < log_.count[slot]; ++c) w = Clip(w - d, p_.w_min_nS, p_.w_max_nS);
+      w_nS_[static_cast<size_t>(j)] = w;
+    }
+    if (++slot == capacity) slot = 0;
+  }
 }
 
 // Same identity as PfPcPlasticity::CloseWindowsBefore: the deferred change Δw_p and the window LTDs
@@ -752,16 +839,12 @@ void MfVnPlasticity::CloseWindowsBefore(int64_t tick) {
     const int32_t pre = head_;
     const size_t g = static_cast<size_t>(pre);
     const int64_t lo = t_last_[g];
-    const int64_t hi = lo + pre_.cutoff_ticks;
-    const double* x = &x_[g * 3];
     for (int32_t j = topo_.row_begin[g]; j < topo_.row_begin[g + 1]; ++j) {
       const size_t sj = static_cast<size_t>(j);
-      double w = Clip(w_nS_[sj] + dw_pending_nS_[sj], p_.w_min_nS, p_.w_max_nS);
+      w_nS_[sj] = Clip(w_nS_[sj] + dw_pending_nS_[sj], p_.w_min_nS, p_.w_max_nS);
       dw_pending_nS_[sj] = 0.0;
-      const int32_t post = topo_.post[sj];
-      if (newest_tick_[static_cast<size_t>(post)] > lo) w = ApplyWindowLtd(post, lo, hi, x, w);
-      w_nS_[sj] = w;
     }
+    LtdOfWindow(pre, lo, lo + pre_.cutoff_ticks);
     window_open_[g] = 0;
     Unlink(pre);
   }
@@ -776,6 +859,7 @@ void MfVnPlasticity::RecordTeaching(int32_t post, int64_t stamp_tick) {
   if (p_.mfvn_pre_side_ltd) CloseWindowsBefore(stamp_tick - 1);
   const size_t p = static_cast<size_t>(post);
   k_post_tick_[p] = -1;
+  if (dense_) log_.Append(post, stamp_tick);
   const size_t base = p * static_cast<size_t>(ring_capacity_);
   const int64_t mask = ring_capacity_ - 1;
   const int64_t n = n_written_[p];
@@ -821,16 +905,13 @@ std::span<const double> MfVnPlasticity::OnPreSpike(int32_t pre, int64_t t_tick, 
   double* x = &x_[g * 3];
   const bool scan = p_.mfvn_pre_side_ltd && window_open_[g] != 0;
   const double lo_w = p_.w_min_nS, hi_w = p_.w_max_nS;
-  // 1.+2. deferred change of the previous spike, then LTD of the new teaching stamps vs earlier MF
+  // 1. deferred change of the previous spike, 2. LTD of the new teaching stamps vs earlier MF
   // spikes.
   for (int32_t j = b; j < e; ++j) {
     const size_t sj = static_cast<size_t>(j);
-    double w = Clip(w_nS_[sj] + dw_pending_nS_[sj], lo_w, hi_w);
-    const int32_t post = topo_.post[sj];
-    if (scan && newest_tick_[static_cast<size_t>(post)] > lo)
-      w = ApplyWindowLtd(post, lo, hi, x, w);
-    w_nS_[sj] = w;
+    w_nS_[sj] = Clip(w_nS_[sj] + dw_pending_nS_[sj], lo_w, hi_w);
   }
+  if (scan) LtdOfWindow(pre, lo, hi);
   // 3. advance the MF trace and add the spike(s).
   AdvanceCos(pre_, lo == 0 ? pre_.cutoff_ticks + 1 : t_tick - lo, x);
   x[0] += static_cast<double>(spikes);

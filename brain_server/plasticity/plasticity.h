@@ -81,6 +81,36 @@ struct LagTables {
   std::vector<double> readout;  ///< (cutoff_ticks+1) × dim: kernel read-out a(lag) = row · state.
 };
 
+/// Chronological log of the teaching stamps of all postsynaptic cells of one projection (a building
+/// block of both rules). It keeps every stamp of the last cutoff_ticks+1 ticks: capacity
+/// (cutoff_ticks+2)·n_post entries, one per cell and tick; a repeated stamp of a cell at the same
+/// tick raises that entry's count. Stamps must be appended in non-decreasing tick order. Nothing
+/// allocates after Init.
+class StampLog {
+ public:
+  void Init(int64_t cutoff_ticks, int n_post);
+  void Append(int32_t post, int64_t tick);
+  /// Log index of the first entry with tick > `tick`; exact for ticks ≥ latest_tick() −
+  /// (cutoff_ticks+1).
+  int64_t FirstAfter(int64_t tick) const;
+  int64_t written() const { return written_; }
+  int64_t latest_tick() const { return latest_tick_; }
+  size_t Slot(int64_t index) const { return static_cast<size_t>(index % capacity_); }
+  int64_t capacity() const { return capacity_; }
+
+  std::vector<int64_t> tick;   ///< by slot
+  std::vector<int32_t> post;   ///< by slot
+  std::vector<int32_t> count;  ///< by slot
+
+ private:
+  int64_t capacity_{1};
+  int64_t written_{0};
+  int64_t latest_tick_{INT64_MIN / 4};
+  std::vector<int64_t> count_upto_;  // [T mod (cutoff+2)]: entries with tick ≤ T, for recent T
+  std::vector<int64_t> last_entry_;  // per cell: index of its newest entry
+  std::vector<int64_t> last_tick_;   // per cell: tick of its newest entry
+};
+
 /// PF→PC plasticity (stdp_sin_synapse). Kernel K_PF(Δ) = F e^{−βΔ} sin^n(βΔ), Δ = τ_CS − t_PF > 0.
 class PfPcPlasticity {
  public:
@@ -111,8 +141,8 @@ class PfPcPlasticity {
   double ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_tick, const double* x,
                         double w) const;
   void ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick);
+  void KernelActivities(const double* x, int64_t first_lag, int64_t last_lag);
   void LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick);
-  int64_t FirstLogEntryAfter(int64_t tick) const;
   void CloseWindowsBefore(int64_t tick);
   void Unlink(int32_t pre);
   void AppendToTail(int32_t pre);
@@ -122,6 +152,8 @@ class PfPcPlasticity {
   int n_pre_;
   int n_post_;
   LagTables tables_;
+  std::vector<double> readout_by_coeff_;  // readout transposed: [coefficient][lag]
+  std::vector<double> activity_;          // scratch: a(t_last + lag) of the window being applied
   // Per presynaptic neuron (GrC): trace (E, C_1..C_m, S_1..S_m) at t_last, flags, open-window list
   // links.
   std::vector<double> x_;
@@ -133,17 +165,10 @@ class PfPcPlasticity {
   // Per synapse.
   std::vector<double> w_nS_;
   // Dense path: synapse index of each (pre, post) pair (−1: none) and one chronological log of all
-  // stamps (tick, post, count) of all PCs, with the number of entries up to each recent tick.
+  // stamps of all PCs.
   bool dense_{false};
   std::vector<int32_t> pair_syn_;
-  int64_t log_capacity_{0};
-  std::vector<int64_t> log_tick_;
-  std::vector<int32_t> log_post_;
-  std::vector<int32_t> log_count_;
-  int64_t log_written_{0};
-  int64_t log_latest_tick_{INT64_MIN / 4};  // tick of the newest log entry
-  std::vector<int64_t> log_count_upto_;  // [T mod (cut-off+2)]: entries with tick ≤ T, for recent T
-  std::vector<int64_t> log_last_entry_;  // per PC: log index of its newest stamp (merges repeats)
+  StampLog log_;
   // Sparse path, per postsynaptic neuron (PC): ring of distinct stamp ticks with their counts.
   int ring_capacity_;
   std::vector<int64_t> ring_tick_;
@@ -181,6 +206,7 @@ class MfVnPlasticity {
  private:
   double ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_tick, const double* x,
                         double w) const;
+  void LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick);
   void CloseWindowsBefore(int64_t tick);
   void Unlink(int32_t pre);
   void AppendToTail(int32_t pre);
@@ -200,6 +226,11 @@ class MfVnPlasticity {
   // Per synapse.
   std::vector<double> w_nS_;
   std::vector<double> dw_pending_nS_;
+  // Dense path (as PfPcPlasticity): pair map and the log of all teaching stamps, for the pre-side
+  // LTD.
+  bool dense_{false};
+  std::vector<int32_t> pair_syn_;
+  StampLog log_;
   // Per postsynaptic neuron (VN): ring of teaching snapshots (tick, count, P_v, Q_v, R_v).
   int ring_capacity_;
   std::vector<int64_t> ring_tick_;
