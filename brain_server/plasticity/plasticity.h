@@ -200,6 +200,9 @@ class MfVnPlasticity {
   double KernelPre(int64_t lag_ticks) const;
   double KernelPost(int64_t lag_ticks) const;
   int64_t cutoff_pre_ticks() const { return pre_.cutoff_ticks; }
+  /// True if the pre-side LTD runs over the stamp log (no multapses, ≤ 2^26 pairs, pre-side LTD
+  /// on).
+  bool uses_stamp_log() const { return dense_; }
   int64_t cutoff_post_ticks() const { return post_.cutoff_ticks; }
   int64_t rejected_calls() const { return rejected_calls_; }
 

@@ -329,13 +329,19 @@ TEST(MfVnPlasticity, RejectsBadParameters) {
 // ---- optimised == literal on random trains
 // -----------------------------------------------------------
 
-CsrTopology RandomTopology(int n_pre, int n_post, double p_connect, std::mt19937_64& rng) {
-  std::bernoulli_distribution connect(p_connect);
+// With `multapses`, a pair gets a second synapse with probability 1/2 (that forces the sparse
+// path).
+CsrTopology RandomTopology(int n_pre, int n_post, double p_connect, std::mt19937_64& rng,
+                           bool multapses = false) {
+  std::bernoulli_distribution connect(p_connect), twice(0.5);
   CsrTopology topo;
   topo.row_begin.push_back(0);
   for (int i = 0; i < n_pre; ++i) {
     for (int j = 0; j < n_post; ++j) {
-      if (connect(rng)) topo.post.push_back(j);
+      if (connect(rng)) {
+        topo.post.push_back(j);
+        if (multapses && twice(rng)) topo.post.push_back(j);
+      }
     }
     topo.row_begin.push_back(static_cast<int32_t>(topo.post.size()));
   }
@@ -392,23 +398,26 @@ double CompareOnRandomTrains(Opt& opt, Ref& ref, int n_pre, int n_post, double r
 constexpr double kWeightTol = 1e-10;
 
 TEST(PfPcPlasticity, OptimisedEqualsLiteralOnRandomTrainsWithClipping) {
-  for (bool counts : {false, true}) {
+  for (int variant = 0; variant < 3; ++variant) {
+    const bool counts = variant == 1;
+    const bool multapses = variant == 2;
     PfPcParams p;
     p.a_plus = 4e-4;  // strong rates so that both clips are active
     p.a_minus = 2e-3;
     p.counts_multiplicity = counts;
-    std::mt19937_64 rng(7 + counts);
+    std::mt19937_64 rng(7 + variant);
     const int n_pre = 30, n_post = 6;
-    const CsrTopology topo = RandomTopology(n_pre, n_post, 0.6, rng);
+    const CsrTopology topo = RandomTopology(n_pre, n_post, 0.6, rng, multapses);
     PfPcPlasticity opt(p, topo, n_post, 0.005);
+    EXPECT_EQ(opt.uses_stamp_log(), !multapses);
     RefPfPc ref(p, topo, n_post, 0.005);
     auto record = [&](int32_t post, int64_t tick) {
       opt.RecordComplexSpike(post, tick);
       ref.RecordComplexSpike(post, tick);
     };
     const double diff =
-        CompareOnRandomTrains(opt, ref, n_pre, n_post, 8.0, 40000, counts, record, 11 + counts);
-    EXPECT_LT(diff, kWeightTol) << counts;
+        CompareOnRandomTrains(opt, ref, n_pre, n_post, 8.0, 40000, counts, record, 11 + variant);
+    EXPECT_LT(diff, kWeightTol) << variant;
     int at_min = 0, at_max = 0;
     for (double w : opt.weights()) {
       at_min += w == p.w_min_nS;
@@ -419,7 +428,7 @@ TEST(PfPcPlasticity, OptimisedEqualsLiteralOnRandomTrainsWithClipping) {
 }
 
 TEST(MfVnPlasticity, OptimisedEqualsLiteralOnRandomTrainsWithClipping) {
-  for (int variant = 0; variant < 3; ++variant) {
+  for (int variant = 0; variant < 4; ++variant) {
     MfVnParams p;
     p.a_plus = 2e-5;
     p.a_minus = 4e-4;
@@ -427,8 +436,9 @@ TEST(MfVnPlasticity, OptimisedEqualsLiteralOnRandomTrainsWithClipping) {
     p.counts_multiplicity = variant == 2;
     std::mt19937_64 rng(100 + variant);
     const int n_pre = 20, n_post = 8;
-    const CsrTopology topo = RandomTopology(n_pre, n_post, 0.7, rng);
+    const CsrTopology topo = RandomTopology(n_pre, n_post, 0.7, rng, variant == 3);
     MfVnPlasticity opt(p, topo, n_post, 0.001);
+    EXPECT_EQ(opt.uses_stamp_log(), variant == 0 || variant == 2);
     RefMfVn ref(p, topo, n_post, 0.001);
     auto record = [&](int32_t post, int64_t tick) {
       opt.RecordTeaching(post, tick);
@@ -449,8 +459,13 @@ TEST(MfVnPlasticity, OptimisedEqualsLiteralOnRandomTrainsWithClipping) {
 TEST(Plasticity, NoAllocationInRecordOrOnPreSpike) {
   std::mt19937_64 rng(5);
   const CsrTopology topo = RandomTopology(200, 50, 1.0, rng);
+  const CsrTopology multi = RandomTopology(200, 50, 0.5, rng, true);
   PfPcPlasticity pf(PfPcParams{}, topo, 50, 0.005);
   MfVnPlasticity mf(MfVnParams{}, topo, 50, 0.001);
+  PfPcPlasticity pf_sparse(PfPcParams{}, multi, 50, 0.005);
+  MfVnPlasticity mf_sparse(MfVnParams{}, multi, 50, 0.001);
+  ASSERT_TRUE(pf.uses_stamp_log() && mf.uses_stamp_log());
+  ASSERT_FALSE(pf_sparse.uses_stamp_log() || mf_sparse.uses_stamp_log());
   std::uniform_real_distribution<double> u(0.0, 1.0);
   const int64_t steps = 20000;
   std::vector<uint8_t> spike(static_cast<size_t>(steps) *
@@ -465,12 +480,16 @@ TEST(Plasticity, NoAllocationInRecordOrOnPreSpike) {
       if (row[200 + post]) {
         pf.RecordComplexSpike(post, k + 2);
         mf.RecordTeaching(post, k + 2);
+        pf_sparse.RecordComplexSpike(post, k + 2);
+        mf_sparse.RecordTeaching(post, k + 2);
       }
     }
     for (int pre = 0; pre < 200; ++pre) {
       if (row[pre]) {
         sink += pf.OnPreSpike(pre, k + 1, 1)[0];
         sink += mf.OnPreSpike(pre, k + 1, 1)[0];
+        sink += pf_sparse.OnPreSpike(pre, k + 1, 1).size();
+        sink += mf_sparse.OnPreSpike(pre, k + 1, 1).size();
       }
     }
   }
@@ -478,6 +497,7 @@ TEST(Plasticity, NoAllocationInRecordOrOnPreSpike) {
   EXPECT_EQ(g_allocations.load(), 0);
   EXPECT_GT(sink, 0.0);
   EXPECT_EQ(pf.rejected_calls() + mf.rejected_calls(), 0);
+  EXPECT_EQ(pf_sparse.rejected_calls() + mf_sparse.rejected_calls(), 0);
 }
 
 }  // namespace
