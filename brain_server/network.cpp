@@ -367,8 +367,8 @@ void Network::Step(int64_t k) {
   for (size_t p = 0; p < populations_.size(); ++p) {
     StepSpikes& sp = step_spikes_[p];
     populations_[p]->Evolve(k, sp);
-    spike_count_[p] += sp.count;
     for (int s = 0; s < sp.count; ++s) {
+      spike_count_[p] += sp.multiplicity[static_cast<size_t>(s)];
       window_spikes_[static_cast<size_t>(n_window_spikes_++)] =
           SpikeRecord{tick, static_cast<uint32_t>(sp.index[static_cast<size_t>(s)]),
                       static_cast<uint16_t>(p), sp.multiplicity[static_cast<size_t>(s)]};

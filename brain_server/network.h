@@ -131,7 +131,7 @@ class Network {
   int64_t num_synapses() const;
   /// Current weights of projection j (plastic: from the rule, in CSR order).
   std::span<const double> weights(int projection) const;
-  /// Cumulative counters since Reset.
+  /// Cumulative counters since Reset (spikes count multiplicity; events = synapse transmissions).
   int64_t spike_count(int pop) const { return spike_count_[pop]; }
   int64_t synaptic_events() const { return synaptic_events_; }
   /// Index of a device / read-out by name, or -1.

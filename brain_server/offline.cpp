@@ -1,6 +1,7 @@
 #include "brain_server/offline.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -269,6 +270,29 @@ void WriteWeights(const std::filesystem::path& file, const Network& net, int j) 
 
 }  // namespace
 
+bool OpenLoopVorRates(int64_t w, double window_ms, std::span<double> mf_hz,
+                      std::span<double> cf_hz) {
+#ifdef VL_HAVE_TF
+  if (mf_hz.size() != tf::kNumMf || cf_hz.size() != tf::kNumCf) return false;
+  std::fill(mf_hz.begin(), mf_hz.end(), 0.0);
+  std::fill(cf_hz.begin(), cf_hz.end(), 0.0);
+  if (w == 0) return true;
+  const double t_state_s = (static_cast<double>(w - 1) * window_ms + 9.0) * 1e-3;
+  const double p_h = -0.8 * std::sin(2.0 * M_PI * t_state_s);
+  const double v_h = -0.8 * 2.0 * M_PI * std::cos(2.0 * M_PI * t_state_s);
+  tf::MfRates(p_h, v_h, tf::MfParams{}, std::span<double, tf::kNumMf>(mf_hz.data(), tf::kNumMf));
+  tf::CfRates(p_h, 0.0, v_h, 0.0, tf::CfParams{},
+              std::span<double, tf::kNumCf>(cf_hz.data(), tf::kNumCf));
+  return true;
+#else
+  (void)w;
+  (void)window_ms;
+  (void)mf_hz;
+  (void)cf_hz;
+  return false;
+#endif
+}
+
 const char* OfflineUsage() {
   return "usage: brain_server --offline --config FILE --out DIR [--seed N] [--duration-s S]\n"
          "                    [--rates RATES.csv] [--spikes SPIKES.csv] [--drive open-loop-vor]\n"
@@ -444,23 +468,13 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
           c += n;
         }
       }
-#ifdef VL_HAVE_TF
       if (!opt.drive.empty()) {
-        // Window 0 runs at 0 Hz (spec 1.2); window w uses the TFs of cycle w-1, evaluated on the
-        // joint state at T_{w-1} + 9 ms (spec 7.5), eye at rest.
-        std::array<double, tf::kNumMf> mf{};
-        std::array<double, tf::kNumCf> cf{};
-        if (w > 0) {
-          const double t_state_s = ((static_cast<double>(w - 1) * window_ms) + 9.0) * 1e-3;
-          const double p_h = -0.8 * std::sin(2.0 * M_PI * t_state_s);
-          const double v_h = -0.8 * 2.0 * M_PI * std::cos(2.0 * M_PI * t_state_s);
-          tf::MfRates(p_h, v_h, tf::MfParams{}, mf);
-          tf::CfRates(p_h, 0.0, v_h, 0.0, tf::CfParams{}, cf);
-        }
+        std::array<double, 100> mf{};
+        std::array<double, 200> cf{};
+        OpenLoopVorRates(w, window_ms, mf, cf);
         net.SetPoissonRates(mf_dev, mf);
         net.SetPoissonRates(cf_dev, cf);
       }
-#endif
       const int64_t last_tick = net.current_step() + spec.steps_per_window;
       while (inj_next < injected.size() && injected[inj_next].tick <= last_tick) {
         const Injected& s = injected[inj_next++];
@@ -477,7 +491,7 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
       // Outputs of window w.
       std::fill(window_count.begin(), window_count.end(), 0);
       for (const SpikeRecord& s : net.window_spikes()) {
-        window_count[s.pop] += 1;
+        window_count[s.pop] += s.multiplicity;  // rates count multiplicity (run_outputs.md)
         if (spikes_csv) {
           std::fprintf(spikes_csv->get(), "%.1f,%s,%u\n", s.tick * spec.h_ms,
                        net.population(s.pop).name().c_str(), s.index);

@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <optional>
 #include <ostream>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -41,6 +42,14 @@ std::string ParseOfflineArgs(const std::vector<std::string>& args, OfflineOption
 /// Runs the offline simulation. All user errors (config, CSV, options) are reported on `err` with
 /// file/line/field and give exit code 2; I/O failures give 3; success 0.
 int RunOffline(const OfflineOptions& options, std::ostream& out, std::ostream& err);
+
+/// MF (100) and CF (200) Poisson rates of the open-loop VOR drive for window w (window_ms long):
+/// 0 Hz in window 0 (spec 1.2), else the transfer functions of cycle w-1 evaluated on the head
+/// state p_h = -0.8 sin 2 pi t, v_h = dp_h/dt at t = T_{w-1} + 9 ms (spec 7.5) with the eye at
+/// rest. Returns false (and leaves the spans untouched) if this build has no transfer-function
+/// library.
+bool OpenLoopVorRates(int64_t w, double window_ms, std::span<double> mf_hz,
+                      std::span<double> cf_hz);
 
 /// Usage text of the offline mode.
 const char* OfflineUsage();
