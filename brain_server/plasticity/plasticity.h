@@ -11,15 +11,17 @@
 // Calling contract (the brain's per-step schedule, spec 5 preamble): after neural step k,
 //   1. Record*() for every teaching event of step k (stamp tick k+2),
 //   2. OnPreSpike() for every presynaptic spike of step k (tick k+1).
-// Stamps are non-decreasing over all calls of one object, spike ticks of one presynaptic neuron are
-// non-decreasing, and every OnPreSpike tick is ≥ (latest recorded stamp − 1). Calls that break this
+// Stamps are non-decreasing over all calls of one object, spike ticks are ≥ 1 and non-decreasing
+// over all calls, and every OnPreSpike tick is ≥ (latest recorded stamp − 1). Calls that break this
 // contract are not applied and are counted in rejected_calls() (a hot path never throws).
 //
 // Representation (why it is exact, see README.md): a trace that depends only on the presynaptic
 // train is kept once per presynaptic neuron; per synapse only w (and Δw_p for MF–VN). Kernel and
 // advance factors are tabulated per tick lag up to the history cut-off of spec 5.4 (beyond it a
-// trace is exactly zero). Each postsynaptic cell keeps its stamps in a fixed-capacity ring whose
-// size follows from the cut-off.
+// trace is exactly zero). Teaching stamps live in one chronological log of all postsynaptic cells
+// (or, for projections with multapses, one ring per cell); LTD windows that can no longer receive
+// stamps are applied early, which bounds that storage by the cut-off. weights() may therefore show
+// a change before the literal rule would apply it; transmitted weights are identical.
 //
 // Threads: an object is not thread-safe; all calls from one thread. Nothing allocates after
 // construction.
