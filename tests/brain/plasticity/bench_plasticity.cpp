@@ -4,8 +4,8 @@
 //   Poisson 50 Hz.
 // Spike trains are drawn before timing; each iteration runs `seconds` of simulated time on a fresh
 // object, with the brain's per-step order (stamps of step k, then the presynaptic spikes of step
-// k). Counter ns_per_syn_event = wall time / (presynaptic spikes × row length), i.e. per synaptic
-// event.
+// k). Counter time_per_syn_event = CPU time / (presynaptic spikes × row length), i.e. the time per
+// synaptic event (printed with an SI prefix, e.g. 3.2ns).
 #include <cstdint>
 #include <random>
 #include <vector>
@@ -77,8 +77,8 @@ void Run(benchmark::State& state, int n_pre, double pre_hz, int n_post, double p
   const double events = static_cast<double>(tr.pre.size()) * n_post;
   state.counters["pre_spikes"] = static_cast<double>(tr.pre.size());
   state.counters["stamps"] = static_cast<double>(tr.post.size());
-  state.counters["ns_per_syn_event"] = benchmark::Counter(
-      events * 1e-9, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.counters["time_per_syn_event"] = benchmark::Counter(
+      events, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
 void BM_PfPc(benchmark::State& state) {
