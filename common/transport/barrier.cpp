@@ -185,12 +185,21 @@ BarrierResult Barrier::WaitReady() {
                       std::to_string(l->run_id_) + " within " + Ms(opts_.ready_timeout)};
         }
       }
+      std::string state;
+      for (ServerLink* l : links_) {
+        state += " '" + l->name_ + "': request " + std::to_string(l->requests_->matched_readers()) +
+                 ", input " + std::to_string(l->input_matched_readers()) + ", reply " +
+                 std::to_string(l->replies_->matched_writers()) + ", output " +
+                 std::to_string(l->output_matched_writers()) + ";";
+      }
       failed_ = true;
       return {false,
               next_window_,
               {},
               "servers announced READY but their endpoints did not all match within " +
-                  Ms(opts_.ready_timeout)};
+                  Ms(opts_.ready_timeout) + " (matched peers:" + state + " shutdown " +
+                  std::to_string(shutdown_->matched_readers()) + " of " +
+                  std::to_string(links_.size()) + ")"};
     }
     // Start-up only: discovery progress is polled at 5 ms (no per-window cost).
     Wait(std::min(deadline, Clock::now() + std::chrono::milliseconds(5)));
@@ -248,7 +257,6 @@ BarrierResult Barrier::Step(uint64_t window) {
       ServerLink& l = *links_[i];
       if (l.done_at_ != Clock::time_point{}) {
         l.replies_->ClearDiscoveryStatus();  // keep the WaitSet from waking for this one
-        l.DrainOutputs(window);
         continue;
       }
       while (l.replies_->Take(&l.reply_)) {
@@ -263,8 +271,16 @@ BarrierResult Barrier::Step(uint64_t window) {
         }
         l.reply_ok_ = true;
       }
+      if (l.reply_ok_ && !l.output_wake_) {
+        l.output_wake_ = true;
+        l.WakeOnOutput(true);  // before draining: an output arriving after the drain still wakes
+      }
       l.DrainOutputs(window);
       if (l.reply_ok_ && l.HaveOutput(window)) {
+        if (l.output_wake_) {
+          l.output_wake_ = false;
+          l.WakeOnOutput(false);
+        }
         l.done_at_ = Clock::now();
         timings_.wait[i].Record(l.done_at_ - t_sent);
         timings_.compute[i].Record(std::chrono::nanoseconds(l.last_reply_.compute_ns()));

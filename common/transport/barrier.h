@@ -56,6 +56,9 @@ class ServerLink {
   virtual int input_matched_readers() const = 0;
   virtual int output_matched_writers() const = 0;
   virtual dds::StatusCondition& output_condition() = 0;
+  /// Whether an arriving output wakes the barrier (only once the reply is in and the output is
+  /// still missing: the server publishes the output first, so usually it is already here).
+  virtual void WakeOnOutput(bool on) = 0;
 
   uint64_t run_id() const { return run_id_; }
 
@@ -77,6 +80,7 @@ class ServerLink {
   bool have_last_reply_{false};
   bool reply_ok_{false};  // STEP_OK reply for the current window received
   bool seen_alive_{false};
+  bool output_wake_{false};
   std::chrono::steady_clock::time_point done_at_{};
 };
 
@@ -87,7 +91,9 @@ class ServerClient final : public ServerLink {
   ServerClient(Participant& p, std::string name, uint64_t run_id)
       : ServerLink(p, name, run_id),
         inputs_(p.MakeWriter<In>(topics::Input(name))),
-        outputs_(p.MakeReader<Out>(topics::Output(name))) {}
+        outputs_(p.MakeReader<Out>(topics::Output(name))) {
+    outputs_->WakeOn(false, false);
+  }
 
   /// The input of the next window; fill it before Barrier::Step (run_id and window are set by
   /// the barrier). It keeps its contents between windows.
@@ -108,8 +114,8 @@ class ServerClient final : public ServerLink {
       have_output_ = true;
       output_window_ = window;
     }
-    outputs_->ClearDiscoveryStatus();
   }
+  void WakeOnOutput(bool on) override { outputs_->WakeOn(on, false); }
   bool HaveOutput(uint64_t window) const override {
     return have_output_ && output_window_ == window;
   }

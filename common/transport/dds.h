@@ -107,18 +107,22 @@ class Participant {
   template <class Msg>
   friend class Reader;
 
-  // Our endpoints announce TypeInformation but not the complete TypeObject. With the TypeObject
-  // in discovery data, Fast DDS 2.9 builds a DynamicType for every discovered endpoint in its
-  // receive thread (PDP::check_and_notify_type_discovery) while our thread registers its own
-  // types in the same, unsynchronized TypeObjectFactory: that segfaulted a server in
-  // TypeIdentifier::_d() (reproduced under gdb with two servers on UDP). The TypeObjects are
-  // still registered locally (generated with -typeobject), so a recorder can obtain them through
-  // TypeLookup (on_type_information_received) or record raw CDR (toolchain note §3).
+  // Our endpoints announce neither the TypeObject nor the TypeInformation: matching is by type
+  // name (as with ROS 2's rmw_fastrtps). Two Fast DDS 2.9 defects, both reproduced here:
+  //  - with the TypeObject in discovery data, Fast DDS builds a DynamicType for every discovered
+  //    endpoint in its receive thread (PDP::check_and_notify_type_discovery) while our thread
+  //    registers types in the same unsynchronized TypeObjectFactory: a server segfaulted in
+  //    TypeIdentifier::_d() (gdb backtrace, two servers on UDP);
+  //  - with TypeInformation, the orchestrator's vl/body/output reader never matched the body's
+  //    writer of the same type in bench_barrier (20 s; other topics matched), presumably because
+  //    the type hashes depend on what else each process registered.
+  // The TypeObjects are still generated (-typeobject) and registered locally. A recorder records
+  // raw CDR by topic and type name (toolchain note §3), which needs neither.
   template <class Msg>
   static dds::TypeSupport TypeSupportFor() {
     dds::TypeSupport ts(new typename MsgTraits<Msg>::PubSubType());
     ts->auto_fill_type_object(false);
-    ts->auto_fill_type_information(true);
+    ts->auto_fill_type_information(false);
     return ts;
   }
   dds::Topic* GetTopic(std::string_view topic, dds::TypeSupport type);
@@ -218,11 +222,22 @@ class Reader {
     reader_->get_liveliness_changed_status(s);
     return s.alive_count;
   }
-  /// Triggers on data_available, subscription_matched and liveliness_changed, for callers that
-  /// wait on several readers in one WaitSet. After a wake-up, drain with Take() until false and
-  /// read matched_writers()/alive_writers(), or the condition stays triggered.
+  /// Triggers on data_available, subscription_matched and liveliness_changed (unless WakeOn()
+  /// chose otherwise), for callers that wait on several readers in one WaitSet. After a wake-up,
+  /// drain with Take() until false and read matched_writers()/alive_writers(), or the condition
+  /// stays triggered.
   dds::StatusCondition& condition() { return reader_->get_statuscondition(); }
   dds::DataReader* raw() { return reader_; }
+  /// Chooses what wakes a WaitSet that waits on condition(): data, discovery changes, or both.
+  /// Called with the same mask it is cheap; the owner thread uses it to avoid wake-ups for
+  /// samples it does not need yet.
+  void WakeOn(bool data, bool discovery) {
+    dds::StatusMask m = dds::StatusMask::none();
+    if (data) m << dds::StatusMask::data_available();
+    if (discovery)
+      m << dds::StatusMask::subscription_matched() << dds::StatusMask::liveliness_changed();
+    reader_->get_statuscondition().set_enabled_statuses(m);
+  }
   void ClearDiscoveryStatus() {
     static_cast<void>(matched_writers());
     static_cast<void>(alive_writers());
@@ -230,11 +245,7 @@ class Reader {
 
  private:
   friend class Participant;
-  Reader(Participant* owner, dds::DataReader* r) : owner_(owner), reader_(r) {
-    reader_->get_statuscondition().set_enabled_statuses(dds::StatusMask::data_available()
-                                                        << dds::StatusMask::subscription_matched()
-                                                        << dds::StatusMask::liveliness_changed());
-  }
+  Reader(Participant* owner, dds::DataReader* r) : owner_(owner), reader_(r) { WakeOn(true, true); }
   Participant* owner_;
   dds::DataReader* reader_;
   std::unique_ptr<dds::WaitSet> waitset_;

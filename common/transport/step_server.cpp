@@ -34,6 +34,7 @@ StepServerBase::StepServerBase(Participant& participant, StepServerOptions opts)
   requests_ = participant_.MakeReader<msg::StepRequest>(topics::StepRequest(opts_.server));
   replies_ = participant_.MakeWriter<msg::StepReply>(topics::StepReply(opts_.server));
   shutdown_ = participant_.MakeReader<msg::Shutdown>(topics::kShutdown);
+  shutdown_->WakeOn(true, false);
   waitset_.attach_condition(requests_->condition());
   waitset_.attach_condition(shutdown_->condition());
 }
@@ -108,6 +109,7 @@ ServeResult StepServerBase::Serve() {
   Clock::time_point last_request = Clock::now();
   bool seen_matched = false;  // the orchestrator's request writer has been matched
   bool seen_alive = false;    // ... and asserted liveliness
+  bool input_wake = false;
 
   for (;;) {
     const Clock::time_point now = Clock::now();
@@ -149,6 +151,12 @@ ServeResult StepServerBase::Serve() {
       }
     }
 
+    // Inputs wake the loop only while a request waits for one: the orchestrator writes the
+    // input before the request, so usually it is already here and one wake-up per window suffices.
+    if (pending != input_wake) {
+      input_wake = pending;
+      WakeOnInput(input_wake);  // before draining: an input arriving after the drain still wakes
+    }
     DrainInputs(expected);
     if (pending && HaveInput(expected)) {
       pending = false;
@@ -189,7 +197,6 @@ ServeResult StepServerBase::Serve() {
     // or the participant lease (3 s).
     const int matched = requests_->matched_writers();
     const int alive = requests_->alive_writers();
-    shutdown_->ClearDiscoveryStatus();
     seen_matched = seen_matched || matched > 0;
     seen_alive = seen_alive || alive > 0;
     if ((seen_matched && matched == 0) || (seen_alive && alive == 0)) {

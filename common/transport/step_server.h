@@ -62,6 +62,8 @@ class StepServerBase {
   /// Takes every pending input sample; keeps those of windows >= `expected`.
   virtual void DrainInputs(uint64_t expected) = 0;
   virtual bool HaveInput(uint64_t window) const = 0;
+  /// Whether an arriving input wakes the loop (only while a request waits for its input).
+  virtual void WakeOnInput(bool on) = 0;
   /// Runs the handler for `req` with its input and publishes the output. Returns the status;
   /// sets *detail for failures.
   virtual msg::StepStatus RunWindow(const msg::StepRequest& req, std::string* detail) = 0;
@@ -102,6 +104,7 @@ class StepServer final : public StepServerBase {
         handler_(std::move(handler)),
         inputs_(participant.MakeReader<In>(topics::Input(opts.server))),
         outputs_(participant.MakeWriter<Out>(topics::Output(opts.server))) {
+    inputs_->WakeOn(false, false);
     AttachInput(inputs_->condition());
   }
   ~StepServer() override = default;
@@ -118,8 +121,8 @@ class StepServer final : public StepServerBase {
       slot_window_[i] = slot_[i].window();
       slot_full_[i] = true;
     }
-    inputs_->ClearDiscoveryStatus();
   }
+  void WakeOnInput(bool on) override { inputs_->WakeOn(on, false); }
   bool HaveInput(uint64_t window) const override {
     const size_t i = window % 2;
     return slot_full_[i] && slot_window_[i] == window;

@@ -1,0 +1,216 @@
+// bench_barrier: the cost of the 10 ms barrier against a bare Fast DDS request/reply round trip,
+// measured in the same run, on the same participant profile, in alternating blocks (so that load
+// from other processes on the machine hits both alike). Prints one JSON object per profile.
+//
+//   bench_barrier [--profile shm|udp_loopback] [--windows N] [--block B]
+//
+// bare:    this process writes StepRequest{k} to a pong process (this binary, --pong), which
+//          answers StepReply{k} (WaitSet wake-up, take, write): one message each way.
+// barrier: Barrier::Step(k) with two no-work servers (transport_test_peer brain + body): per
+//          server an input and a request out, an output and a reply back; both in parallel.
+// Targets (issue 4): barrier median <= 1.3 x bare median, barrier p99 <= 500 us.
+// Nobody spins: every wait is a WaitSet wait (2 shared cores).
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "common/transport/barrier.h"
+#include "common/transport/transport_config.h"
+
+namespace vt = vorloop::transport;
+namespace msg = vorloop::msg;
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr uint64_t kStopWindow = UINT64_MAX;
+
+vt::TransportConfig Config(int domain, const std::string& profile) {
+  vt::TransportConfig cfg;
+  cfg.domain_id = domain;
+  cfg.profiles_xml = VL_DDS_PROFILES_XML;
+  cfg.participant_profile = profile;
+  return cfg;
+}
+
+int Pong(int domain, const std::string& profile) {
+  vt::Participant p(Config(domain, profile), "vl_bench_pong");
+  auto requests = p.MakeReader<msg::StepRequest>(vt::topics::StepRequest("pong"));
+  auto replies = p.MakeWriter<msg::StepReply>(vt::topics::StepReply("pong"));
+  msg::StepRequest req;
+  msg::StepReply reply;
+  reply.server("pong");
+  while (requests->WaitTake(&req, 30s)) {
+    if (req.window() == kStopWindow) return 0;
+    reply.run_id(req.run_id());
+    reply.window(req.window());
+    if (!replies->Write(reply)) return 5;
+  }
+  return 4;  // idle: the bench went away
+}
+
+struct Bench {
+  std::string profile;
+  int windows{4000};
+  int block{250};
+};
+
+std::string Measure(const Bench& b, const fs::path& self) {
+  const int domain = vt::DomainIdFromPid();
+  const uint64_t run_id = 7;
+  const fs::path dir = fs::temp_directory_path() / ("vl_bench_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const auto spec = [&](const std::string& exe, std::vector<std::string> args,
+                        const std::string& name) {
+    vt::ChildSpec s;
+    s.executable = exe;
+    s.args = std::move(args);
+    s.stdout_file = dir / (name + ".out");
+    s.stderr_file = dir / (name + ".err");
+    return s;
+  };
+  const std::string d = std::to_string(domain);
+  vt::ChildProcess pong(
+      spec(self.string(), {"--pong", "--domain", d, "--profile", b.profile}, "pong"));
+  const auto peer = [&](const std::string& role) {
+    return spec(VL_TEST_PEER,
+                {"--mode", "serve", "--role", role, "--name", role, "--domain", d, "--profile",
+                 b.profile, "--run-id", std::to_string(run_id), "--idle-timeout-ms", "30000"},
+                role);
+  };
+  vt::ChildProcess brain_proc(peer("brain"));
+  vt::ChildProcess body_proc(peer("body"));
+
+  vt::Participant p(Config(domain, b.profile), "vl_bench_orchestrator");
+  auto ping = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("pong"));
+  auto pong_replies = p.MakeReader<msg::StepReply>(vt::topics::StepReply("pong"));
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id);
+  vt::ServerClient<msg::JointCommands, msg::JointState> body(p, "body", run_id);
+  brain.WatchProcess(&brain_proc);
+  body.WatchProcess(&body_proc);
+  vt::Barrier barrier({&brain, &body});
+  const vt::BarrierResult ready = barrier.WaitReady();
+  if (!ready.ok) throw std::runtime_error(ready.detail);
+  const auto t0 = Clock::now();
+  while (ping->matched_readers() == 0 || pong_replies->matched_writers() == 0) {
+    if (Clock::now() - t0 > 20s) throw std::runtime_error("pong did not match within 20 s");
+    std::this_thread::sleep_for(5ms);
+  }
+  // Small, realistic inputs: 100 MF rates + 200 CF rates for the brain, 3 joints for the body.
+  brain.next_input().devices().resize(2);
+  brain.next_input().devices()[0].device("mf");
+  brain.next_input().devices()[0].rates_hz().assign(100, 10.0);
+  brain.next_input().devices()[1].device("cf");
+  brain.next_input().devices()[1].rates_hz().assign(200, 1.0);
+  body.next_input().commands().resize(3);
+  for (auto& c : body.next_input().commands()) {
+    c.joint("neck_yaw");
+    c.mode(msg::JOINT_VELOCITY);
+  }
+
+  vt::LogHistogram bare, step;
+  msg::StepRequest req;
+  req.run_id(run_id);
+  req.server("pong");
+  msg::StepReply reply;
+  uint64_t k_bare = 0;
+  uint64_t k_barrier = 0;
+  const int warmup = 100;
+  for (int done = -warmup; done < b.windows;) {
+    const int n = done < 0 ? warmup : std::min(b.block, b.windows - done);
+    for (int i = 0; i < n; ++i) {  // bare round trips
+      req.window(k_bare);
+      const auto s = Clock::now();
+      if (!ping->Write(req)) throw std::runtime_error("ping write failed");
+      do {
+        if (!pong_replies->WaitTake(&reply, 5s)) throw std::runtime_error("pong timed out");
+      } while (reply.window() != k_bare);
+      if (done >= 0) bare.Record(Clock::now() - s);
+      ++k_bare;
+    }
+    for (int i = 0; i < n; ++i) {  // barrier windows
+      const auto s = Clock::now();
+      const vt::BarrierResult r = barrier.Step(k_barrier++);
+      if (!r.ok) throw std::runtime_error(r.detail);
+      if (done >= 0) step.Record(Clock::now() - s);
+    }
+    done += n;
+  }
+  req.window(kStopWindow);
+  ping->Write(req);
+  ping->WaitAcknowledged(1s);
+  barrier.Shutdown("bench done");
+  pong.WaitFor(5s);
+  brain_proc.WaitFor(5s);
+  body_proc.WaitFor(5s);
+  fs::remove_all(dir);
+
+  const double ratio = static_cast<double>(step.median().count()) /
+                       static_cast<double>(std::max<int64_t>(1, bare.median().count()));
+  const double p99_us = static_cast<double>(step.p99().count()) / 1e3;
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "\"median_ratio\":%.3f,\"median_ratio_max\":1.3,\"barrier_p99_us\":%.1f,"
+                "\"barrier_p99_max_us\":500,\"pass\":%s",
+                ratio, p99_us, (ratio <= 1.3 && p99_us <= 500) ? "true" : "false");
+  return "{\"profile\":\"" + b.profile + "\",\"windows\":" + std::to_string(b.windows) +
+         ",\"bare_rtt\":" + bare.ToJson() + ",\"barrier_step\":" + step.ToJson() +
+         ",\"barrier_stages\":" + barrier.TimingsJson() + "," + buf + "}";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    std::vector<std::string> args(argv + 1, argv + argc);
+    std::string profile;
+    int domain = -1;
+    Bench b;
+    bool pong = false;
+    for (size_t i = 0; i < args.size(); ++i) {
+      const auto value = [&]() -> std::string {
+        if (i + 1 >= args.size()) throw std::invalid_argument(args[i] + " needs a value");
+        return args[++i];
+      };
+      if (args[i] == "--pong") {
+        pong = true;
+      } else if (args[i] == "--profile") {
+        profile = value();
+      } else if (args[i] == "--domain") {
+        domain = std::stoi(value());
+      } else if (args[i] == "--windows") {
+        b.windows = std::stoi(value());
+      } else if (args[i] == "--block") {
+        b.block = std::stoi(value());
+      } else {
+        throw std::invalid_argument("unknown argument '" + args[i] +
+                                    "' (expected --profile, --windows, --block)");
+      }
+    }
+    if (b.windows < 1 || b.block < 1) throw std::invalid_argument("--windows/--block must be >= 1");
+    if (pong) return Pong(domain, profile);
+    const fs::path self = fs::read_symlink("/proc/self/exe");
+    std::vector<std::string> profiles = profile.empty()
+                                            ? std::vector<std::string>{"shm", "udp_loopback"}
+                                            : std::vector<std::string>{profile};
+    bool pass = true;
+    for (const auto& pr : profiles) {
+      b.profile = pr;
+      const std::string json = Measure(b, self);
+      std::cout << json << std::endl;
+      pass = pass && json.find("\"pass\":true") != std::string::npos;
+    }
+    return pass ? 0 : 1;
+  } catch (const std::exception& e) {
+    std::cerr << "bench_barrier: " << e.what() << std::endl;
+    return 2;
+  }
+}
