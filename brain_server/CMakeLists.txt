@@ -14,6 +14,9 @@ target_include_directories(vorloop_brain PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(vorloop_brain PUBLIC vorloop::common PRIVATE vorloop::build_flags
                       nlohmann_json::nlohmann_json)
 target_compile_features(vorloop_brain PUBLIC cxx_std_20)
+# Lets GCC if-convert the clamps of ExpNonPositive so the membrane loop vectorises. It changes no
+# arithmetic result (IEEE operations and rounding are unchanged; only FP-exception traps are ignored).
+set_source_files_properties(neurons.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)
 if(TARGET vorloop_brain_plasticity)
   target_link_libraries(vorloop_brain PUBLIC vorloop_brain_plasticity)
   target_compile_definitions(vorloop_brain PUBLIC VL_HAVE_PLASTICITY=1)

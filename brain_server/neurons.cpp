@@ -171,8 +171,8 @@ struct SubstepConsts {
   double decay_half[kNumChannels];
 };
 
-__attribute__((target_clones("avx2", "default"))) void IntegrateAlpha(
-    const SubstepConsts& c, int n, double* __restrict v, double* __restrict g0,
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateAlpha(
+    const SubstepConsts c, int n, double* __restrict v, double* __restrict g0,
     double* __restrict g1, double* __restrict gam0, double* __restrict gam1) {
   for (int s = 0; s < c.substeps; ++s) {
     for (int j = 0; j < n; ++j) {
@@ -190,11 +190,9 @@ __attribute__((target_clones("avx2", "default"))) void IntegrateAlpha(
   }
 }
 
-__attribute__((target_clones("avx2", "default"))) void IntegrateExp(const SubstepConsts& c, int n,
-                                                                    double* __restrict v,
-                                                                    double* __restrict g0,
-                                                                    double* __restrict g1,
-                                                                    double* __restrict g2) {
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateExp(
+    const SubstepConsts c, int n, double* __restrict v, double* __restrict g0,
+    double* __restrict g1, double* __restrict g2) {
   for (int s = 0; s < c.substeps; ++s) {
     for (int j = 0; j < n; ++j) {
       const double g_ex_mid = g0[j] * c.decay_half[0];
