@@ -76,3 +76,18 @@ add_test(NAME tf_example_out_of_tree
                    -DFILES=${CMAKE_CURRENT_BINARY_DIR}/example-out-of-tree/libvl_tf_velocity_reflex.so
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/check_plugin_exports.cmake)
 set_tests_properties(tf_example_out_of_tree PROPERTIES FIXTURES_REQUIRED tf_sdk LABELS "slow" TIMEOUT 300)
+
+# Benchmark (not a test): per-window cost of the math and of each plugin's Step.
+if(VL_BUILD_BENCHMARKS AND TARGET vorloop::msgs)
+  add_executable(tf_bench bench_tf.cpp)
+  target_link_libraries(tf_bench PRIVATE vorloop::tf_host vorloop::tf vorloop::msgs benchmark::benchmark
+                                         vorloop::build_flags)
+  add_dependencies(tf_bench vl_tf_head_twist vl_tf_sensory_activity vl_tf_error_activity vl_tf_eye_twist)
+  target_compile_definitions(tf_bench PRIVATE
+    VL_TF_PLUGIN_head_twist="$<TARGET_FILE:vl_tf_head_twist>"
+    VL_TF_PLUGIN_sensory_activity="$<TARGET_FILE:vl_tf_sensory_activity>"
+    VL_TF_PLUGIN_error_activity="$<TARGET_FILE:vl_tf_error_activity>"
+    VL_TF_PLUGIN_eye_twist="$<TARGET_FILE:vl_tf_eye_twist>")
+  add_test(NAME tf_bench_smoke COMMAND tf_bench --benchmark_min_time=0.01)
+  set_tests_properties(tf_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 60)
+endif()

@@ -1,6 +1,7 @@
 // The plugin host against real plugins: the example plugin, a plugin written in C, and plugins
 // that break the contract (wrong ABI version, wrong port type, failing or throwing step).
 #include <cstdint>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -101,6 +102,21 @@ TEST(PluginHost, TheSameFileLoadsTwiceIndependently) {
   auto a = std::make_shared<const PluginLibrary>(VL_TF_C_ECHO_PLUGIN);
   auto b = std::make_shared<const PluginLibrary>(VL_TF_C_ECHO_PLUGIN);
   EXPECT_NE(&a->table(), &b->table());  // two private copies, two mappings
+}
+
+TEST(PluginHost, AFileReplacedByRenameLoadsTheNewCodeWhileTheOldStaysLoaded) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(::testing::TempDir()) / "tf_hot_swap";
+  fs::create_directories(dir);
+  const fs::path live = dir / "libvl_tf_live.so";
+  fs::copy_file(VL_TF_C_ECHO_PLUGIN, live, fs::copy_options::overwrite_existing);
+  const PluginLibrary v1(live);
+  fs::copy_file(VL_TF_THROWING_PLUGIN, dir / "next.so", fs::copy_options::overwrite_existing);
+  fs::rename(dir / "next.so", live);  // how a new build is installed: never cp over a loaded file
+  const PluginLibrary v2(live);
+  EXPECT_EQ(v1.id(), "org.vorloop.test.c_echo");
+  EXPECT_EQ(v2.id(), "org.vorloop.test.throwing");
+  fs::remove_all(dir);
 }
 
 TEST(PluginHost, RefusesAWrongAbiVersion) {
