@@ -202,8 +202,8 @@ ServeResult StepServerBase::Serve() {
     if ((seen_matched && matched == 0) || (seen_alive && alive == 0)) {
       result.end = ServeEnd::kOrchestratorLost;
       result.detail = "server '" + opts_.server + "': the orchestrator's request writer " +
-                      (matched == 0 ? "was unmatched" : "lost liveliness") + " after window " +
-                      std::to_string(expected == 0 ? 0 : expected - 1);
+                      (matched == 0 ? "was unmatched" : "lost liveliness") +
+                      " while expecting window " + std::to_string(expected);
       return result;
     }
     const auto idle_deadline = last_request + opts_.idle_timeout;
