@@ -86,13 +86,13 @@ struct BodyState::Impl {
   // Working copies of q and u during a window (the SimTK::State is updated at the window end).
   std::vector<double> q_, u_;
   // Fast path (semi_implicit_euler_window): frozen dynamics of the current window, sized once.
-  SimTK::Matrix M_;                                // mass matrix, kg·m²
-  std::vector<double> chol_;                       // its Cholesky factor L (row-major n×n)
-  SimTK::Vector bias_;                             // c(q, u) − τ_gravity, N·m
-  SimTK::Vector zero_u_;                           // zeros (no applied mobility forces / no q̈)
-  SimTK::Vector_<SimTK::SpatialVec> body_forces_;  // gravity per body
-  SimTK::RowVector_<SimTK::SpatialVec> J_gyro_;  // gyro frame Jacobian, angular rows in gyro frame
-  std::vector<double> udot_;                     // scratch: forces, then q̈
+  std::vector<double> chol_;  // mass matrix M, then its Cholesky factor L (row-major n×n), kg·m²
+  std::vector<double> bias_;  // c(q, u) − τ_gravity, N·m
+  // Per mobilized body, about the ground origin, in G: composite spatial inertia, composite
+  // inertial-minus-gravity force, hinge column.
+  std::vector<SimTK::SpatialInertia> inertia_O_;
+  std::vector<SimTK::SpatialVec> force_O_, hinge_O_;
+  std::vector<double> udot_;  // scratch: forces, then q̈
   // RK option only: Simbody's integrator, re-initialised from state_ every physics step, so it
   // carries nothing between steps (copies of a BodyState may share it; one thread at a time).
   std::shared_ptr<SimTK::Integrator> rk_;
@@ -141,6 +141,8 @@ struct BodyPlant::Impl {
   std::vector<std::string> joint_names_;  // joints_ names, then the virtual ones
   int version_index_{-1}, vergence_index_{-1};
   int left_eye_{-1}, right_eye_{-1};
+  std::vector<int> parent_of_body_;      // per mobilized body: parent's index (0 = Ground)
+  std::vector<int> u_of_body_;           // per mobilized body: its (single) u index
   SimTK::MobilizedBodyIndex gyro_body_;  // body carrying the gyro link (may be Ground)
   SimTK::Rotation R_CG_;                 // gyro link frame in that body's frame
   SimTK::State default_state_;
@@ -347,6 +349,14 @@ BodyPlant::Impl::Impl(const UrdfModel& urdf, const BodyConfig& config)
     j.u = b.getFirstUIndex(default_state_);
   }
   system_.realize(default_state_, Stage::Instance);
+  const int nb = matter_.getNumBodies();
+  parent_of_body_.assign(static_cast<size_t>(nb), 0);
+  u_of_body_.assign(static_cast<size_t>(nb), -1);
+  for (SimTK::MobilizedBodyIndex b(1); b < nb; ++b) {
+    const MobilizedBody& body = matter_.getMobilizedBody(b);
+    parent_of_body_[b] = body.getParentMobilizedBody().getMobilizedBodyIndex();
+    u_of_body_[b] = body.getFirstUIndex(default_state_);  // welds were merged: one u per body
+  }
 }
 
 int BodyPlant::Impl::joint_index(std::string_view name) const {
@@ -527,16 +537,54 @@ void BodyPlant::Impl::StepExact(State* state, JointState* sample) const {
   StoreBuffers(state);
 }
 
-// Fast path, setup per window: the mass matrix M(q), the bias b(q, u) = c(q, u) − τ_gravity(q)
-// and the gyro Jacobian, all from Simbody at the window's start state; M is Cholesky-factored.
+// Fast path, setup per window: the mass matrix M(q) and the bias forces c(q, u) − τ_gravity(q) at
+// the window's start state, by the composite-rigid-body method on Simbody's realized kinematics
+// (hinge columns H, spatial inertias, Coriolis and gyroscopic forces). Everything is taken about
+// the ground origin O and expressed in G, so composite inertias and forces are plain sums over
+// subtrees. (Simbody's own calcM/calcResidualForce operators allocate temporaries; this does
+// not.) M is then Cholesky-factored in place.
 void BodyPlant::Impl::FreezeDynamics(State* state) const {
   SimTK::State& s = state->state_;
   system_.realize(s, Stage::Velocity);
-  matter_.calcM(s, state->M_);
-  const int n = state->M_.nrow();
+  const Vec3 g(config_.gravity_m_s2[0], config_.gravity_m_s2[1], config_.gravity_m_s2[2]);
+  const int nb = matter_.getNumBodies();
+  for (SimTK::MobilizedBodyIndex b(1); b < nb; ++b) {
+    const MobilizedBody& body = matter_.getMobilizedBody(b);
+    const Vec3& p_GBo = body.getBodyOriginLocation(s);
+    state->inertia_O_[b] = body.getBodySpatialInertiaInGround(s).shift(-p_GBo);
+    // Velocity-dependent inertial force minus gravity, about Bo, then shifted to O.
+    SimTK::SpatialVec F = matter_.getTotalCentrifugalForces(s, b);
+    const double m = body.getBodyMass(s);
+    const Vec3 p_BoCm_G = body.getBodyRotation(s) * body.getBodyMassCenterStation(s);
+    F[0] -= p_BoCm_G % (m * g);
+    F[1] -= m * g;
+    F[0] += p_GBo % F[1];
+    state->force_O_[b] = F;
+    SimTK::SpatialVec h = body.getHCol(s, SimTK::MobilizerUIndex(0));
+    h[1] -= h[0] % p_GBo;  // velocity of the body point at O: v_O = v_Bo − ω × p_GBo
+    state->hinge_O_[b] = h;
+  }
+  for (int b = nb - 1; b >= 1; --b) {  // children have larger indices than their parents
+    const int parent = parent_of_body_[b];
+    if (parent > 0) {
+      state->inertia_O_[parent] += state->inertia_O_[b];
+      state->force_O_[parent] += state->force_O_[b];
+    }
+  }
+  const int n = static_cast<int>(state->u_.size());
   std::vector<double>& L = state->chol_;
-  for (int r = 0; r < n; ++r) {
-    for (int c = 0; c < n; ++c) L[r * n + c] = state->M_(r, c);
+  std::fill(L.begin(), L.end(), 0.0);
+  auto dot = [](const SimTK::SpatialVec& a, const SimTK::SpatialVec& b) {
+    return SimTK::dot(a[0], b[0]) + SimTK::dot(a[1], b[1]);
+  };
+  for (int b = 1; b < nb; ++b) {
+    const int j = u_of_body_[b];
+    state->bias_[j] = dot(state->hinge_O_[b], state->force_O_[b]);
+    const SimTK::SpatialVec Ih = state->inertia_O_[b] * state->hinge_O_[b];
+    for (int k = b; k > 0; k = parent_of_body_[k]) {  // M_jk ≠ 0 only for ancestors k of j
+      const int i = u_of_body_[k];
+      L[i * n + j] = L[j * n + i] = dot(state->hinge_O_[k], Ih);
+    }
   }
   for (int c = 0; c < n; ++c) {  // in-place Cholesky, M = L·Lᵀ (M is SPD for a valid model)
     for (int k = 0; k < c; ++k) L[c * n + c] -= L[c * n + k] * L[c * n + k];
@@ -546,33 +594,17 @@ void BodyPlant::Impl::FreezeDynamics(State* state) const {
       L[r * n + c] /= L[c * n + c];
     }
   }
-  state->body_forces_.setToZero();
-  const Vec3 g(config_.gravity_m_s2[0], config_.gravity_m_s2[1], config_.gravity_m_s2[2]);
-  for (SimTK::MobilizedBodyIndex b(1); b < matter_.getNumBodies(); ++b) {
-    const MobilizedBody& body = matter_.getMobilizedBody(b);
-    matter_.addInStationForce(s, b, body.getBodyMassCenterStation(s), body.getBodyMass(s) * g,
-                              state->body_forces_);
-  }
-  matter_.calcResidualForceIgnoringConstraints(s, state->zero_u_, state->body_forces_,
-                                               state->zero_u_, state->bias_);
-  if (gyro_body_.isValid() && gyro_body_ != SimTK::GroundIndex) {
-    matter_.calcFrameJacobian(s, gyro_body_, Vec3(0), state->J_gyro_);
-    const Rotation R_GW = ~R_CG_ * ~matter_.getMobilizedBody(gyro_body_).getBodyRotation(s);
-    for (int i = 0; i < n; ++i) state->J_gyro_[i][0] = R_GW * state->J_gyro_[i][0];
-  }
 }
 
 // Fast path, one physics step: u ← u + h·M⁻¹(τ − b·u − bias), q ← q + h·u, with M and bias frozen.
 void BodyPlant::Impl::StepFrozen(State* state, JointState* sample) const {
   ComputeTorques(state);
-  if (sample != nullptr) {  // spec 7.5: the state before the step
-    Vec3 w(0);
-    if (gyro_body_.isValid() && gyro_body_ != SimTK::GroundIndex) {
-      for (int i = 0; i < state->M_.nrow(); ++i) w += state->J_gyro_[i][0] * state->u_[i];
-    }
-    Sample(*state, w, sample);
+  if (sample != nullptr) {  // spec 7.5: the state before the step; the gyro from exact kinematics
+    StoreBuffers(state);
+    system_.realize(state->state_, Stage::Velocity);
+    Sample(*state, CalcGyro(state->state_), sample);
   }
-  const int n = state->M_.nrow();
+  const int n = static_cast<int>(state->u_.size());
   std::vector<double>& f = state->udot_;
   for (int i = 0; i < n; ++i) f[i] = -state->bias_[i];
   for (size_t i = 0; i < joints_.size(); ++i) {
@@ -651,13 +683,12 @@ void BodyPlant::Impl::InitState(State* s) const {
   const int nq = default_state_.getNQ(), nu = default_state_.getNU();
   s->q_.assign(static_cast<size_t>(nq), 0.0);
   s->u_.assign(static_cast<size_t>(nu), 0.0);
-  s->M_.resize(nu, nu);
   s->chol_.assign(static_cast<size_t>(nu * nu), 0.0);
-  s->bias_.resize(nu);
-  s->zero_u_.resize(nu);
-  s->zero_u_.setToZero();
-  s->body_forces_.resize(matter_.getNumBodies());
-  s->J_gyro_.resize(nu);
+  s->bias_.assign(static_cast<size_t>(nu), 0.0);
+  const size_t nb = static_cast<size_t>(matter_.getNumBodies());
+  s->inertia_O_.assign(nb, SimTK::SpatialInertia());
+  s->force_O_.assign(nb, SimTK::SpatialVec(Vec3(0), Vec3(0)));
+  s->hinge_O_.assign(nb, SimTK::SpatialVec(Vec3(0), Vec3(0)));
   s->udot_.assign(static_cast<size_t>(nu), 0.0);
   s->step_ = 0;
   s->window_ = 0;

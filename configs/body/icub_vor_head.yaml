@@ -4,7 +4,12 @@ urdf: icub_vor_head.urdf            # relative to this file
 physics:
   step_us: 1000                     # physics and servo step (spec 7.6: Gazebo/ODE 1 ms)
   window_steps: 10                  # 10 physics steps per 10 ms co-simulation window
-  integrator: semi_implicit_euler   # reference (spec 7.6); or rk_merson (Simbody, error-controlled)
+  # semi_implicit_euler: the spec 7.6 reference (Simbody forward dynamics every 1 ms step).
+  # semi_implicit_euler_window: the same scheme with M(q) and the bias forces evaluated once per
+  #   window; exact for this model (parallel yaw axes: M constant, no bias), measured equal to the
+  #   reference within 4e-15 over 6 s (tests/body/test_reference.cpp), and ~10x faster.
+  # rk_merson: Simbody's error-controlled RK-Merson between the 1 ms servo updates (slow).
+  integrator: semi_implicit_euler_window
   rk_accuracy: 1.0e-6
   gravity_m_s2: [0, 0, -9.8]
 

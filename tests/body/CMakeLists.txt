@@ -5,5 +5,5 @@ vl_add_gtest(body_reference_tests SOURCES test_reference.cpp LIBS vorloop::body
              LABELS "unit;fast" TIMEOUT 120)
 target_compile_definitions(body_reference_tests PRIVATE ${_body_test_defs})
 
-vl_add_gtest(body_tests SOURCES test_urdf.cpp LIBS vorloop::body LABELS "unit;fast" TIMEOUT 60)
+vl_add_gtest(body_tests SOURCES test_urdf.cpp test_plant.cpp alloc_counter.cpp LIBS vorloop::body LABELS "unit;fast" TIMEOUT 60)
 target_compile_definitions(body_tests PRIVATE ${_body_test_defs})
