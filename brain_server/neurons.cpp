@@ -210,6 +210,24 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
   }
 }
 
+/// IntegrateExp with g_3 = 0 (same operations for the other terms: adding 0 * E_3 and 0 to
+/// g_tot is exact, so both kernels give identical results when g_3 is 0).
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateExp2(
+    const SubstepConsts c, int n, double* __restrict v, double* __restrict g0,
+    double* __restrict g1) {
+  for (int s = 0; s < c.substeps; ++s) {
+    for (int j = 0; j < n; ++j) {
+      const double g_ex_mid = g0[j] * c.decay_half[0];
+      const double g_in_mid = g1[j] * c.decay_half[1];
+      g0[j] *= c.decay_sub[0];
+      g1[j] *= c.decay_sub[1];
+      const double g_tot = c.g_l + g_ex_mid + g_in_mid;
+      const double v_inf = (c.gl_el_ie + g_ex_mid * c.e_rev[0] + g_in_mid * c.e_rev[1]) / g_tot;
+      v[j] = v_inf + (v[j] - v_inf) * ExpNonPositive(-c.dt_over_c * g_tot);
+    }
+  }
+}
+
 }  // namespace
 
 void Population::EvolveLif(int64_t step, StepSpikes& out) {
@@ -260,8 +278,16 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
     IntegrateAlpha(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data(),
                    scratch_[3].data(), scratch_[4].data());
   } else {
-    IntegrateExp(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data(),
-                 scratch_[3].data());
+    // The third channel carries no conductance in the default network (IO->PC and PC->VN
+    // teaching weights are 0): integrate it only if some active neuron has g_3 != 0.
+    bool third_active = false;
+    for (int j = 0; j < n_active; ++j) third_active |= scratch_[3][j] != 0.0;
+    if (third_active) {
+      IntegrateExp(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data(),
+                   scratch_[3].data());
+    } else {
+      IntegrateExp2(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data());
+    }
   }
   for (int j = 0; j < n_active; ++j) {
     const int i = active_[j];
