@@ -11,6 +11,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -276,6 +277,60 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
   const auto st = proc->WaitFor(5s);
   ASSERT_TRUE(st);
   EXPECT_TRUE(st->ok()) << st->Describe();
+}
+
+// Inputs are matched to their window by the window index, whatever the arrival order: the
+// input of window 0 arrives after its request and after the input of window 1.
+TEST_P(LockstepTest, InputsAreMatchedToTheirWindowInAnyArrivalOrder) {
+  auto proc = StartPeer("serve", "brain", "brain");
+  vt::Participant& p = Orchestrator();
+  auto hello = p.MakeReader<msg::ServerHello>(vt::topics::Hello("brain"), "vl_latched");
+  auto raw_in = p.MakeWriter<msg::BrainInput>(vt::topics::Input("brain"));
+  auto raw_req = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("brain"));
+  auto raw_reply = p.MakeReader<msg::StepReply>(vt::topics::StepReply("brain"));
+  auto raw_out = p.MakeReader<msg::BrainOutput>(vt::topics::Output("brain"));
+  msg::ServerHello h;
+  ASSERT_TRUE(hello->WaitTake(&h, 20s)) << "no hello";
+  const auto t0 = Clock::now();
+  while (raw_reply->matched_writers() == 0 || raw_req->matched_readers() == 0 ||
+         raw_in->matched_readers() == 0 || raw_out->matched_writers() == 0) {
+    ASSERT_LT(Clock::now() - t0, 10s) << "raw endpoints did not match";
+    std::this_thread::sleep_for(5ms);
+  }
+  msg::BrainInput in0, in1;
+  FillBrainInput(0, &in0);
+  in0.run_id(run_id_);
+  in0.window(0);
+  FillBrainInput(1, &in1);
+  in1.run_id(run_id_);
+  in1.window(1);
+  msg::StepRequest req;
+  req.run_id(run_id_);
+  req.server("brain");
+  req.window(0);
+  req.duration_ns(10'000'000);
+  ASSERT_TRUE(raw_req->Write(req));
+  std::this_thread::sleep_for(100ms);  // the request waits for its input
+  msg::StepReply reply;
+  EXPECT_FALSE(raw_reply->Take(&reply)) << "replied before its input arrived";
+  ASSERT_TRUE(raw_in->Write(in1));
+  std::this_thread::sleep_for(50ms);
+  EXPECT_FALSE(raw_reply->Take(&reply)) << "window 0 ran with the input of window 1";
+  ASSERT_TRUE(raw_in->Write(in0));
+  ASSERT_TRUE(raw_reply->WaitTake(&reply, 5s));
+  EXPECT_EQ(reply.status(), msg::STEP_OK) << reply.detail();
+  EXPECT_EQ(reply.window(), 0u);
+  msg::BrainOutput out;
+  ASSERT_TRUE(raw_out->WaitTake(&out, 5s));
+  ExpectBrainOutput(0, in0, out);
+
+  req.window(1);  // its input is already buffered
+  ASSERT_TRUE(raw_req->Write(req));
+  ASSERT_TRUE(raw_reply->WaitTake(&reply, 5s));
+  EXPECT_EQ(reply.status(), msg::STEP_OK) << reply.detail();
+  EXPECT_EQ(reply.expected_window(), 2u);
+  ASSERT_TRUE(raw_out->WaitTake(&out, 5s));
+  ExpectBrainOutput(1, in1, out);
 }
 
 // kill -9 of one server mid-run: the barrier reports it at once (pidfd), with name and window,
