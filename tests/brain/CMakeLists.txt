@@ -24,3 +24,9 @@ if(VL_BUILD_BENCHMARKS)
     set_tests_properties(bench_brain_smoke PROPERTIES LABELS "bench" TIMEOUT 120)
   endif()
 endif()
+
+if(VL_BUILD_TESTS)
+  vl_add_gtest(brain_offline_test SOURCES offline_test.cpp LIBS vorloop::brain nlohmann_json::nlohmann_json
+               LABELS "unit;fast" TIMEOUT 60)
+  target_compile_definitions(brain_offline_test PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
