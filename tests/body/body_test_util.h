@@ -6,6 +6,7 @@
 #include <functional>
 #include <memory>
 #include <numbers>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -65,7 +66,7 @@ inline std::unique_ptr<BodyPlant> MakeVorPlant(
 
 /// Spec 1.2 loop: the commands of window n are computed by `tf(t_tf_s, last sample)` with the
 /// TF time argument t_tf = T_{n−1} (start of the window just simulated); window 0 has none.
-/// Returns the samples of all windows.
+/// Returns the samples of all windows; throws if the plant rejects a command.
 inline std::vector<JointState> RunClosedLoop(
     const BodyPlant& plant, int64_t windows,
     const std::function<void(double t_tf_s, const JointState& last, std::vector<JointCommand>*)>&
@@ -79,7 +80,9 @@ inline std::vector<JointState> RunClosedLoop(
   for (int64_t n = 0; n < windows; ++n) {
     commands.clear();
     if (n > 0) tf(static_cast<double>(n - 1) * window_s, sample, &commands);
-    EXPECT_TRUE(plant.StepWindow(commands, &state, &sample));
+    if (!plant.StepWindow(commands, &state, &sample)) {
+      throw std::runtime_error("window " + std::to_string(n) + ": a command was rejected");
+    }
     out.push_back(sample);
   }
   return out;

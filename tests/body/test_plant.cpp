@@ -60,8 +60,9 @@ TEST_P(RotorIntegrators, ConstantTorqueMatchesClosedForm) {
 // same discrete loop (PID at the start of each 1 ms step, semi-implicit Euler), and against the
 // continuous P + damping closed form u → K_p·ω/(K_p + b)·(1 − e^{−(K_p + b)t/I}) with K_i = K_d =
 // 0.
-TEST_P(RotorIntegrators, VelocityPidMatchesRecurrenceAndClosedForm) {
-  if (GetParam() == "rk_merson") GTEST_SKIP() << "the recurrence is the semi-implicit scheme";
+class RotorSemiImplicit : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(RotorSemiImplicit, VelocityPidMatchesRecurrenceAndClosedForm) {
   const double izz = 0.01, b = 1.0, target = 1.0;
   const auto plant = MakeRotor(izz, b, R"(
 sensors: {joint_state_lag_steps: 0}
@@ -107,6 +108,8 @@ servos: {rotor: {velocity: {kp: 2}}}
   }
 }
 
+INSTANTIATE_TEST_SUITE_P(Both, RotorSemiImplicit,
+                         ::testing::Values("semi_implicit_euler", "semi_implicit_euler_window"));
 INSTANTIATE_TEST_SUITE_P(All, RotorIntegrators,
                          ::testing::Values("semi_implicit_euler", "semi_implicit_euler_window",
                                            "rk_merson"));
