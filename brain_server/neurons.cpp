@@ -233,100 +233,114 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
 void Population::EvolveLif(int64_t step, StepSpikes& out) {
   const LifParams& p = params_;
   const bool alpha = IsAlpha(model_);
-  const int n_ch = input_.channels;
-  double* in_ch[kNumChannels] = {nullptr, nullptr, nullptr};
-  for (int c = 0; c < n_ch; ++c) in_ch[c] = input_.Slot(c, step);
-  const double tau[kNumChannels] = {p.tau_ex_ms, p.tau_in_ms, p.tau_3_ms};
-  const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
-  double* g[kNumChannels] = {g_nS_[0].data(), g_nS_[1].data(),
-                             n_ch > 2 ? g_nS_[2].data() : nullptr};
-  double* gam[2] = {alpha ? gamma_nS_per_ms_[0].data() : nullptr,
-                    alpha ? gamma_nS_per_ms_[1].data() : nullptr};
-  double* v = v_mV_.data();
+  const int n = size_;
+  double* const v = v_mV_.data();
+  double* const g0 = g_nS_[0].data();
+  double* const g1 = g_nS_[1].data();
+  double* const g2 = alpha ? nullptr : g_nS_[2].data();
+  double* const gam0 = alpha ? gamma_nS_per_ms_[0].data() : nullptr;
+  double* const gam1 = alpha ? gamma_nS_per_ms_[1].data() : nullptr;
+  double* const in0 = input_.Slot(0, step);
+  double* const in1 = input_.Slot(1, step);
+  double* const in2 = alpha ? nullptr : input_.Slot(2, step);
 
   // 1. Integrate (k h, (k+1) h] with no input inside the step (spec 3.5, 3.6). Quiet neurons
-  // (see quiet_bound_) take the exact leak propagator; the others are gathered into scratch arrays
-  // and integrated with the sub-step exponential scheme.
+  // (see quiet_bound_) take the exact leak propagator; the others are integrated with the sub-step
+  // exponential scheme, in place if all are active, else gathered into scratch arrays.
+  const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
+  const double bound = quiet_bound_;
   int n_active = 0;
-  for (int i = 0; i < size_; ++i) {
-    const double drive = alpha ? g[0][i] + g[1][i] + gam[0][i] * tau[0] + gam[1][i] * tau[1]
-                               : g[0][i] + g[1][i] + g[2][i];
-    if (drive < quiet_bound_) {
-      for (int c = 0; c < n_ch; ++c) g[c][i] = 0.0;
-      if (alpha) gam[0][i] = gam[1][i] = 0.0;
-      v[i] = v_inf_leak + (v[i] - v_inf_leak) * leak_decay_step_;
-      continue;
-    }
-    active_[n_active] = i;
-    scratch_[0][n_active] = v[i];
-    scratch_[1][n_active] = g[0][i];
-    scratch_[2][n_active] = g[1][i];
-    scratch_[3][n_active] = alpha ? gam[0][i] : g[2][i];
-    if (alpha) scratch_[4][n_active] = gam[1][i];
-    ++n_active;
-  }
-  SubstepConsts c{substeps_,
-                  dt_sub_ms_,
-                  0.5 * dt_sub_ms_,
-                  dt_sub_ms_ / p.C_m_pF,
-                  p.g_L_nS,
-                  p.g_L_nS * p.E_L_mV + p.I_e_pA,
-                  {p.E_ex_mV, p.E_in_mV, p.E_3_mV},
-                  {decay_sub_[0], decay_sub_[1], decay_sub_[2]},
-                  {decay_half_[0], decay_half_[1], decay_half_[2]}};
   if (alpha) {
-    IntegrateAlpha(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data(),
-                   scratch_[3].data(), scratch_[4].data());
+    const double tau0 = p.tau_ex_ms, tau1 = p.tau_in_ms;
+    for (int i = 0; i < n; ++i) {
+      const double drive = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1;
+      if (drive < bound) {
+        g0[i] = g1[i] = gam0[i] = gam1[i] = 0.0;
+        v[i] = v_inf_leak + (v[i] - v_inf_leak) * leak_decay_step_;
+      } else {
+        active_[n_active++] = i;
+      }
+    }
+  } else {
+    for (int i = 0; i < n; ++i) {
+      const double drive = g0[i] + g1[i] + g2[i];
+      if (drive < bound) {
+        g0[i] = g1[i] = g2[i] = 0.0;
+        v[i] = v_inf_leak + (v[i] - v_inf_leak) * leak_decay_step_;
+      } else {
+        active_[n_active++] = i;
+      }
+    }
+  }
+  const SubstepConsts c{substeps_,
+                        dt_sub_ms_,
+                        0.5 * dt_sub_ms_,
+                        dt_sub_ms_ / p.C_m_pF,
+                        p.g_L_nS,
+                        p.g_L_nS * p.E_L_mV + p.I_e_pA,
+                        {p.E_ex_mV, p.E_in_mV, p.E_3_mV},
+                        {decay_sub_[0], decay_sub_[1], decay_sub_[2]},
+                        {decay_half_[0], decay_half_[1], decay_half_[2]}};
+  const bool in_place = n_active == n;
+  double* const field[5] = {v, g0, g1, alpha ? gam0 : g2, alpha ? gam1 : nullptr};
+  double* work[5];
+  const int n_fields = alpha ? 5 : 4;
+  for (int f = 0; f < n_fields; ++f) {
+    work[f] = in_place ? field[f] : scratch_[f].data();
+    if (!in_place) {
+      for (int j = 0; j < n_active; ++j) work[f][j] = field[f][active_[j]];
+    }
+  }
+  if (alpha) {
+    IntegrateAlpha(c, n_active, work[0], work[1], work[2], work[3], work[4]);
   } else {
     // The third channel carries no conductance in the default network (IO->PC and PC->VN
     // teaching weights are 0): integrate it only if some active neuron has g_3 != 0.
     bool third_active = false;
-    for (int j = 0; j < n_active; ++j) third_active |= scratch_[3][j] != 0.0;
+    for (int j = 0; j < n_active; ++j) third_active |= work[3][j] != 0.0;
     if (third_active) {
-      IntegrateExp(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data(),
-                   scratch_[3].data());
+      IntegrateExp(c, n_active, work[0], work[1], work[2], work[3]);
     } else {
-      IntegrateExp2(c, n_active, scratch_[0].data(), scratch_[1].data(), scratch_[2].data());
+      IntegrateExp2(c, n_active, work[0], work[1], work[2]);
     }
   }
-  for (int j = 0; j < n_active; ++j) {
-    const int i = active_[j];
-    v[i] = scratch_[0][j];
-    g[0][i] = scratch_[1][j];
-    g[1][i] = scratch_[2][j];
-    if (alpha) {
-      gam[0][i] = scratch_[3][j];
-      gam[1][i] = scratch_[4][j];
-    } else {
-      g[2][i] = scratch_[3][j];
+  if (!in_place) {
+    for (int f = 0; f < n_fields; ++f) {
+      for (int j = 0; j < n_active; ++j) field[f][active_[j]] = work[f][j];
     }
   }
 
-  for (int i = 0; i < size_; ++i) {
-    // 2. Exponential models: input jumps of step k before the threshold test.
-    if (!alpha) {
-      for (int ch = 0; ch < n_ch; ++ch) {
-        g[ch][i] += in_ch[ch][i];
-        in_ch[ch][i] = 0.0;
-      }
-    }
-    // 3. Refractory clamp, else threshold test at the grid point.
-    if (ref_steps_left_[i] > 0) {
-      --ref_steps_left_[i];
-      v[i] = p.V_reset_mV;
-    } else if (v[i] >= p.V_th_mV) {
-      ref_steps_left_[i] = static_cast<int16_t>(n_ref_steps_);
-      v[i] = p.V_reset_mV;
-      out.Push(i, 1);
-    }
-    // 4. Alpha model: input jumps after the threshold test (gamma += n w e / tau).
-    if (alpha) {
-      for (int ch = 0; ch < 2; ++ch) {
-        gam[ch][i] += in_ch[ch][i] * alpha_jump_[ch];
-        in_ch[ch][i] = 0.0;
-      }
+  // 2. Exponential models: input jumps of step k before the threshold test.
+  if (!alpha) {
+    for (int i = 0; i < n; ++i) {
+      g0[i] += in0[i];
+      g1[i] += in1[i];
+      g2[i] += in2[i];
     }
   }
+  // 3. Refractory clamp, else threshold test at the grid point.
+  const double v_th = p.V_th_mV, v_reset = p.V_reset_mV;
+  for (int i = 0; i < n; ++i) {
+    if (ref_steps_left_[i] > 0) {
+      --ref_steps_left_[i];
+      v[i] = v_reset;
+    } else if (v[i] >= v_th) {
+      ref_steps_left_[i] = static_cast<int16_t>(n_ref_steps_);
+      v[i] = v_reset;
+      out.Push(i, 1);
+    }
+  }
+  // 4. Alpha model: input jumps after the threshold test (gamma += n w e / tau).
+  if (alpha) {
+    const double j0 = alpha_jump_[0], j1 = alpha_jump_[1];
+    for (int i = 0; i < n; ++i) {
+      gam0[i] += in0[i] * j0;
+      gam1[i] += in1[i] * j1;
+    }
+  }
+  std::fill(in0, in0 + n, 0.0);
+  std::fill(in1, in1 + n, 0.0);
+  if (in2) std::fill(in2, in2 + n, 0.0);
 }
 
 }  // namespace vorloop::brain
