@@ -6,6 +6,8 @@
 //
 // bare:    this process writes StepRequest{k} to a pong process (this binary, --pong), which
 //          answers StepReply{k} (WaitSet wake-up, take, write): one message each way.
+// fanout2: the same to two pongs at once (one message each way per peer): the floor for any
+//          barrier over two servers.
 // barrier: Barrier::Step(k) with two no-work servers (transport_test_peer brain + body): per
 //          server an input and a request out, an output and a reply back; both in parallel.
 // Targets (issue 4): barrier median <= 1.3 x bare median, barrier p99 <= 500 us.
@@ -41,13 +43,13 @@ vt::TransportConfig Config(int domain, const std::string& profile) {
   return cfg;
 }
 
-int Pong(int domain, const std::string& profile) {
-  vt::Participant p(Config(domain, profile), "vl_bench_pong");
-  auto requests = p.MakeReader<msg::StepRequest>(vt::topics::StepRequest("pong"));
-  auto replies = p.MakeWriter<msg::StepReply>(vt::topics::StepReply("pong"));
+int Pong(int domain, const std::string& profile, const std::string& name) {
+  vt::Participant p(Config(domain, profile), "vl_bench_" + name);
+  auto requests = p.MakeReader<msg::StepRequest>(vt::topics::StepRequest(name));
+  auto replies = p.MakeWriter<msg::StepReply>(vt::topics::StepReply(name));
   msg::StepRequest req;
   msg::StepReply reply;
-  reply.server("pong");
+  reply.server(name);
   while (requests->WaitTake(&req, 30s)) {
     if (req.window() == kStopWindow) return 0;
     reply.run_id(req.run_id());
@@ -78,8 +80,11 @@ std::string Measure(const Bench& b, const fs::path& self) {
     return s;
   };
   const std::string d = std::to_string(domain);
-  vt::ChildProcess pong(
-      spec(self.string(), {"--pong", "--domain", d, "--profile", b.profile}, "pong"));
+  const auto pong_spec = [&](const std::string& name) {
+    return spec(self.string(), {"--pong", name, "--domain", d, "--profile", b.profile}, name);
+  };
+  vt::ChildProcess pong(pong_spec("pong"));
+  vt::ChildProcess pong2(pong_spec("pong2"));
   const auto peer = [&](const std::string& role) {
     return spec(VL_TEST_PEER,
                 {"--mode", "serve", "--role", role, "--name", role, "--domain", d, "--profile",
@@ -92,6 +97,8 @@ std::string Measure(const Bench& b, const fs::path& self) {
   vt::Participant p(Config(domain, b.profile), "vl_bench_orchestrator");
   auto ping = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("pong"));
   auto pong_replies = p.MakeReader<msg::StepReply>(vt::topics::StepReply("pong"));
+  auto ping2 = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("pong2"));
+  auto pong2_replies = p.MakeReader<msg::StepReply>(vt::topics::StepReply("pong2"));
   vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id);
   vt::ServerClient<msg::JointCommands, msg::JointState> body(p, "body", run_id);
   brain.WatchProcess(&brain_proc);
@@ -100,7 +107,8 @@ std::string Measure(const Bench& b, const fs::path& self) {
   const vt::BarrierResult ready = barrier.WaitReady();
   if (!ready.ok) throw std::runtime_error(ready.detail);
   const auto t0 = Clock::now();
-  while (ping->matched_readers() == 0 || pong_replies->matched_writers() == 0) {
+  while (ping->matched_readers() == 0 || pong_replies->matched_writers() == 0 ||
+         ping2->matched_readers() == 0 || pong2_replies->matched_writers() == 0) {
     if (Clock::now() - t0 > 20s) throw std::runtime_error("pong did not match within 20 s");
     std::this_thread::sleep_for(5ms);
   }
@@ -116,7 +124,7 @@ std::string Measure(const Bench& b, const fs::path& self) {
     c.mode(msg::JOINT_VELOCITY);
   }
 
-  vt::LogHistogram bare, step;
+  vt::LogHistogram bare, fanout, step;
   msg::StepRequest req;
   req.run_id(run_id);
   req.server("pong");
@@ -136,6 +144,18 @@ std::string Measure(const Bench& b, const fs::path& self) {
       if (done >= 0) bare.Record(Clock::now() - s);
       ++k_bare;
     }
+    for (int i = 0; i < n; ++i) {  // one request/reply each to two pongs, in parallel
+      req.window(k_bare);
+      const auto s = Clock::now();
+      if (!ping->Write(req) || !ping2->Write(req)) throw std::runtime_error("ping write failed");
+      for (auto* r : {pong_replies.get(), pong2_replies.get()}) {
+        do {
+          if (!r->WaitTake(&reply, 5s)) throw std::runtime_error("pong timed out");
+        } while (reply.window() != k_bare);
+      }
+      if (done >= 0) fanout.Record(Clock::now() - s);
+      ++k_bare;
+    }
     for (int i = 0; i < n; ++i) {  // barrier windows
       const auto s = Clock::now();
       const vt::BarrierResult r = barrier.Step(k_barrier++);
@@ -146,9 +166,12 @@ std::string Measure(const Bench& b, const fs::path& self) {
   }
   req.window(kStopWindow);
   ping->Write(req);
+  ping2->Write(req);
   ping->WaitAcknowledged(1s);
+  ping2->WaitAcknowledged(1s);
   barrier.Shutdown("bench done");
   pong.WaitFor(5s);
+  pong2.WaitFor(5s);
   brain_proc.WaitFor(5s);
   body_proc.WaitFor(5s);
   fs::remove_all(dir);
@@ -162,8 +185,9 @@ std::string Measure(const Bench& b, const fs::path& self) {
                 "\"barrier_p99_max_us\":500,\"pass\":%s",
                 ratio, p99_us, (ratio <= 1.3 && p99_us <= 500) ? "true" : "false");
   return "{\"profile\":\"" + b.profile + "\",\"windows\":" + std::to_string(b.windows) +
-         ",\"bare_rtt\":" + bare.ToJson() + ",\"barrier_step\":" + step.ToJson() +
-         ",\"barrier_stages\":" + barrier.TimingsJson() + "," + buf + "}";
+         ",\"bare_rtt\":" + bare.ToJson() + ",\"fanout2_rtt\":" + fanout.ToJson() +
+         ",\"barrier_step\":" + step.ToJson() + ",\"barrier_stages\":" + barrier.TimingsJson() +
+         "," + buf + "}";
 }
 
 }  // namespace
@@ -175,6 +199,7 @@ int main(int argc, char** argv) {
     int domain = -1;
     Bench b;
     bool pong = false;
+    std::string pong_name;
     for (size_t i = 0; i < args.size(); ++i) {
       const auto value = [&]() -> std::string {
         if (i + 1 >= args.size()) throw std::invalid_argument(args[i] + " needs a value");
@@ -182,6 +207,7 @@ int main(int argc, char** argv) {
       };
       if (args[i] == "--pong") {
         pong = true;
+        pong_name = value();
       } else if (args[i] == "--profile") {
         profile = value();
       } else if (args[i] == "--domain") {
@@ -196,7 +222,7 @@ int main(int argc, char** argv) {
       }
     }
     if (b.windows < 1 || b.block < 1) throw std::invalid_argument("--windows/--block must be >= 1");
-    if (pong) return Pong(domain, profile);
+    if (pong) return Pong(domain, profile, pong_name);
     const fs::path self = fs::read_symlink("/proc/self/exe");
     std::vector<std::string> profiles = profile.empty()
                                             ? std::vector<std::string>{"shm", "udp_loopback"}
