@@ -16,7 +16,7 @@ target_include_directories(vorloop_body PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_features(vorloop_body PUBLIC cxx_std_20)
 target_link_libraries(vorloop_body
   PUBLIC vorloop::common
-  PRIVATE vorloop::simbody urdfdom::urdfdom_model tinyxml2::tinyxml2 vorloop::build_flags)
+  PRIVATE vorloop::simbody vorloop::tf urdfdom::urdfdom_model tinyxml2::tinyxml2 vorloop::build_flags)
 
 add_executable(body_server main.cpp)
 target_link_libraries(body_server PRIVATE vorloop::body vorloop::build_flags)

@@ -5,10 +5,11 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
-#include <numbers>
 #include <sstream>
 #include <stdexcept>
 #include <string_view>
+
+#include "transfer_functions/vor_tfs.h"
 
 namespace vorloop::body {
 namespace {
@@ -120,14 +121,6 @@ std::string JsonString(const std::string& s) {
 
 }  // namespace
 
-double HeadTwistCommand(double t_s, double p_h_rad) {
-  constexpr double kAmplitude_rad = 0.8;
-  constexpr double kPiCode = 3.141592;  // truncated constant of the original code (spec Q19)
-  const double v_d = -std::cos(2 * std::numbers::pi * t_s) * kAmplitude_rad * 2 * kPiCode;
-  const double p_d = -std::sin(2 * std::numbers::pi * t_s) * kAmplitude_rad;
-  return v_d > 0 ? v_d * (1 + 2 * (p_d - p_h_rad)) : v_d * (1 - 2 * (p_d - p_h_rad));
-}
-
 std::vector<TimedCommand> ReadCommandCsv(const std::filesystem::path& file,
                                          const BodyPlant& plant) {
   std::ifstream in(file);
@@ -196,6 +189,7 @@ int RunBodyServerMain(int argc, char** argv) {
     const std::vector<TimedCommand> commands =
         o.commands.empty() ? std::vector<TimedCommand>{} : ReadCommandCsv(o.commands, *plant);
     const int head = o.drive.empty() ? -1 : plant->joint_index("neck_yaw");
+    const tf::HeadTwistParams head_twist;  // spec 6.1 defaults
 
     std::filesystem::create_directories(o.out);
     const std::filesystem::path csv_path = o.out / "joint_states.csv";
@@ -226,8 +220,8 @@ int RunBodyServerMain(int argc, char** argv) {
       // evaluated with the TF time argument T_{k−1}; window 0 holds the initial position.
       if (head >= 0 && k > 0) {
         const double t_tf_s = static_cast<double>(k - 1) * h_s * plant->window_steps();
-        batch.push_back(
-            {head, CommandMode::kVelocity, HeadTwistCommand(t_tf_s, sample.position[head])});
+        batch.push_back({head, CommandMode::kVelocity,
+                         tf::HeadTwistCommand(t_tf_s, sample.position[head], head_twist)});
       }
       const auto t0 = std::chrono::steady_clock::now();
       if (!plant->StepWindow(batch, &state, &sample)) ++rejected;

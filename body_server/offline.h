@@ -11,13 +11,6 @@
 
 namespace vorloop::body {
 
-/// Head-twist velocity command of neck_yaw (spec 6.1), rad/s, for the TF time argument t_s (start
-/// of the window just simulated) and the sensed neck_yaw angle p_h_rad:
-///   v_d = −cos(2πt)·0.8·2·3.141592,  p_d = −sin(2πt)·0.8,  ω* = v_d·(1 ± 2·(p_d − p_h)), + if v_d
-///   > 0.
-/// Local copy of the formula (the TF room's vorloop_tf library was not available to link here).
-double HeadTwistCommand(double t_s, double p_h_rad);
-
 /// A CSV row `window,joint,mode,value`, resolved against a plant.
 struct TimedCommand {
   int64_t window{0};
@@ -29,7 +22,8 @@ struct TimedCommand {
 /// std::runtime_error "file:line: ..." naming the field, the value and what was expected.
 std::vector<TimedCommand> ReadCommandCsv(const std::filesystem::path& file, const BodyPlant& plant);
 
-/// The CLI: `body_server --offline --urdf U --config C (--commands CSV | --drive head-sine
+/// The CLI (the head twist is tf::HeadTwistCommand of transfer_functions/vor_tfs.h, spec 6.1):
+/// `body_server --offline --urdf U --config C (--commands CSV | --drive head-sine
 /// [--commands EYES.csv]) [--windows N] --out DIR`. Returns the process exit code.
 int RunBodyServerMain(int argc, char** argv);
 

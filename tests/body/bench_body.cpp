@@ -5,7 +5,6 @@
 #include <cmath>
 #include <numbers>
 
-#include "body_server/offline.h"
 #include "tests/body/body_test_util.h"
 
 namespace vorloop::body {
@@ -23,7 +22,7 @@ void BM_Window(benchmark::State& bench, const char* integrator) {
   for (auto _ : bench) {
     // The head twist closed loop plus a sinusoidal eye command, as in the experiment.
     const double t_s = static_cast<double>(n++) * 0.01;
-    commands[0].value = HeadTwistCommand(t_s, sample.position[head]);
+    commands[0].value = test::HeadTwist(t_s, sample.position[head]);
     commands[1].value = 5.0 * std::sin(2 * std::numbers::pi * t_s);
     plant->StepWindow(commands, 2, &state, &sample);
     benchmark::DoNotOptimize(sample.position.data());

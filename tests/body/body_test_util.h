@@ -13,11 +13,17 @@
 #include "body_server/body_plant.h"
 #include "body_server/urdf_model.h"
 #include "common/config.h"
+#include "transfer_functions/vor_tfs.h"
 
 namespace vorloop::body::test {
 
 inline std::string RepoPath(const std::string& relative) {
   return std::string(VL_SOURCE_DIR) + "/" + relative;
+}
+
+/// The head twist of spec 6.1 with its default parameters (the TF room's implementation).
+inline double HeadTwist(double t_tf_s, double p_h_rad) {
+  return tf::HeadTwistCommand(t_tf_s, p_h_rad, tf::HeadTwistParams{});
 }
 
 /// One rotor about the vertical z axis: inertia izz about the axis (COM on the axis), damping b.

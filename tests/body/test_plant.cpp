@@ -5,7 +5,6 @@
 
 #include <cmath>
 
-#include "body_server/offline.h"
 #include "tests/body/alloc_counter.h"
 #include "tests/body/body_test_util.h"
 
@@ -229,7 +228,7 @@ TEST(PlantJoints, LockedJointsStayAtZeroAndRejectCommands) {
   const int head = plant->joint_index("neck_yaw");
   for (int w = 0; w < 200; ++w) {
     const JointCommand c{head, CommandMode::kVelocity,
-                         HeadTwistCommand(w * 0.01, js.position[head])};
+                         test::HeadTwist(w * 0.01, js.position[head])};
     ASSERT_TRUE(plant->ApplyCommands(&c, 1, &s));
     plant->AdvanceWindow(&s, &js);
     for (const char* name : {"neck_pitch", "neck_roll", "eye_tilt"}) {
@@ -291,7 +290,7 @@ TEST(PlantState, CheckpointRestoreIsBitExact) {
     const int version = plant->joint_index("eye_version");
     auto window = [&](int w) {
       const JointCommand c[] = {
-          {head, CommandMode::kVelocity, HeadTwistCommand(w * 0.01, js.position[head])},
+          {head, CommandMode::kVelocity, test::HeadTwist(w * 0.01, js.position[head])},
           {version, CommandMode::kVelocity, std::sin(w * 0.05)}};
       EXPECT_TRUE(plant->StepWindow(c, 2, &s, &js));
       return js;

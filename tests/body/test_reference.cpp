@@ -6,7 +6,6 @@
 
 #include <tuple>
 
-#include "body_server/offline.h"
 #include "tests/body/body_test_util.h"
 
 namespace vorloop::body {
@@ -75,7 +74,7 @@ TEST_P(VorPlantReference, HeadTwistAmplitudesAndInducedEyeVelocity) {
   const int version = plant->joint_index("eye_version");
   const auto samples = test::RunClosedLoop(
       *plant, kWindows, [&](double t, const JointState& last, std::vector<JointCommand>* c) {
-        c->push_back({head, CommandMode::kVelocity, HeadTwistCommand(t, last.position[head])});
+        c->push_back({head, CommandMode::kVelocity, test::HeadTwist(t, last.position[head])});
         c->push_back({version, CommandMode::kVelocity, 0.0});
       });
   const Series hv = Column(samples, head, true, 1e-3);
@@ -126,7 +125,7 @@ TEST(VorPlantReference, FastPathMatchesReferenceOnVorModel) {
   const auto fast = test::MakeVorPlant("semi_implicit_euler_window");
   const int head = ref->joint_index("neck_yaw");
   const auto tf = [&](double t, const JointState& last, std::vector<JointCommand>* c) {
-    c->push_back({head, CommandMode::kVelocity, HeadTwistCommand(t, last.position[head])});
+    c->push_back({head, CommandMode::kVelocity, test::HeadTwist(t, last.position[head])});
     c->push_back({ref->joint_index("eye_version"), CommandMode::kVelocity,
                   0.5 * std::cos(2 * std::numbers::pi * t)});
   };

@@ -1,0 +1,70 @@
+#include "body_server/body_service.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "common/sha256.h"
+
+namespace vorloop::body {
+
+BodyService::BodyService(const std::filesystem::path& config,
+                         const std::filesystem::path& urdf_override) {
+  BodyConfig cfg = LoadBodyConfigFile(config);
+  if (!urdf_override.empty()) cfg.urdf = urdf_override;
+  const UrdfModel urdf = ParseUrdfFile(cfg.urdf);
+  // The hash covers both files: equal hashes mean the same plant and the same servos.
+  config_sha256_ = Sha256OfString(Sha256OfFile(config) + Sha256OfFile(cfg.urdf));
+  plant_ = BodyPlant::Build(urdf, cfg);
+  state_ = plant_->MakeInitialState();
+  sample_ = plant_->MakeJointState();
+  commands_.reserve(64);
+}
+
+msg::StepStatus BodyService::Step(uint64_t window, const msg::JointCommands& in,
+                                  msg::JointState* out, std::string* detail) {
+  if (static_cast<int64_t>(window) != state_.window()) {
+    *detail = "body: asked for window " + std::to_string(window) + " but the plant is at window " +
+              std::to_string(state_.window());
+    return msg::STEP_HANDLER_FAILED;
+  }
+  commands_.clear();
+  for (const msg::JointCommand& c : in.commands()) {
+    int joint = -1;
+    try {
+      joint = plant_->joint_index(c.joint());
+    } catch (const std::invalid_argument& e) {
+      *detail = "body: JointCommands of window " + std::to_string(window) + ": " + e.what();
+      return msg::STEP_HANDLER_FAILED;
+    }
+    if (!std::isfinite(c.value())) {
+      *detail = "body: JointCommands of window " + std::to_string(window) + ": joint '" +
+                c.joint() + "' has a non-finite value";
+      return msg::STEP_HANDLER_FAILED;
+    }
+    const CommandMode mode = c.mode() == msg::JOINT_POSITION   ? CommandMode::kPosition
+                             : c.mode() == msg::JOINT_VELOCITY ? CommandMode::kVelocity
+                                                               : CommandMode::kEffort;
+    commands_.push_back({joint, mode, c.value()});
+  }
+  if (!plant_->StepWindow(commands_, &state_, &sample_)) {
+    *detail = "body: a command of window " + std::to_string(window) +
+              " was rejected by the plant (locked joint, joint without servo, or effort on a "
+              "virtual joint); the valid commands were applied";
+    return msg::STEP_HANDLER_FAILED;
+  }
+  const auto& names = plant_->joint_names();
+  auto& joints = out->joints();
+  if (joints.size() != names.size()) {
+    joints.resize(names.size());
+    for (std::size_t j = 0; j < names.size(); ++j) joints[j].joint(names[j]);
+  }
+  for (std::size_t j = 0; j < names.size(); ++j) {
+    joints[j].position(sample_.position[j]);
+    joints[j].velocity(sample_.velocity[j]);
+    joints[j].effort(sample_.effort[j]);
+  }
+  out->sim_time_ns(static_cast<uint64_t>(sample_.sample_step * plant_->physics_step_ns()));
+  return msg::STEP_OK;
+}
+
+}  // namespace vorloop::body

@@ -1,0 +1,51 @@
+// The body side of the lockstep protocol: one 10 ms window of the BodyPlant per StepRequest.
+//
+// Used by the body server process (serve mode, over DDS) and by the orchestrator's in-process
+// mode alike, so both run exactly the same code between the wire messages and the engine.
+//
+//   JointCommands{window k}: set points (by joint name, virtual joints included) applied at the
+//                            start of window k and held (spec 7.5); no command keeps the last ones.
+//   JointState{window k}:    every joint (movable URDF joints in file order, then eye_version and
+//                            eye_vergence) sampled after window_steps − lag physics steps of window
+//                            k (spec 7.5: T_k + 9 ms by default); sim_time_ns is that sample time.
+//
+// Threads: one thread. Step() does not throw and, after the first window, does not allocate on
+// success (failures build a message, which allocates).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "body_server/body_plant.h"
+#include "vorloop/vorloop_msgs.h"
+
+namespace vorloop::body {
+
+class BodyService {
+ public:
+  /// Loads the body config and its URDF (or `urdf_override` if not empty) and builds the plant.
+  /// Throws ConfigError / UrdfError naming the file, line and element.
+  explicit BodyService(const std::filesystem::path& config,
+                       const std::filesystem::path& urdf_override = {});
+
+  /// Simulates window `window` (must be the next one) under `in`; fills `*out` except run_id and
+  /// window. Returns STEP_OK, or STEP_HANDLER_FAILED with *detail naming the bad command.
+  msg::StepStatus Step(uint64_t window, const msg::JointCommands& in, msg::JointState* out,
+                       std::string* detail);
+
+  const std::string& config_sha256() const { return config_sha256_; }
+  const BodyPlant& plant() const { return *plant_; }
+  const JointState& last_sample() const { return sample_; }
+
+ private:
+  std::string config_sha256_;
+  std::unique_ptr<BodyPlant> plant_;
+  BodyState state_;
+  JointState sample_;
+  std::vector<JointCommand> commands_;  // reused every window
+};
+
+}  // namespace vorloop::body

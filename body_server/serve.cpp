@@ -1,0 +1,58 @@
+#include "body_server/serve.h"
+
+#include <chrono>
+#include <exception>
+
+#include "body_server/body_service.h"
+#include "common/transport/step_server.h"
+
+namespace vorloop::body {
+
+int RunBodyServe(const ServerArgs& args, std::ostream& err) {
+  try {
+    BodyService service(args.config, args.urdf);
+    transport::TransportConfig tc;
+    tc.domain_id = args.domain_id;
+    tc.profiles_xml = args.profiles_xml;
+    tc.participant_profile = args.participant_profile;
+    transport::Participant participant(tc, "vorloop " + args.name);
+
+    // ROS 2 view of the same samples (topic /icub/joints), stamped with simulated time.
+    auto ros_joints =
+        participant.MakeWriter<sensor_msgs::msg::JointState>(transport::topics::kRos2Joints);
+    sensor_msgs::msg::JointState ros;
+    ros.header().frame_id("");
+    ros.name(service.plant().joint_names());
+
+    transport::StepServerOptions opts;
+    opts.server = args.name;
+    opts.role = "body";
+    opts.run_id = args.run_id;
+    opts.config_sha256 = service.config_sha256();
+    opts.idle_timeout = std::chrono::seconds(args.idle_timeout_s);
+    transport::StepServer<msg::JointCommands, msg::JointState> server(
+        participant, opts,
+        [&](const msg::StepRequest& req, const msg::JointCommands& in, msg::JointState* out,
+            std::string* detail) {
+          const msg::StepStatus s = service.Step(req.window(), in, out, detail);
+          if (s != msg::STEP_OK) return s;
+          const JointState& q = service.last_sample();
+          ros.header().stamp().sec(static_cast<int32_t>(out->sim_time_ns() / 1'000'000'000));
+          ros.header().stamp().nanosec(static_cast<uint32_t>(out->sim_time_ns() % 1'000'000'000));
+          ros.position().assign(q.position.begin(), q.position.end());
+          ros.velocity().assign(q.velocity.begin(), q.velocity.end());
+          ros.effort().assign(q.effort.begin(), q.effort.end());
+          ros_joints->Write(ros);  // best effort for observers; the run does not depend on it
+          return s;
+        });
+    const transport::ServeResult r = server.Serve();
+    err << "body server '" << args.name << "': " << transport::ToString(r.end) << " after "
+        << r.windows_done << " windows" << (r.detail.empty() ? "" : ": " + r.detail) << "\n";
+    return r.end == transport::ServeEnd::kShutdown ? 0 : 1;
+  } catch (const std::exception& e) {
+    err << "body server '" << args.name << "': " << e.what() << "\n";
+    return 2;
+  }
+}
+
+}  // namespace vorloop::body
