@@ -46,11 +46,13 @@ extern "C" {
 
 /* Result of a plugin call. Stored as int32_t so that its size never depends on the compiler. */
 typedef int32_t vl_tf_status;
-#define VL_TF_OK 0      /* success */
-#define VL_TF_WARNING 1 /* success; the plugin logged something the user should see */
-#define VL_TF_ERROR 2 /* this call failed (bad parameters, malformed input); a message was logged \
-                       */
-#define VL_TF_FATAL 3 /* the instance is unusable; the host only calls destroy afterwards */
+/* VL_TF_OK: success. VL_TF_WARNING: success, and the plugin logged something the user should see.
+ * VL_TF_ERROR: this call failed (bad parameters, malformed input); the reason was logged.
+ * VL_TF_FATAL: the instance is unusable; the host only calls destroy afterwards. */
+#define VL_TF_OK 0
+#define VL_TF_WARNING 1
+#define VL_TF_ERROR 2
+#define VL_TF_FATAL 3
 
 /* Severity of a log message. */
 #define VL_TF_LOG_DEBUG 0
@@ -72,14 +74,16 @@ typedef struct vl_tf_host {
   void (*log)(void* ctx, int32_t level, const char* message);
 } vl_tf_host;
 
-/* One declared port. All strings are owned by the instance and valid until destroy. */
+/* One declared port. All strings are owned by the instance and valid until destroy.
+ *   name       unique among the instance's ports, e.g. "joint_state"
+ *   type_name  IDL type name as registered with Fast DDS, e.g. "vorloop::msg::JointState"
+ *   direction  VL_TF_INPUT or VL_TF_OUTPUT
+ *   max_size   outputs: the most CDR bytes step will write (the host's buffer size); inputs: 0 */
 typedef struct vl_tf_port {
-  const char* name; /* unique among the instance's ports, e.g. "joint_state" */
-  const char*
-      type_name; /* IDL type name as registered with Fast DDS, e.g. "vorloop::msg::JointState" */
-  int32_t direction; /* VL_TF_INPUT or VL_TF_OUTPUT */
-  uint32_t
-      max_size; /* outputs: most CDR bytes step will write (the host's buffer size); inputs: 0 */
+  const char* name;
+  const char* type_name;
+  int32_t direction;
+  uint32_t max_size;
 } vl_tf_port;
 
 /* The CDR bytes of one input value (read-only, valid during the step call only). */
@@ -122,8 +126,7 @@ typedef struct vl_tf_plugin {
   vl_tf_status (*create)(const vl_tf_host* host, const char* params, const char* params_origin,
                          void** instance);
 
-  /* [setup] The instance's ports, valid until destroy. Called after create, before the first step.
-   */
+  /* [setup] The instance's ports, valid until destroy. Called once after create. */
   vl_tf_status (*get_ports)(void* instance, const vl_tf_port** ports, size_t* n_ports);
 
   /* [loop] Computes the outputs of window io->window+1 from the inputs of window io->window.
