@@ -2,18 +2,22 @@
 //
 // Phase 2 of loading (phase 1 is ParseUrdfFile): BodyPlant::Build turns the plain URDF structs and
 // the body config into a Simbody system. Revolute/continuous joints become Pin mobilizers,
-// prismatic ones Slider mobilizers, fixed and *locked* joints Weld mobilizers (a locked joint stays
-// in the joint list at q = 0; it is locked by configuration, never deleted from the URDF).
-// Forces: gravity, the URDF viscous damping −b·q̇, and the servo/effort torques (a
-// Force::DiscreteForces held constant over each physics step). Joint limits are hard stops.
+// prismatic ones Slider mobilizers; fixed and *locked* joints are welds, and welded links are
+// merged into their moving ancestor's rigid body (a locked joint stays in the joint list at q = 0;
+// it is locked by configuration, never deleted from the URDF). Forces: gravity, the URDF viscous
+// damping −b·q̇ and the servo/effort torques, held constant over each physics step. Joint limits
+// are hard stops.
 //
 // Time is integer: one physics step h = config.physics_step_ns (1 ms), one window = window_steps
 // steps (10 ms). Per physics step k (spec 7.5), with the state at the start of the step:
 //   1. each servo computes τ from (q, q̇) (position or velocity PID, clipped to ±torque limit);
-//   2. q̈ = M(q)⁻¹ (τ + τ_gravity − b·q̇ − c(q, q̇))     (Simbody's O(n) forward dynamics);
-//   3. reference integrator (spec 7.6): q̇ ← q̇ + h·q̈,  q ← q + h·q̇   (semi-implicit Euler),
-//      or (option) Simbody's error-controlled RK-Merson over [t_k, t_k + h] with τ held;
+//   2. q̈ = M(q)⁻¹ (τ + τ_gravity − b·q̇ − c(q, q̇));
+//   3. q̇ ← q̇ + h·q̈,  q ← q + h·q̇   (semi-implicit Euler, spec 7.6), or (option) Simbody's
+//      error-controlled RK-Merson over [t_k, t_k + h] with τ held;
 //   4. hard stops: q outside [lower, upper] is put back on the limit, and an outward q̇ is zeroed.
+// Step 2 is Simbody's forward dynamics at every step (integrator semi_implicit_euler, the
+// reference) or M and the bias forces evaluated once per window (semi_implicit_euler_window: exact
+// when they are constant, as for the VOR head's parallel yaw axes; allocation-free, ~10x faster).
 //
 // Ownership and threads: the plant is immutable after Build and may be shared by threads; all
 // mutable data is in a BodyState (Simbody State + servo memory), which is a plain value: copying
@@ -124,8 +128,8 @@ class BodyPlant {
 
   /// Advances one window (window_steps physics steps) and fills `sample` (sized by
   /// MakeJointState) with the state after window_steps − joint_state_lag_steps steps.
-  /// Reference integrator: no allocation, no lock, no throw. The RK option allocates inside
-  /// Simbody.
+  /// No lock, no throw, no wall clock. semi_implicit_euler_window allocates nothing; the
+  /// per-step reference and the RK option allocate small blocks inside Simbody.
   void AdvanceWindow(BodyState* state, JointState* sample) const;
 
   /// The per-window call of the body server: ApplyCommands(window k) + AdvanceWindow.
