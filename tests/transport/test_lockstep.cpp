@@ -457,3 +457,75 @@ INSTANTIATE_TEST_SUITE_P(Profiles, LockstepTest, ::testing::Values("shm", "udp_l
                          [](const auto& info) { return info.param; });
 
 }  // namespace
+
+namespace {
+
+TEST(Participant, UnknownProfileNamesTheProfileAndTheFile) {
+  vt::TransportConfig cfg;
+  cfg.domain_id = vt::DomainIdFromPid();
+  cfg.profiles_xml = VL_DDS_PROFILES_XML;
+  cfg.participant_profile = "udp_multicast";
+  try {
+    vt::Participant p(cfg, "vl_test_bad_profile");
+    FAIL() << "expected DdsError";
+  } catch (const vt::DdsError& e) {
+    EXPECT_NE(std::string(e.what()).find("'udp_multicast'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("vorloop_profiles.xml"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Participant, BadDomainAndMissingXmlAreRejected) {
+  vt::TransportConfig cfg;
+  cfg.profiles_xml = VL_DDS_PROFILES_XML;
+  cfg.domain_id = 233;
+  EXPECT_THROW(vt::Participant(cfg, "vl_test"), vt::DdsError);
+  cfg.domain_id = 1;
+  cfg.profiles_xml = "/nonexistent/profiles.xml";
+  try {
+    vt::Participant p(cfg, "vl_test");
+    FAIL() << "expected DdsError";
+  } catch (const vt::DdsError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/profiles.xml"), std::string::npos);
+  }
+}
+
+TEST(Participant, UnknownEndpointProfileIsReported) {
+  vt::TransportConfig cfg;
+  cfg.domain_id = vt::DomainIdFromPid();
+  cfg.profiles_xml = VL_DDS_PROFILES_XML;
+  vt::Participant p(cfg, "vl_test_bad_endpoint");
+  try {
+    auto w = p.MakeWriter<msg::StepRequest>("vl/x/step_request", "vl_best_effort");
+    FAIL() << "expected DdsError";
+  } catch (const vt::DdsError& e) {
+    EXPECT_NE(std::string(e.what()).find("'vl_best_effort'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("vl/x/step_request"), std::string::npos) << e.what();
+  }
+}
+
+// The XML profiles are applied, not silently ignored (toolchain note §0 #6).
+TEST(Participant, ProfilesFromXmlAreApplied) {
+  for (const char* profile : {"shm", "udp_loopback"}) {
+    vt::TransportConfig cfg;
+    cfg.domain_id = vt::DomainIdFromPid();
+    cfg.profiles_xml = VL_DDS_PROFILES_XML;
+    cfg.participant_profile = profile;
+    vt::Participant p(cfg, "vl_test_qos");
+    const auto pq = p.raw()->get_qos();
+    EXPECT_FALSE(pq.transport().use_builtin_transports) << profile;
+    ASSERT_EQ(pq.transport().user_transports.size(), 1u) << profile;
+    EXPECT_EQ(pq.wire_protocol().builtin.discovery_config.leaseDuration.seconds, 3);
+    auto w = p.MakeWriter<msg::StepRequest>("vl/qos/step_request");
+    const auto wq = w->raw()->get_qos();
+    EXPECT_EQ(wq.reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
+    EXPECT_EQ(wq.history().kind, vt::dds::KEEP_ALL_HISTORY_QOS);
+    EXPECT_EQ(wq.durability().kind, vt::dds::VOLATILE_DURABILITY_QOS);
+    EXPECT_EQ(wq.reliable_writer_qos().times.heartbeatPeriod.seconds, 0);
+    EXPECT_EQ(wq.reliable_writer_qos().times.heartbeatPeriod.nanosec, 10'000'000u);
+    EXPECT_EQ(wq.liveliness().lease_duration.seconds, 1);
+    auto h = p.MakeWriter<msg::ServerHello>("vl/qos/hello", "vl_latched");
+    EXPECT_EQ(h->raw()->get_qos().durability().kind, vt::dds::TRANSIENT_LOCAL_DURABILITY_QOS);
+  }
+}
+
+}  // namespace
