@@ -10,9 +10,12 @@ if(VL_BUILD_TESTS)
 endif()
 
 if(VL_BUILD_TESTS)
-  vl_add_gtest(brain_network_test SOURCES network_test.cpp alloc_counter.cpp LIBS vorloop::brain
+  vl_add_gtest(brain_network_test SOURCES network_test.cpp LIBS vorloop::brain
                LABELS "unit;fast" TIMEOUT 120)
   target_compile_definitions(brain_network_test PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  vl_add_gtest(brain_system_test SOURCES system_test.cpp alloc_counter.cpp LIBS vorloop::brain
+               LABELS "slow" TIMEOUT 300)
+  target_compile_definitions(brain_system_test PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 
 if(VL_BUILD_BENCHMARKS)
@@ -20,7 +23,7 @@ if(VL_BUILD_BENCHMARKS)
   target_link_libraries(bench_brain PRIVATE vorloop::brain benchmark::benchmark vorloop::build_flags)
   target_compile_definitions(bench_brain PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   if(VL_BUILD_TESTS)
-    add_test(NAME bench_brain_smoke COMMAND bench_brain --benchmark_filter=OpenLoopVor/1$)
+    add_test(NAME bench_brain_smoke COMMAND bench_brain --benchmark_filter=OpenLoopVor/1/)
     set_tests_properties(bench_brain_smoke PROPERTIES LABELS "bench" TIMEOUT 120)
   endif()
 endif()
