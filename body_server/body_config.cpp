@@ -49,6 +49,7 @@ BodyConfig ReadBodyConfig(const ConfigNode& root) {
     const ConfigNode s = root.Child("sensors");
     s.Read("joint_state_lag_steps", &c.joint_state_lag_steps, 0, 100'000);
     s.Read("gyro_link", &c.gyro_link);
+    if (s.Has("gyro_link")) c.gyro_where = s.Where("gyro_link");
     s.RequireAllKeysUsed();
   }
   if (c.joint_state_lag_steps >= c.window_steps) {

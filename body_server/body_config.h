@@ -62,6 +62,7 @@ struct BodyConfig {
   /// Joint state sampled after (window_steps − lag) steps (spec 7.5: default lag 1 → T_n + 9 ms).
   int joint_state_lag_steps{1};
   std::string gyro_link;                   ///< link carrying the gyro frame ("" = no gyro)
+  std::string gyro_where;                  ///< config location of gyro_link, for build errors
   std::vector<std::string> locked_joints;  ///< welded at q = 0 (spec 7.6 simplification)
   std::string locked_where;
   std::vector<ServoConfig> servos;

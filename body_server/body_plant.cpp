@@ -332,7 +332,7 @@ BodyPlant::Impl::Impl(const UrdfModel& urdf, const BodyConfig& config)
     if (!carried.count(config.gyro_link)) {
       std::string names;
       for (const UrdfLink& l : urdf.links) names += (names.empty() ? "" : ", ") + l.name;
-      FailConfig("sensors.gyro_link",
+      FailConfig(config.gyro_where,
                  "no link '" + config.gyro_link + "' in " + urdf_name + "; known: " + names);
     }
     const Carried& c = carried.at(config.gyro_link);
@@ -356,6 +356,21 @@ BodyPlant::Impl::Impl(const UrdfModel& urdf, const BodyConfig& config)
     const MobilizedBody& body = matter_.getMobilizedBody(b);
     parent_of_body_[b] = body.getParentMobilizedBody().getMobilizedBodyIndex();
     u_of_body_[b] = body.getFirstUIndex(default_state_);  // welds were merged: one u per body
+  }
+  // A moving joint whose child subtree has no inertia about its axis makes M singular (q̈ would be
+  // NaN). Check it once here, at q = 0, so that such a URDF is rejected with a clear message.
+  State probe;
+  InitState(&probe);
+  FreezeDynamics(&probe);
+  const int n = static_cast<int>(probe.u_.size());
+  for (const Joint& j : joints_) {
+    if (j.locked) continue;
+    const double d = probe.chol_[j.u * n + j.u];
+    if (!std::isfinite(d) || d <= 1e-9) {
+      throw UrdfError(urdf_name + ": joint '" + j.name +
+                      "' moves links with no mass or inertia about its axis (singular mass "
+                      "matrix); give the child link an <inertial>");
+    }
   }
 }
 

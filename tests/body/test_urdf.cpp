@@ -162,6 +162,17 @@ TEST(UrdfErrors, Cycle) {
   ExpectUrdfError(cyclic, {"cycle", "a URDF must be a tree"});
 }
 
+TEST(UrdfErrors, MasslessMovingLinkIsRejectedAtBuild) {
+  const UrdfModel m =
+      ParseUrdfString(Replace(kGood,
+                              "<inertial><mass value=\"1\"/><inertia ixx=\"1\" iyy=\"1\" "
+                              "izz=\"1\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial>",
+                              ""),
+                      "massless.urdf");
+  ExpectErrorWith([&] { BodyPlant::Build(m, BodyConfig{}); },
+                  {"massless.urdf", "joint 'j'", "singular mass matrix"});
+}
+
 TEST(UrdfErrors, StructureProblems) {
   ExpectUrdfError(Replace(kGood, "<link name=\"b\">", "<link name=\"a\">"),
                   {"link 'a' is defined twice (first at line 1)"});
@@ -197,7 +208,7 @@ TEST(BodyConfigErrors, UnknownNamesListTheKnownOnes) {
       },
       {"eye joint 'left_eye_pan' has no servo"});
   ExpectErrorWith([&] { BodyPlant::Build(m, test::ConfigFromYaml("sensors: {gyro_link: hed}\n")); },
-                  {"no link 'hed'", "known: base"});
+                  {"test.yaml:1", "no link 'hed'", "known: base"});
   const auto plant = BodyPlant::Build(m, test::ConfigFromYaml(""));
   ExpectErrorWith([&] { plant->joint_index("eye_versio"); },
                   {"no joint 'eye_versio'", "known: neck_pitch"});
