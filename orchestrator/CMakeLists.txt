@@ -1,5 +1,22 @@
-# vorloop::orchestrator: the barrier loop (TF -> brain -> TF -> body -> TF), plugin host, results.
-add_library(vorloop_orchestrator STATIC trial_metrics.cpp)
+# vorloop::orchestrator: the barrier loop (TF -> brain -> TF -> body -> TF, closed_loop.cpp), the TF
+# plugin chain, the engines (server processes over DDS, or in-process), and the run recorder.
+add_library(vorloop_orchestrator STATIC
+  trial_metrics.cpp
+  experiment_config.cpp
+  tf_chain.cpp
+  engines.cpp
+  run_recorder.cpp
+  closed_loop.cpp)
 add_library(vorloop::orchestrator ALIAS vorloop_orchestrator)
 target_include_directories(vorloop_orchestrator PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(vorloop_orchestrator PUBLIC vorloop::common PRIVATE vorloop::build_flags)
+target_link_libraries(vorloop_orchestrator
+  PUBLIC vorloop::common vorloop::msgs vorloop::transport vorloop::tf vorloop::tf_host
+         vorloop::brain_service vorloop::body_service
+  PRIVATE nlohmann_json::nlohmann_json vorloop::build_flags)
+
+add_executable(orchestrator main.cpp)
+target_link_libraries(orchestrator PRIVATE vorloop::orchestrator vorloop::build_flags)
+target_compile_definitions(orchestrator PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The orchestrator starts these two and loads these plugins: build them with it.
+add_dependencies(orchestrator brain_server body_server vl_tf_head_twist vl_tf_sensory_activity
+                 vl_tf_error_activity vl_tf_eye_twist)

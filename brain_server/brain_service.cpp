@@ -1,0 +1,129 @@
+#include "brain_server/brain_service.h"
+
+#include <fstream>
+#include <span>
+
+#include <nlohmann/json.hpp>
+
+#include "common/sha256.h"
+
+namespace vorloop::brain {
+
+BrainService::BrainService(const std::filesystem::path& config, std::optional<uint64_t> seed) {
+  NetworkSpec spec = LoadNetworkSpec(config);
+  if (seed) spec.seed = *seed;
+  spec_seed_ = spec.seed;
+  // The hash covers the file and the effective seed: two runs with equal hashes build the same
+  // network and draw the same Poisson streams.
+  config_sha256_ =
+      Sha256OfString(Sha256OfFile(config) + " seed=" + std::to_string(spec.seed));
+  network_ = std::make_unique<Network>(spec);
+  for (int p = 0; p < network_->num_populations(); ++p)
+    population_names_.push_back(network_->population(p).name());
+}
+
+msg::StepStatus BrainService::Step(uint64_t window, const msg::BrainInput& in,
+                                   msg::BrainOutput* out, std::string* detail) {
+  Network& net = *network_;
+  const int64_t steps = net.spec().steps_per_window;
+  if (static_cast<int64_t>(window) != net.window_index()) {
+    *detail = "brain: asked for window " + std::to_string(window) + " but the network is at window " +
+              std::to_string(net.window_index());
+    return msg::STEP_HANDLER_FAILED;
+  }
+  for (const msg::DeviceRates& d : in.devices()) {
+    const int dev = net.FindPoisson(d.device());
+    if (dev < 0) {
+      *detail = "brain: BrainInput of window " + std::to_string(window) + " names device '" +
+                d.device() + "', which the network does not have";
+      return msg::STEP_HANDLER_FAILED;
+    }
+    const auto n = net.poisson(dev).rate_Hz.size();
+    if (d.rates_hz().size() != n) {
+      *detail = "brain: device '" + d.device() + "' of window " + std::to_string(window) + " has " +
+                std::to_string(d.rates_hz().size()) + " rates, expected " + std::to_string(n);
+      return msg::STEP_HANDLER_FAILED;
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      const double r = d.rates_hz()[i];
+      if (!(r >= 0.0 && r <= 1e6)) {
+        *detail = "brain: device '" + d.device() + "' source " + std::to_string(i) + " of window " +
+                  std::to_string(window) + ": rate " + std::to_string(r) +
+                  " Hz is outside [0, 1e6]";
+        return msg::STEP_HANDLER_FAILED;
+      }
+    }
+    net.SetPoissonRates(dev, d.rates_hz());
+  }
+  const int64_t first_tick = static_cast<int64_t>(window) * steps;
+  for (const msg::InjectedSpike& s : in.spikes()) {
+    if (s.tick() >= steps ||
+        !net.InjectSpike(s.pop(), static_cast<int>(s.index()), first_tick + s.tick() + 1)) {
+      *detail = "brain: injected spike (tick " + std::to_string(s.tick()) + ", pop " +
+                std::to_string(s.pop()) + ", index " + std::to_string(s.index()) + ") of window " +
+                std::to_string(window) +
+                " refused: the tick must be < steps per window, the target a parrot population "
+                "and the index in range";
+      return msg::STEP_HANDLER_FAILED;
+    }
+  }
+
+  net.AdvanceWindow();
+
+  auto& pops = out->populations();
+  if (pops.size() != population_names_.size()) {
+    pops.resize(population_names_.size());
+    for (std::size_t p = 0; p < pops.size(); ++p) {
+      pops[p].population(population_names_[p]);
+      pops[p].pop(static_cast<uint16_t>(p));
+      pops[p].size(static_cast<uint32_t>(network_->population(static_cast<int>(p)).size()));
+    }
+  }
+  for (auto& p : pops) {
+    p.tick().clear();
+    p.index().clear();
+    p.multiplicity().clear();
+  }
+  for (const SpikeRecord& s : net.window_spikes()) {
+    auto& p = pops[s.pop];
+    p.tick().push_back(static_cast<uint32_t>(s.tick - 1 - first_tick));
+    p.index().push_back(s.index);
+    p.multiplicity().push_back(s.multiplicity);
+  }
+  if (out->readout_names().size() != net.spec().readouts.size()) {
+    out->readout_names().clear();
+    for (const ReadoutSpec& r : net.spec().readouts) out->readout_names().push_back(r.name);
+  }
+  const auto values = net.readouts();
+  out->readout_values().assign(values.begin(), values.end());
+  out->steps(static_cast<uint32_t>(steps));
+  return msg::STEP_OK;
+}
+
+void BrainService::WriteWeights(const std::filesystem::path& dir) const {
+  const Network& net = *network_;
+  nlohmann::json index = nlohmann::json::array();
+  for (int j = 0; j < net.num_projections(); ++j) {
+    const Projection& proj = net.projection(j);
+    if (proj.spec.plasticity == PlasticityKind::kNone) continue;
+    const std::string file = "weights_" + proj.spec.name + ".bin";
+    const std::span<const double> w = net.weights(j);
+    std::ofstream os(dir / file, std::ios::binary);
+    os.write(reinterpret_cast<const char*>(w.data()),
+             static_cast<std::streamsize>(w.size() * sizeof(double)));
+    if (!os) throw std::runtime_error((dir / file).string() + ": cannot write the weights");
+    index.push_back({{"projection", proj.spec.name},
+                     {"file", file},
+                     {"format", "float64 little-endian, CSR order (row = presynaptic neuron)"},
+                     {"pre", net.population(proj.spec.pre).name()},
+                     {"post", net.population(proj.spec.post).name()},
+                     {"n_pre", net.population(proj.spec.pre).size()},
+                     {"n_post", net.population(proj.spec.post).size()},
+                     {"count", proj.Count()},
+                     {"unit", "nS"}});
+  }
+  std::ofstream os(dir / "weights.json");
+  os << index.dump(2) << "\n";
+}
+
+}  // namespace vorloop::brain

@@ -1,0 +1,56 @@
+// The brain side of the lockstep protocol: one 10 ms window of the Network per StepRequest.
+//
+// Used by the brain server process (serve mode, over DDS) and by the orchestrator's in-process
+// mode alike, so both run exactly the same code between the wire messages and the engine.
+//
+//   BrainInput{window k}:  devices[i] = {device name, one rate (Hz) per source}: the rates held
+//                          during window k (spec 6.5; devices not listed keep their last rates,
+//                          0 Hz initially); spikes[j] = {tick within the window 0..steps-1, pop,
+//                          index}: a parrot spike emitted in that step.
+//   BrainOutput{window k}: per population, the spikes emitted in window k as parallel sequences
+//                          (tick = step within the window, 0..steps-1, the spike time being
+//                          (k·steps + tick + 1)·h); the read-outs sampled at the end of window k.
+//
+// Threads: one thread. Step() does not throw and, once the output's sequences have grown to
+// their largest size, does not allocate (failures build a message, which allocates).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "brain_server/network.h"
+#include "vorloop/vorloop_msgs.h"
+
+namespace vorloop::brain {
+
+class BrainService {
+ public:
+  /// Loads the network config (throws ConfigError with file:line:key) and builds the network;
+  /// `seed` overrides the config's seed.
+  BrainService(const std::filesystem::path& config, std::optional<uint64_t> seed);
+
+  /// Simulates window `window` (must equal the next window) with `in`; fills `*out` except
+  /// run_id and window. Returns STEP_OK, or STEP_HANDLER_FAILED with *detail naming the bad field.
+  msg::StepStatus Step(uint64_t window, const msg::BrainInput& in, msg::BrainOutput* out,
+                       std::string* detail);
+
+  /// Writes the final plastic weights (weights_<projection>.bin: float64 in CSR order, with a
+  /// JSON side file giving pre/post sizes) into `dir`.
+  void WriteWeights(const std::filesystem::path& dir) const;
+
+  const std::string& config_sha256() const { return config_sha256_; }
+  uint64_t seed() const { return spec_seed_; }
+  const Network& network() const { return *network_; }
+
+ private:
+  std::string config_sha256_;
+  uint64_t spec_seed_{0};
+  std::unique_ptr<Network> network_;
+  std::vector<std::string> population_names_;
+};
+
+}  // namespace vorloop::brain

@@ -1,0 +1,158 @@
+#include "orchestrator/run_recorder.h"
+
+#include <cstring>
+#include <stdexcept>
+
+namespace vorloop::orchestrator {
+
+namespace {
+// The name a population's rates carry in trials.csv / summary.json (the IO parrots are the CFs).
+std::string RateName(const std::string& population) {
+  return population == "IO" ? "CF" : population;
+}
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+// Populations that form the two micro-complexes (spec 2.1): first half agonist, second antagonist.
+bool HasMicrocomplexes(const std::string& population) {
+  return population == "PC" || population == "VN" || population == "IO";
+}
+}  // namespace
+
+RunRecorder::RunRecorder(const std::filesystem::path& dir, int windows_per_trial, double window_s,
+                         double stimulus_hz, int steps_per_window, bool write_spikes)
+    : dir_(dir),
+      windows_per_trial_(windows_per_trial),
+      window_s_(window_s),
+      stimulus_hz_(stimulus_hz),
+      steps_per_window_(steps_per_window),
+      write_spikes_(write_spikes) {
+  std::filesystem::create_directories(dir_);
+  cycles_.open(dir_ / "cycles.csv");
+  trials_.open(dir_ / "trials.csv");
+  if (write_spikes_) spikes_.open(dir_ / "spikes.bin", std::ios::binary);
+  if (!cycles_ || !trials_ || (write_spikes_ && !spikes_))
+    throw std::runtime_error(dir_.string() + ": cannot create the run files (cycles.csv, ...)");
+  records_.reserve(1 << 16);
+}
+
+void RunRecorder::Begin(const msg::BrainOutput& first, const msg::BrainInput& rates) {
+  std::vector<RateGroup> groups;
+  groups_of_pop_.assign(first.populations().size(), {});
+  for (const msg::PopulationSpikes& p : first.populations()) {
+    const int size = static_cast<int>(p.size());
+    groups_of_pop_[p.pop()].push_back(static_cast<int>(groups.size()));
+    groups.push_back({RateName(p.population()), p.pop(), 0, size});
+  }
+  for (const msg::PopulationSpikes& p : first.populations()) {
+    if (!HasMicrocomplexes(p.population()) || p.size() < 2) continue;
+    const int half = static_cast<int>(p.size()) / 2;
+    for (int h = 0; h < 2; ++h) {
+      groups_of_pop_[p.pop()].push_back(static_cast<int>(groups.size()));
+      groups.push_back({RateName(p.population()) + (h == 0 ? "_ag" : "_an"), p.pop(), h * half,
+                        h == 0 ? half : static_cast<int>(p.size())});
+    }
+  }
+  counts_.assign(groups.size(), 0);
+  acc_ = std::make_unique<TrialAccumulator>(groups, windows_per_trial_, window_s_, stimulus_hz_);
+
+  for (std::size_t d = 0; d < rates.devices().size(); ++d) {
+    if (rates.devices()[d].device() == "mf") mf_device_ = static_cast<int>(d);
+    if (rates.devices()[d].device() == "cf") cf_device_ = static_cast<int>(d);
+  }
+  cycles_.precision(10);
+  if (first.steps() > 0) steps_per_window_ = static_cast<int>(first.steps());
+  cycles_ << "window,t_s,p_h,v_h,p_e,v_e,cmd_head,cmd_eye,r_ag,r_an,e";
+  for (int d : {mf_device_, cf_device_}) {
+    if (d < 0) continue;
+    const std::string prefix = d == mf_device_ ? "mf_" : "cf_";
+    for (std::size_t i = 0; i < rates.devices()[d].rates_hz().size(); ++i)
+      cycles_ << "," << prefix << i;
+  }
+  cycles_ << "\n";
+  trials_ << "trial,mae,vor_gain,vor_phase_deg";
+  for (const RateGroup& g : groups) trials_ << ",rate_" << Lower(g.name);
+  trials_ << "\n";
+
+  if (write_spikes_) {
+    // spikes.bin header (docs/run_outputs.md): magic, h_ms, populations {name, size}.
+    spikes_.write("VLSPIKE1", 8);
+    const double h_ms = window_s_ * 1000.0 / steps_per_window_;
+    spikes_.write(reinterpret_cast<const char*>(&h_ms), sizeof h_ms);
+    const uint32_t n_pop = static_cast<uint32_t>(first.populations().size());
+    spikes_.write(reinterpret_cast<const char*>(&n_pop), sizeof n_pop);
+    for (const msg::PopulationSpikes& p : first.populations()) {
+      const uint32_t len = static_cast<uint32_t>(p.population().size());
+      const uint32_t size = p.size();
+      spikes_.write(reinterpret_cast<const char*>(&len), sizeof len);
+      spikes_.write(p.population().data(), len);
+      spikes_.write(reinterpret_cast<const char*>(&size), sizeof size);
+    }
+  }
+  begun_ = true;
+}
+
+bool RunRecorder::AddWindow(uint64_t window, const CycleSignals& s, const msg::BrainOutput& brain,
+                            const msg::BrainInput& rates) {
+  if (!begun_) Begin(brain, rates);
+  records_.clear();
+  std::fill(counts_.begin(), counts_.end(), 0);
+  const uint32_t first_tick = static_cast<uint32_t>(window * steps_per_window_);
+  const auto& groups = acc_->groups();
+  for (const msg::PopulationSpikes& p : brain.populations()) {
+    const auto& gs = groups_of_pop_[p.pop()];
+    for (std::size_t j = 0; j < p.index().size(); ++j) {
+      const uint32_t idx = p.index()[j];
+      // Spike time = (window·steps + tick + 1)·h: the end of the step it was emitted in.
+      records_.push_back({first_tick + p.tick()[j] + 1, idx, p.pop(), p.multiplicity()[j]});
+      for (int g : gs)
+        if (static_cast<int32_t>(idx) >= groups[g].begin && static_cast<int32_t>(idx) < groups[g].end)
+          ++counts_[g];
+    }
+  }
+  raster_.Update(records_.data(), records_.size() * sizeof(Record));
+  if (write_spikes_)
+    spikes_.write(reinterpret_cast<const char*>(records_.data()),
+                  static_cast<std::streamsize>(records_.size() * sizeof(Record)));
+
+  cycles_ << window << ',' << s.t_s << ',' << s.p_h << ',' << s.v_h << ',' << s.p_e << ','
+          << s.v_e << ',' << s.cmd_head << ',' << s.cmd_eye << ',' << s.r_ag << ',' << s.r_an
+          << ',' << s.e;
+  for (int d : {mf_device_, cf_device_}) {
+    if (d < 0 || d >= static_cast<int>(rates.devices().size())) continue;
+    for (double r : rates.devices()[d].rates_hz()) cycles_ << ',' << r;
+  }
+  cycles_ << '\n';
+
+  if (!acc_->AddWindow(static_cast<int64_t>(window), s.v_h, s.v_e, counts_)) return false;
+  const TrialMetrics& m = acc_->last();
+  trials_ << m.trial << ',' << m.mae_rad_s << ',' << m.vor_gain << ',' << m.vor_phase_deg;
+  for (double r : m.rates_hz) trials_ << ',' << r;
+  trials_ << '\n';
+  Flush();
+  return true;
+}
+
+const std::vector<TrialMetrics>& RunRecorder::trials() const {
+  static const std::vector<TrialMetrics> kNone;
+  return acc_ ? acc_->trials() : kNone;
+}
+
+const std::vector<RateGroup>& RunRecorder::groups() const {
+  static const std::vector<RateGroup> kNone;
+  return acc_ ? acc_->groups() : kNone;
+}
+
+std::string RunRecorder::RasterSha256() {
+  if (raster_hex_.empty()) raster_hex_ = raster_.HexDigest();
+  return raster_hex_;
+}
+
+void RunRecorder::Flush() {
+  cycles_.flush();
+  trials_.flush();
+  if (write_spikes_) spikes_.flush();
+}
+
+}  // namespace vorloop::orchestrator

@@ -1,0 +1,78 @@
+// Writes a run directory while the run goes on (format: docs/run_outputs.md):
+//   spikes.bin   every spike of every population, appended window by window
+//   cycles.csv   one row per window: the loop's signals as the TFs saw them (spec 8.4)
+//   trials.csv   one row per completed trial (spec 8.2 metrics)
+//   summary.json written by WriteSummary at the end, also for an aborted run
+// Everything written so far is flushed at every trial end and in WriteSummary, so an aborted run
+// keeps all windows before the failure.
+//
+// Threads: the orchestrator's loop thread. AddWindow allocates only when a trial completes.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <algorithm>
+#include <vector>
+
+#include "common/sha256.h"
+#include "orchestrator/trial_metrics.h"
+#include "vorloop/vorloop_msgs.h"
+
+namespace vorloop::orchestrator {
+
+/// The scalar signals of one window (spec 8.4), as the TFs of that window saw / produced them.
+struct CycleSignals {
+  double t_s{0}, p_h{0}, v_h{0}, p_e{0}, v_e{0};
+  double cmd_head{0}, cmd_eye{0};  // commands produced in this window (act in the next)
+  double r_ag{0}, r_an{0};         // read-outs at the end of the window
+  double e{0};                     // gaze error (spec 6.3)
+};
+
+class RunRecorder {
+ public:
+  /// Opens the files in `dir` (created if needed). The rates of the devices named "mf" and "cf"
+  /// go into cycles.csv; `steps_per_window` brain steps make one window (for spike ticks).
+  RunRecorder(const std::filesystem::path& dir, int windows_per_trial, double window_s,
+              double stimulus_hz, int steps_per_window, bool write_spikes);
+
+  /// Window k's outputs. `rates` are the rates the TFs of window k produced (for window k+1).
+  /// Returns true when the window completed a trial (metrics in trials().back()).
+  bool AddWindow(uint64_t window, const CycleSignals& s, const msg::BrainOutput& brain,
+                 const msg::BrainInput& rates);
+
+  const std::vector<TrialMetrics>& trials() const;
+  const std::vector<RateGroup>& groups() const;
+  /// SHA-256 over every spike record (absolute tick, index, pop, multiplicity) in window order.
+  std::string RasterSha256();
+  void Flush();
+
+ private:
+  void Begin(const msg::BrainOutput& first, const msg::BrainInput& rates);
+
+  std::filesystem::path dir_;
+  int windows_per_trial_;
+  double window_s_, stimulus_hz_;
+  int steps_per_window_;
+  bool write_spikes_;
+  bool begun_{false};
+  std::ofstream spikes_, cycles_, trials_;
+  std::unique_ptr<TrialAccumulator> acc_;
+  std::vector<int64_t> counts_;
+  std::vector<std::vector<int>> groups_of_pop_;  // pop -> indices of groups over that population
+  struct Record {
+    uint32_t tick;
+    uint32_t index;
+    uint16_t pop;
+    uint16_t multiplicity;
+  };
+  static_assert(sizeof(Record) == 12);
+  std::vector<Record> records_;
+  Sha256 raster_;
+  std::string raster_hex_;
+  int mf_device_{-1}, cf_device_{-1};
+};
+
+}  // namespace vorloop::orchestrator
