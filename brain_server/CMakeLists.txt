@@ -28,3 +28,11 @@ endif()
 
 add_executable(brain_server main.cpp)
 target_link_libraries(brain_server PRIVATE vorloop::brain vorloop::build_flags)
+
+# The brain side of the lockstep protocol (BrainService) and the serve mode over Fast DDS; shared
+# by brain_server --serve and the orchestrator's in-process mode. Kept out of vorloop_brain so that
+# the engine does not depend on DDS.
+add_library(vorloop_brain_service STATIC brain_service.cpp serve.cpp)
+add_library(vorloop::brain_service ALIAS vorloop_brain_service)
+target_link_libraries(vorloop_brain_service PUBLIC vorloop::brain vorloop::msgs vorloop::transport
+                      PRIVATE nlohmann_json::nlohmann_json vorloop::build_flags)
