@@ -249,26 +249,38 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   // exponential scheme, in place if all are active, else gathered into scratch arrays.
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
   const double bound = quiet_bound_;
+  // Branch-free: the quiet update is a select (vectorisable) and the active list is compacted
+  // without a data-dependent jump.
   int n_active = 0;
+  const double leak = leak_decay_step_;
   if (alpha) {
     const double tau0 = p.tau_ex_ms, tau1 = p.tau_in_ms;
     for (int i = 0; i < n; ++i) {
-      const double drive = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1;
-      if (drive < bound) {
-        g0[i] = g1[i] = gam0[i] = gam1[i] = 0.0;
-        v[i] = v_inf_leak + (v[i] - v_inf_leak) * leak_decay_step_;
-      } else {
-        active_[n_active++] = i;
-      }
+      const bool quiet = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound;
+      active_[n_active] = i;
+      n_active += !quiet;
+    }
+    for (int i = 0; i < n; ++i) {
+      const bool quiet = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound;
+      v[i] = quiet ? v_inf_leak + (v[i] - v_inf_leak) * leak : v[i];
+      g0[i] = quiet ? 0.0 : g0[i];
+      g1[i] = quiet ? 0.0 : g1[i];
+      gam0[i] = quiet ? 0.0 : gam0[i];
+      gam1[i] = quiet ? 0.0 : gam1[i];
     }
   } else {
     for (int i = 0; i < n; ++i) {
-      const double drive = g0[i] + g1[i] + g2[i];
-      if (drive < bound) {
-        g0[i] = g1[i] = g2[i] = 0.0;
-        v[i] = v_inf_leak + (v[i] - v_inf_leak) * leak_decay_step_;
-      } else {
-        active_[n_active++] = i;
+      const bool quiet = g0[i] + g1[i] + g2[i] < bound;
+      active_[n_active] = i;
+      n_active += !quiet;
+    }
+    if (n_active < n) {
+      for (int i = 0; i < n; ++i) {
+        const bool quiet = g0[i] + g1[i] + g2[i] < bound;
+        v[i] = quiet ? v_inf_leak + (v[i] - v_inf_leak) * leak : v[i];
+        g0[i] = quiet ? 0.0 : g0[i];
+        g1[i] = quiet ? 0.0 : g1[i];
+        g2[i] = quiet ? 0.0 : g2[i];
       }
     }
   }
