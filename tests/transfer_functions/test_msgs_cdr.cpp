@@ -148,8 +148,24 @@ TEST(MsgsCdr, ReadsReadoutsBehindPopulationSpikes) {
   EXPECT_EQ(values[1], 2.5);
   const std::array<std::string_view, 2> missing = {"vn_agonist", "nope"};
   EXPECT_EQ(sdk::ReadReadouts(bytes, missing, values), 1);
-  for (std::size_t n = 0; n < bytes.size(); ++n)
-    EXPECT_EQ(sdk::ReadReadouts(std::span<const uint8_t>(bytes).first(n), names, values), 2) << n;
+  // Every prefix that ends before the last read-out value is malformed; the ones that keep all the
+  // read-outs succeed (fields after readout_values, e.g. a trailing @appendable member, are not
+  // read).
+  std::size_t shortest_ok = bytes.size();
+  for (std::size_t n = 0; n <= bytes.size(); ++n) {
+    std::array<double, 2> v{};
+    const std::ptrdiff_t result =
+        sdk::ReadReadouts(std::span<const uint8_t>(bytes).first(n), names, v);
+    if (n < shortest_ok && result == -1) shortest_ok = n;
+    if (n < shortest_ok) {
+      EXPECT_EQ(result, 2) << n;
+    } else {
+      EXPECT_EQ(result, -1) << n;
+      EXPECT_EQ(v[0], -3.5) << n;
+      EXPECT_EQ(v[1], 2.5) << n;
+    }
+  }
+  EXPECT_GE(shortest_ok + 8, bytes.size());  // nothing before the read-outs may be cut
 }
 
 }  // namespace

@@ -105,6 +105,7 @@ inline std::ptrdiff_t ReadReadouts(std::span<const uint8_t> brain_output_cdr,
     r.SkipPrimitiveSequence(4);                      // tick
     r.SkipPrimitiveSequence(4);                      // index
     r.SkipPrimitiveSequence(2);                      // multiplicity
+    r.U32();                                         // size (number of neurons)
   }
   const uint32_t n_names = r.U32();
   for (uint32_t i = 0; i < n_names && r.ok(); ++i) {
