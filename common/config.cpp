@@ -60,8 +60,10 @@ int ConfigNode::LineOf(const YAML::Node& n) const {
 }
 
 std::string ConfigNode::Where(std::string_view key) const {
-  YAML::Node n;
-  if (!key.empty() && node_.IsMap()) n = node_[std::string(key)];
+  // const operator[]: no zombie node for an absent key, and a Node is bound once (yaml-cpp's
+  // assignment would write through an existing node).
+  const YAML::Node& cn = node_;
+  const YAML::Node n = (!key.empty() && node_.IsMap()) ? cn[std::string(key)] : YAML::Node();
   const std::string kp = KeyPath(key);
   return *file_ + ":" + std::to_string(LineOf(n)) + ": key '" + (kp.empty() ? "<root>" : kp) + "'";
 }

@@ -74,3 +74,12 @@ TEST(Config, MissingFileIsAClearError) {
 }
 
 }  // namespace
+
+namespace {
+TEST(Config, RequiredMissingKeyIsAConfigErrorNamingTheKey) {
+  auto c = vorloop::ConfigNode::LoadString("a: 1\n", "q.yaml");
+  EXPECT_CONFIG_ERROR(c.RequireDouble("b", 0, 1), "q\\.yaml:1: key 'b': is required but missing");
+  EXPECT_CONFIG_ERROR(c.Child("sub"), "key 'sub': is required but missing");
+  EXPECT_CONFIG_ERROR(c.RequireString("name"), "key 'name': is required but missing");
+}
+}  // namespace
