@@ -115,10 +115,11 @@ Population::Population(std::string name, NeuronModel model, int size, const LifP
   }
   leak_decay_step_ = std::exp(-h_ms_ * params_.g_L_nS / params_.C_m_pF);
   // A neuron is "quiet" when its remaining synaptic drive cannot move V by more than 1e-12 mV in
-  // one step: sum(g) * h * 200 mV / C_m < 1e-12 mV (200 mV bounds |V - E_x|). Its conductances are
-  // then set to exactly 0 and V follows the leak propagator: this saves the sub-step loop for
-  // silent cells and keeps decayed conductances out of the denormal range. The total error is
-  // below 1e-11 mV (geometric decay of the discarded remainder).
+  // one step: drive * h * 200 mV / C_m < 1e-12 mV, drive = sum(g) + sum(gamma tau) (200 mV bounds
+  // |V - E_x|). Its conductances are then set to exactly 0 and V follows the leak propagator: this
+  // saves the sub-step loop for silent cells and keeps decayed conductances out of the denormal
+  // range. The discarded remainder integrates to at most drive * tau_max, i.e. an error below
+  // 1e-12 mV * tau_max / h (< 1e-10 mV for the time constants here).
   quiet_bound_ = 1e-12 * params_.C_m_pF / (h_ms_ * 200.0);
   const int channels = IsLif(model) ? (IsAlpha(model) ? 2 : 3) : 1;
   input_.Init(ring_slots, size_, channels);
