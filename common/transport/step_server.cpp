@@ -71,30 +71,33 @@ bool StepServerBase::Reply(const msg::StepRequest& req, msg::StepStatus status, 
   reply_.status(status);
   reply_.detail(std::move(detail));
   reply_.compute_ns(compute_ns);
+  WaitWritersMatched(false);  // also a refusal must not be lost to discovery (no-op later)
   return replies_->Write(reply_);
 }
 
 // Discovery matches the two directions of a writer/reader pair independently: the orchestrator
 // can see our reply writer before our writer has seen its reader, and a volatile sample written
-// in between would be lost. So before the first reply we wait until our writers see a reader.
-bool StepServerBase::WaitWritersMatched() {
+// in between would be lost. So before the first reply we wait until our writers see a reader
+// (the reply writer only, for refusals; reply and output writers before the first output).
+bool StepServerBase::WaitWritersMatched(bool with_output) {
   if (writers_matched_) return true;
+  const auto matched = [&] {
+    return replies_->matched_readers() > 0 && (!with_output || output_matched_readers() > 0);
+  };
   const auto deadline = Clock::now() + opts_.match_timeout;
   dds::WaitSet ws;
   ws.attach_condition(replies_->condition());
-  for (;;) {
-    if (replies_->matched_readers() > 0 && output_matched_readers() > 0) {
-      writers_matched_ = true;
-      break;
-    }
-    const auto left = deadline - Clock::now();
-    if (left <= Clock::duration::zero()) break;
-    // The output writer's condition is not attached; poll it at a coarse 5 ms period.
+  bool ok = matched();
+  while (!ok && Clock::now() < deadline) {
+    // The output writer's condition is not attached; it is re-checked at least every 5 ms.
     dds::ConditionSeq active;
-    ws.wait(active, ToDdsDuration(std::min<Clock::duration>(left, std::chrono::milliseconds(5))));
+    ws.wait(active, ToDdsDuration(std::min<Clock::duration>(deadline - Clock::now(),
+                                                            std::chrono::milliseconds(5))));
+    ok = matched();
   }
   ws.detach_condition(replies_->condition());
-  return writers_matched_;
+  writers_matched_ = ok && with_output;
+  return ok;
 }
 
 ServeResult StepServerBase::Serve() {
@@ -160,7 +163,7 @@ ServeResult StepServerBase::Serve() {
     DrainInputs(expected);
     if (pending && HaveInput(expected)) {
       pending = false;
-      if (!WaitWritersMatched()) {
+      if (!WaitWritersMatched(true)) {
         result.end = ServeEnd::kTransportError;
         result.detail = "server '" + opts_.server + "': no orchestrator reader matched within " +
                         std::to_string(opts_.match_timeout.count() / 1'000'000) + " ms";

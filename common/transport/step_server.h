@@ -73,7 +73,7 @@ class StepServerBase {
   void PublishHello(msg::ServerState state, uint64_t next_window);
   bool Reply(const msg::StepRequest& req, msg::StepStatus status, std::string detail,
              uint64_t compute_ns);
-  bool WaitWritersMatched();
+  bool WaitWritersMatched(bool with_output);
 
   Participant& participant_;
   StepServerOptions opts_;
