@@ -47,6 +47,8 @@ class ServerLink {
   const msg::ServerHello& hello() const { return hello_; }
   /// Last reply received for this run ("no reply yet" before the first).
   std::string LastStatusText() const;
+  /// Wall time the server reported for its last window (StepReply.compute_ns), 0 before the first.
+  uint64_t last_compute_ns() const { return have_last_reply_ ? last_reply_.compute_ns() : 0; }
 
  protected:
   ServerLink(Participant& p, std::string name, uint64_t run_id);

@@ -130,6 +130,9 @@ ServeResult StepServerBase::Serve() {
 
     while (requests_->Take(&request_)) {
       last_request = now;
+      // A request proves a matched orchestrator writer. The matched count alone is not enough:
+      // an orchestrator that leaves right after our reply can be unmatched before we read it.
+      seen_matched = true;
       const msg::StepRequest& r = request_;
       if (r.run_id() != opts_.run_id || r.server() != opts_.server) {
         Reply(r, msg::STEP_REFUSED_WRONG_RUN,

@@ -229,17 +229,18 @@ TEST_P(LockstepTest, RoundTripOfEveryMessageType) {
 // A raw request for the wrong window is refused (and nothing is simulated); the server then
 // still serves the expected window normally.
 TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
-  auto proc = StartPeer("serve", "brain", "brain");
+  // All our endpoints exist before the server starts, so that the server discovers them together
+  // (its writers wait only until they see one reader of their topic).
   vt::Participant& p = Orchestrator();
   vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
-  brain.WatchProcess(proc.get());
-  vt::Barrier barrier({&brain});
-  ASSERT_TRUE(barrier.WaitReady().ok);
-
   // The test's own writer on the same topics: the orchestrator would never send this.
   auto raw_in = p.MakeWriter<msg::BrainInput>(vt::topics::Input("brain"));
   auto raw_req = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("brain"));
   auto raw_reply = p.MakeReader<msg::StepReply>(vt::topics::StepReply("brain"));
+  vt::Barrier barrier({&brain});
+  auto proc = StartPeer("serve", "brain", "brain");
+  ASSERT_TRUE(barrier.WaitReady().ok);
+
   const auto t0 = Clock::now();
   while (raw_reply->matched_writers() == 0 || raw_req->matched_readers() == 0) {
     ASSERT_LT(Clock::now() - t0, 10s) << "raw endpoints did not match";
