@@ -18,8 +18,6 @@ target_link_libraries(vorloop_body
   PUBLIC vorloop::common
   PRIVATE vorloop::simbody vorloop::tf urdfdom::urdfdom_model tinyxml2::tinyxml2 vorloop::build_flags)
 
-add_executable(body_server main.cpp)
-target_link_libraries(body_server PRIVATE vorloop::body vorloop::build_flags)
 
 # The body side of the lockstep protocol (BodyService) and the serve mode over Fast DDS; shared
 # by body_server --serve and the orchestrator's in-process mode.
@@ -27,3 +25,6 @@ add_library(vorloop_body_service STATIC body_service.cpp serve.cpp)
 add_library(vorloop::body_service ALIAS vorloop_body_service)
 target_link_libraries(vorloop_body_service PUBLIC vorloop::body vorloop::msgs vorloop::transport
                       PRIVATE vorloop::build_flags)
+
+add_executable(body_server main.cpp)
+target_link_libraries(body_server PRIVATE vorloop::body vorloop::body_service vorloop::build_flags)

@@ -1,4 +1,23 @@
-// body_server: the body engine's process. This issue provides the offline mode only.
-#include "body_server/offline.h"
+// body_server: the iCub head and eyes as a process.
+//   body_server --serve ...    answer an orchestrator's step requests over Fast DDS (serve.h)
+//   body_server --offline ...  run the plant alone from a command CSV or a built-in drive (offline.h)
+#include <iostream>
+#include <string>
+#include <vector>
 
-int main(int argc, char** argv) { return vorloop::body::RunBodyServerMain(argc, argv); }
+#include "body_server/offline.h"
+#include "body_server/serve.h"
+
+int main(int argc, char** argv) {
+  if (argc >= 2 && std::string(argv[1]) == "--serve") {
+    const std::vector<std::string> args(argv + 1, argv + argc);
+    vorloop::ServerArgs serve;
+    const std::string error = vorloop::ParseServerArgs(args, &serve);
+    if (!error.empty()) {
+      std::cerr << "error: " << error << "\n" << vorloop::ServerArgsUsage();
+      return 2;
+    }
+    return vorloop::body::RunBodyServe(serve, std::cerr);
+  }
+  return vorloop::body::RunBodyServerMain(argc, argv);
+}

@@ -26,8 +26,6 @@ if(TARGET vorloop_tf)
   target_compile_definitions(vorloop_brain PUBLIC VL_HAVE_TF=1)
 endif()
 
-add_executable(brain_server main.cpp)
-target_link_libraries(brain_server PRIVATE vorloop::brain vorloop::build_flags)
 
 # The brain side of the lockstep protocol (BrainService) and the serve mode over Fast DDS; shared
 # by brain_server --serve and the orchestrator's in-process mode. Kept out of vorloop_brain so that
@@ -36,3 +34,6 @@ add_library(vorloop_brain_service STATIC brain_service.cpp serve.cpp)
 add_library(vorloop::brain_service ALIAS vorloop_brain_service)
 target_link_libraries(vorloop_brain_service PUBLIC vorloop::brain vorloop::msgs vorloop::transport
                       PRIVATE nlohmann_json::nlohmann_json vorloop::build_flags)
+
+add_executable(brain_server main.cpp)
+target_link_libraries(brain_server PRIVATE vorloop::brain vorloop::brain_service vorloop::build_flags)

@@ -1,16 +1,27 @@
-// brain_server: the spiking cerebellum. This build provides the offline mode (brain/offline.h);
-// the DDS server mode is a later issue.
+// brain_server: the spiking cerebellum as a process.
+//   brain_server --serve ...    answer an orchestrator's step requests over Fast DDS (serve.h)
+//   brain_server --offline ...  run a network alone, without robot or DDS (offline.h)
 #include <iostream>
 #include <string>
 #include <vector>
 
 #include "brain_server/offline.h"
+#include "brain_server/serve.h"
 
 int main(int argc, char** argv) {
   std::vector<std::string> args(argv + 1, argv + argc);
   if (args.empty() || args[0] == "--help" || args[0] == "-h") {
-    std::cout << vorloop::brain::OfflineUsage();
+    std::cout << vorloop::brain::OfflineUsage() << vorloop::ServerArgsUsage();
     return args.empty() ? 2 : 0;
+  }
+  if (args[0] == "--serve") {
+    vorloop::ServerArgs serve;
+    const std::string error = vorloop::ParseServerArgs(args, &serve);
+    if (!error.empty()) {
+      std::cerr << "error: " << error << "\n" << vorloop::ServerArgsUsage();
+      return 2;
+    }
+    return vorloop::brain::RunBrainServe(serve, std::cerr);
   }
   vorloop::brain::OfflineOptions options;
   const std::string error = vorloop::brain::ParseOfflineArgs(args, &options);

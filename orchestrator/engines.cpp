@@ -141,9 +141,12 @@ class DdsEngines final : public Engines {
     std::string report;
     for (const std::string& s : barrier_->Shutdown(reason))
       report += "server '" + s + "' did not confirm the shutdown; it was stopped by signal\n";
+    // A server that confirmed the shutdown still writes its final files (weights): give it time
+    // to exit by itself before any signal.
     for (auto* p : {brain_proc_.get(), body_proc_.get()}) {
-      const transport::ExitStatus st = p->Stop(std::chrono::seconds(5));
-      if (!st.ok()) report += p->name() + ": " + st.Describe() + "\n";
+      std::optional<transport::ExitStatus> st = p->WaitFor(std::chrono::seconds(10));
+      if (!st) st = p->Stop(std::chrono::seconds(2));
+      if (!st->ok()) report += p->name() + ": " + st->Describe() + "\n";
     }
     return report;
   }

@@ -1,0 +1,20 @@
+# End-to-end tests: the orchestrator binary with real server processes over real Fast DDS.
+vorloop_add_tf_plugin(vl_tf_test_wrong_port_type SOURCES wrong_port_type_plugin.c)
+
+foreach(t closed_loop learning)
+  if(t STREQUAL "learning")
+    set(labels "e2e;slow")
+    set(timeout 900)
+  else()
+    set(labels "e2e")
+    set(timeout 300)
+  endif()
+  vl_add_gtest(e2e_${t}_tests SOURCES test_${t}.cpp LIBS vorloop::transport nlohmann_json::nlohmann_json
+               LABELS "${labels}" TIMEOUT ${timeout})
+  add_dependencies(e2e_${t}_tests orchestrator vl_tf_test_wrong_port_type vl_tf_test_c_echo_bad_abi)
+  target_compile_definitions(e2e_${t}_tests PRIVATE
+    VL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
+    VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    VL_WRONG_PORT_PLUGIN="$<TARGET_FILE:vl_tf_test_wrong_port_type>"
+    VL_BAD_ABI_PLUGIN="$<TARGET_FILE:vl_tf_test_c_echo_bad_abi>")
+endforeach()

@@ -1,0 +1,108 @@
+// Helpers of the end-to-end tests: run the real orchestrator binary (which starts the real server
+// processes over Fast DDS) on a config, in a fresh directory, and read what it wrote.
+#pragma once
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "common/transport/child_process.h"
+
+namespace vorloop::e2e {
+
+namespace fs = std::filesystem;
+
+inline fs::path BinDir() { return VL_BIN_DIR; }
+inline fs::path SourceDir() { return VL_SOURCE_DIR; }
+
+/// A fresh directory under the build tree for one test.
+inline fs::path FreshDir(const std::string& name) {
+  const fs::path d = fs::path(VL_BIN_DIR).parent_path() / "e2e" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+inline std::string ReadFile(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+inline nlohmann::json ReadJson(const fs::path& p) { return nlohmann::json::parse(ReadFile(p)); }
+
+/// Number of data rows of a CSV file (lines minus the header).
+inline int CsvRows(const fs::path& p) {
+  std::ifstream in(p);
+  int n = 0;
+  std::string line;
+  while (std::getline(in, line)) ++n;
+  return n > 0 ? n - 1 : 0;
+}
+
+struct OrchestratorRun {
+  transport::ExitStatus status;
+  std::string log;  // the orchestrator's stderr
+  fs::path out;
+};
+
+/// Starts `orchestrator run config args...` writing into out/ (stderr into out.log).
+inline std::unique_ptr<transport::ChildProcess> StartOrchestrator(
+    const fs::path& config, const fs::path& out, const std::vector<std::string>& extra) {
+  transport::ChildSpec spec;
+  spec.executable = BinDir() / "orchestrator";
+  spec.args = {"run", config.string(), "--out", out.string(), "--no-figures"};
+  spec.args.insert(spec.args.end(), extra.begin(), extra.end());
+  spec.stdout_file = out.string() + ".stdout.log";
+  spec.stderr_file = out.string() + ".log";
+  return std::make_unique<transport::ChildProcess>(spec);
+}
+
+/// Runs the orchestrator to completion (bounded by `timeout`; killed if it takes longer).
+inline OrchestratorRun RunOrchestrator(const fs::path& config, const fs::path& out,
+                                       const std::vector<std::string>& extra,
+                                       std::chrono::seconds timeout = std::chrono::seconds(300)) {
+  auto p = StartOrchestrator(config, out, extra);
+  std::optional<transport::ExitStatus> st = p->WaitFor(timeout);
+  OrchestratorRun r;
+  r.status = st ? *st : p->Stop(std::chrono::seconds(1));
+  r.log = ReadFile(out.string() + ".log");
+  r.out = out;
+  return r;
+}
+
+/// Writes a copy of configs/experiments/rvor.yaml with `replace` applied (line-based: every line
+/// that starts with the key, after indentation, is replaced) into `dir`, with absolute paths.
+inline fs::path WriteExperimentConfig(const fs::path& dir, const std::string& name,
+                                      const std::vector<std::pair<std::string, std::string>>& set) {
+  std::string text = ReadFile(SourceDir() / "configs/experiments/rvor.yaml");
+  const std::string cfg = (SourceDir() / "configs").string();
+  auto replace_all = [&](const std::string& a, const std::string& b) {
+    for (std::size_t pos = 0; (pos = text.find(a, pos)) != std::string::npos; pos += b.size())
+      text.replace(pos, a.size(), b);
+  };
+  replace_all("../brain/", cfg + "/brain/");
+  replace_all("../body/", cfg + "/body/");
+  replace_all("../dds/", cfg + "/dds/");
+  std::stringstream in(text), out;
+  std::string line;
+  while (std::getline(in, line)) {
+    const std::size_t indent = line.find_first_not_of(' ');
+    for (const auto& [key, value] : set)
+      if (indent != std::string::npos && line.compare(indent, key.size() + 1, key + ":") == 0)
+        line = line.substr(0, indent) + key + ": " + value;
+    out << line << "\n";
+  }
+  const fs::path p = dir / name;
+  std::ofstream(p) << out.str();
+  return p;
+}
+
+}  // namespace vorloop::e2e
