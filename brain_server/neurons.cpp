@@ -133,6 +133,7 @@ void Population::Reset() {
   for (auto& g : gamma_nS_per_ms_) g.assign(IsAlpha(model_) ? n : 0, 0.0);
   ref_steps_left_.assign(IsLif(model_) ? n : 0, 0);
   active_.assign(IsLif(model_) ? n : 0, 0);
+  flag_.assign(IsLif(model_) ? n : 0, 0);
   for (auto& sc : scratch_) sc.assign(IsLif(model_) ? n : 0, 0.0);
   std::fill(input_.value.begin(), input_.value.end(), 0.0);
 }
@@ -229,6 +230,120 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
   }
 }
 
+// Classification of one step (spec 3.5 step 1, quiet-cell rule of quiet_bound_): marks the active
+// neurons in `active` (1/0) and gives the quiet ones the exact leak propagator with conductances
+// set to 0. Element-wise and branch-free, so it vectorises; identical results in every clone.
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void ClassifyAlpha(
+    int n, double bound, double tau0, double tau1, double v_inf_leak, double leak,
+    double* __restrict v, double* __restrict g0, double* __restrict g1, double* __restrict gam0,
+    double* __restrict gam1, uint8_t* __restrict active) {
+  for (int i = 0; i < n; ++i) {
+    const bool quiet = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound;
+    active[i] = quiet ? 0 : 1;
+    v[i] = quiet ? v_inf_leak + (v[i] - v_inf_leak) * leak : v[i];
+    g0[i] = quiet ? 0.0 : g0[i];
+    g1[i] = quiet ? 0.0 : g1[i];
+    gam0[i] = quiet ? 0.0 : gam0[i];
+    gam1[i] = quiet ? 0.0 : gam1[i];
+  }
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void ClassifyExp(
+    int n, double bound, double v_inf_leak, double leak, double* __restrict v,
+    double* __restrict g0, double* __restrict g1, double* __restrict g2,
+    uint8_t* __restrict active) {
+  for (int i = 0; i < n; ++i) {
+    const bool quiet = g0[i] + g1[i] + g2[i] < bound;
+    active[i] = quiet ? 0 : 1;
+    v[i] = quiet ? v_inf_leak + (v[i] - v_inf_leak) * leak : v[i];
+    g0[i] = quiet ? 0.0 : g0[i];
+    g1[i] = quiet ? 0.0 : g1[i];
+    g2[i] = quiet ? 0.0 : g2[i];
+  }
+}
+
+// Appends the indices i with flag[i] != 0 to `out` in increasing order and returns their number.
+// Eight flags are tested at once, so long runs of zeros cost one load per eight neurons.
+int Compact(int n, const uint8_t* flag, int32_t* out) {
+  int count = 0;
+  int i = 0;
+  for (; i + 8 <= n; i += 8) {
+    uint64_t word;
+    std::memcpy(&word, flag + i, sizeof(word));
+    if (word == 0) continue;
+    for (int j = 0; j < 8; ++j) {
+      out[count] = i + j;
+      count += flag[i + j];
+    }
+  }
+  for (; i < n; ++i) {
+    out[count] = i;
+    count += flag[i];
+  }
+  return count;
+}
+
+// Steps 2-4 of spec 3.5 in one element-wise pass: input jumps of the exponential models, the
+// refractory clamp or the threshold test (fired[i] = 1 for a spike), the alpha jumps, and the
+// clearing of the input slots. Per neuron the operations and their order are those of the spec.
+struct ThresholdConsts {
+  double v_th, v_reset, jump0, jump1;
+  int32_t n_ref;
+};
+
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void ThresholdAlpha(
+    const ThresholdConsts c, int n, double* __restrict v, int32_t* __restrict ref,
+    double* __restrict gam0, double* __restrict gam1, double* __restrict in0,
+    double* __restrict in1, uint8_t* __restrict fired) {
+  for (int i = 0; i < n; ++i) {
+    const int32_t r = ref[i];
+    const bool fire = r <= 0 && v[i] >= c.v_th;
+    v[i] = (r > 0 || fire) ? c.v_reset : v[i];
+    ref[i] = r > 0 ? r - 1 : (fire ? c.n_ref : r);
+    fired[i] = fire ? 1 : 0;
+    gam0[i] += in0[i] * c.jump0;
+    gam1[i] += in1[i] * c.jump1;
+    in0[i] = 0.0;
+    in1[i] = 0.0;
+  }
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void ThresholdExp(
+    const ThresholdConsts c, int n, double* __restrict v, int32_t* __restrict ref,
+    double* __restrict g0, double* __restrict g1, double* __restrict g2, double* __restrict in0,
+    double* __restrict in1, double* __restrict in2, uint8_t* __restrict fired) {
+  for (int i = 0; i < n; ++i) {
+    g0[i] += in0[i];
+    g1[i] += in1[i];
+    g2[i] += in2[i];
+    in0[i] = 0.0;
+    in1[i] = 0.0;
+    in2[i] = 0.0;
+    const int32_t r = ref[i];
+    const bool fire = r <= 0 && v[i] >= c.v_th;
+    v[i] = (r > 0 || fire) ? c.v_reset : v[i];
+    ref[i] = r > 0 ? r - 1 : (fire ? c.n_ref : r);
+    fired[i] = fire ? 1 : 0;
+  }
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Gather(
+    int n, const int32_t* __restrict index, const double* __restrict from, double* __restrict to) {
+  for (int j = 0; j < n; ++j) to[j] = from[index[j]];
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Scatter(
+    int n, const int32_t* __restrict index, const double* __restrict from, double* __restrict to) {
+  for (int j = 0; j < n; ++j) to[index[j]] = from[j];
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) bool AnyNonZero(
+    int n, const double* __restrict x) {
+  bool any = false;
+  for (int j = 0; j < n; ++j) any |= x[j] != 0.0;
+  return any;
+}
+
 }  // namespace
 
 void Population::EvolveLif(int64_t step, StepSpikes& out) {
@@ -244,47 +359,19 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   double* const in0 = input_.Slot(0, step);
   double* const in1 = input_.Slot(1, step);
   double* const in2 = alpha ? nullptr : input_.Slot(2, step);
+  uint8_t* const flag = flag_.data();
 
   // 1. Integrate (k h, (k+1) h] with no input inside the step (spec 3.5, 3.6). Quiet neurons
   // (see quiet_bound_) take the exact leak propagator; the others are integrated with the sub-step
   // exponential scheme, in place if all are active, else gathered into scratch arrays.
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
-  const double bound = quiet_bound_;
-  // Branch-free: the quiet update is a select (vectorisable) and the active list is compacted
-  // without a data-dependent jump.
-  int n_active = 0;
-  const double leak = leak_decay_step_;
   if (alpha) {
-    const double tau0 = p.tau_ex_ms, tau1 = p.tau_in_ms;
-    for (int i = 0; i < n; ++i) {
-      const bool quiet = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound;
-      active_[n_active] = i;
-      n_active += !quiet;
-    }
-    for (int i = 0; i < n; ++i) {
-      const bool quiet = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound;
-      v[i] = quiet ? v_inf_leak + (v[i] - v_inf_leak) * leak : v[i];
-      g0[i] = quiet ? 0.0 : g0[i];
-      g1[i] = quiet ? 0.0 : g1[i];
-      gam0[i] = quiet ? 0.0 : gam0[i];
-      gam1[i] = quiet ? 0.0 : gam1[i];
-    }
+    ClassifyAlpha(n, quiet_bound_, p.tau_ex_ms, p.tau_in_ms, v_inf_leak, leak_decay_step_, v, g0,
+                  g1, gam0, gam1, flag);
   } else {
-    for (int i = 0; i < n; ++i) {
-      const bool quiet = g0[i] + g1[i] + g2[i] < bound;
-      active_[n_active] = i;
-      n_active += !quiet;
-    }
-    if (n_active < n) {
-      for (int i = 0; i < n; ++i) {
-        const bool quiet = g0[i] + g1[i] + g2[i] < bound;
-        v[i] = quiet ? v_inf_leak + (v[i] - v_inf_leak) * leak : v[i];
-        g0[i] = quiet ? 0.0 : g0[i];
-        g1[i] = quiet ? 0.0 : g1[i];
-        g2[i] = quiet ? 0.0 : g2[i];
-      }
-    }
+    ClassifyExp(n, quiet_bound_, v_inf_leak, leak_decay_step_, v, g0, g1, g2, flag);
   }
+  const int n_active = Compact(n, flag, active_.data());
   const SubstepConsts c{substeps_,
                         dt_sub_ms_,
                         0.5 * dt_sub_ms_,
@@ -300,60 +387,31 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   const int n_fields = alpha ? 5 : 4;
   for (int f = 0; f < n_fields; ++f) {
     work[f] = in_place ? field[f] : scratch_[f].data();
-    if (!in_place) {
-      for (int j = 0; j < n_active; ++j) work[f][j] = field[f][active_[j]];
-    }
+    if (!in_place) Gather(n_active, active_.data(), field[f], work[f]);
   }
   if (alpha) {
     IntegrateAlpha(c, n_active, work[0], work[1], work[2], work[3], work[4]);
+  } else if (AnyNonZero(n_active, work[3])) {
+    IntegrateExp(c, n_active, work[0], work[1], work[2], work[3]);
   } else {
     // The third channel carries no conductance in the default network (IO->PC and PC->VN
-    // teaching weights are 0): integrate it only if some active neuron has g_3 != 0.
-    bool third_active = false;
-    for (int j = 0; j < n_active; ++j) third_active |= work[3][j] != 0.0;
-    if (third_active) {
-      IntegrateExp(c, n_active, work[0], work[1], work[2], work[3]);
-    } else {
-      IntegrateExp2(c, n_active, work[0], work[1], work[2]);
-    }
+    // teaching weights are 0): IntegrateExp2 is IntegrateExp with g_3 = 0 (bit-identical).
+    IntegrateExp2(c, n_active, work[0], work[1], work[2]);
   }
   if (!in_place) {
-    for (int f = 0; f < n_fields; ++f) {
-      for (int j = 0; j < n_active; ++j) field[f][active_[j]] = work[f][j];
-    }
+    for (int f = 0; f < n_fields; ++f) Scatter(n_active, active_.data(), work[f], field[f]);
   }
 
-  // 2. Exponential models: input jumps of step k before the threshold test.
-  if (!alpha) {
-    for (int i = 0; i < n; ++i) {
-      g0[i] += in0[i];
-      g1[i] += in1[i];
-      g2[i] += in2[i];
-    }
-  }
-  // 3. Refractory clamp, else threshold test at the grid point.
-  const double v_th = p.V_th_mV, v_reset = p.V_reset_mV;
-  for (int i = 0; i < n; ++i) {
-    if (ref_steps_left_[i] > 0) {
-      --ref_steps_left_[i];
-      v[i] = v_reset;
-    } else if (v[i] >= v_th) {
-      ref_steps_left_[i] = static_cast<int16_t>(n_ref_steps_);
-      v[i] = v_reset;
-      out.Push(i, 1);
-    }
-  }
-  // 4. Alpha model: input jumps after the threshold test (gamma += n w e / tau).
+  // 2.-4. Jumps, refractory clamp / threshold test, alpha jumps; the input slots are cleared.
+  const ThresholdConsts tc{p.V_th_mV, p.V_reset_mV, alpha_jump_[0], alpha_jump_[1], n_ref_steps_};
+  int32_t* const ref = ref_steps_left_.data();
   if (alpha) {
-    const double j0 = alpha_jump_[0], j1 = alpha_jump_[1];
-    for (int i = 0; i < n; ++i) {
-      gam0[i] += in0[i] * j0;
-      gam1[i] += in1[i] * j1;
-    }
+    ThresholdAlpha(tc, n, v, ref, gam0, gam1, in0, in1, flag);
+  } else {
+    ThresholdExp(tc, n, v, ref, g0, g1, g2, in0, in1, in2, flag);
   }
-  std::fill(in0, in0 + n, 0.0);
-  std::fill(in1, in1 + n, 0.0);
-  if (in2) std::fill(in2, in2 + n, 0.0);
+  out.count = Compact(n, flag, out.index.data());
+  std::fill_n(out.multiplicity.data(), out.count, uint16_t{1});
 }
 
 }  // namespace vorloop::brain

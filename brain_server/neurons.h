@@ -149,10 +149,11 @@ class Population {
   std::vector<double> v_mV_;
   std::vector<double> g_nS_[kNumChannels];
   std::vector<double> gamma_nS_per_ms_[2];  // alpha model only: d g / dt driving terms
-  std::vector<int16_t> ref_steps_left_;
+  std::vector<int32_t> ref_steps_left_;
   InputRing input_;
   // Per-step scratch (no state between steps): indices and gathered state of active neurons.
   std::vector<int32_t> active_;
+  std::vector<uint8_t> flag_;  // per neuron: active (step 1), then fired (steps 2-4)
   std::vector<double> scratch_[5];
 };
 

@@ -468,19 +468,34 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
   // a(lo + L) for every lag of the window at once: Σ_c x_c·T_c[L] over contiguous lags (vectorises;
   // the per-lag summation order is fixed, so the result does not depend on the vector width).
   KernelActivities(x, first_lag, last_lag);
-  const double* a = activity_.data();
-  const size_t capacity = static_cast<size_t>(log_.capacity());
-  for (; i < log_.written(); ++i) {
-    const int64_t tau = log_.tick[slot];
-    if (tau > hi_tick) break;
-    const int32_t j = pair[log_.post[slot]];
-    if (j >= 0) {
-      const double d = p_.a_minus * a[tau - lo_tick];
-      double w = w_nS_[static_cast<size_t>(j)];
-      for (int32_t c = 0; c < log_.count[slot]; ++c) w = Clip(w - d, p_.w_min_nS, p_.w_max_nS);
-      w_nS_[static_cast<size_t>(j)] = w;
+  // The walk reads the log through local pointers: the compiler cannot see that the weight stores
+  // leave the vectors' members unchanged, and reloading them per entry doubled the walk's cost.
+  const double* const a = activity_.data();  // a[tau - lo_tick]
+  const int64_t* const log_tick = log_.tick.data();
+  const int32_t* const log_post = log_.post.data();
+  const int32_t* const log_count = log_.count.data();
+  double* const w_nS = w_nS_.data();
+  const double a_minus = p_.a_minus, w_min = p_.w_min_nS, w_max = p_.w_max_nS;
+  const int64_t capacity = log_.capacity();
+  int64_t remaining = log_.written() - i;
+  size_t s = slot;
+  while (remaining > 0) {
+    // Entries up to the end of the ring storage, then wrap.
+    const int64_t run = std::min<int64_t>(remaining, capacity - static_cast<int64_t>(s));
+    const size_t end = s + static_cast<size_t>(run);
+    for (; s < end; ++s) {
+      const int64_t tau = log_tick[s];
+      if (tau > hi_tick) return;
+      const int32_t j = pair[log_post[s]];
+      if (j < 0) continue;
+      const double d = a_minus * a[tau - lo_tick];
+      double w = w_nS[j];
+      const int32_t n = log_count[s];
+      for (int32_t c = 0; c < n; ++c) w = Clip(w - d, w_min, w_max);
+      w_nS[j] = w;
     }
-    if (++slot == capacity) slot = 0;
+    remaining -= run;
+    s = 0;
   }
 }
 
