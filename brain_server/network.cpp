@@ -21,6 +21,12 @@ namespace {
 
 int DelaySteps(double d_ms, double h_ms) { return static_cast<int>(std::floor(d_ms / h_ms + 0.5)); }
 
+// to[e] += m * w[e]; element-wise, so every clone gives identical results.
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void AddScaled(
+    int n, double m, const double* __restrict w, double* __restrict to) {
+  for (int e = 0; e < n; ++e) to[e] += m * w[e];
+}
+
 [[noreturn]] void Invalid(const std::string& what) { throw std::invalid_argument(what); }
 
 }  // namespace
@@ -180,6 +186,13 @@ void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
     proj.delay_steps[e] = static_cast<int16_t>(d);
     proj.max_delay_steps = std::max(proj.max_delay_steps, d);
   }
+  proj.contiguous_rows = true;
+  for (size_t i = 0; i + 1 < proj.row_begin.size(); ++i) {
+    for (int32_t e = proj.row_begin[i] + 1; e < proj.row_begin[i + 1]; ++e) {
+      if (proj.post[static_cast<size_t>(e)] != proj.post[static_cast<size_t>(e) - 1] + 1)
+        proj.contiguous_rows = false;
+    }
+  }
   if (n_syn == 0) proj.max_delay_steps = DelaySteps(s.delay_lo_ms, spec_.h_ms);
   if (s.plasticity != PlasticityKind::kNone && (!w_const || !d_const)) {
     Invalid("projection '" + s.name +
@@ -211,6 +224,14 @@ void Network::Reset() {
     Invalid("projection '" + pr.spec.name +
             "' is plastic, but this build has no plasticity component (brain_server/plasticity/)");
 #endif
+  }
+  stamp_receivers_.assign(projections_.size(), {});
+  for (size_t j = 0; j < projections_.size(); ++j) {
+    for (size_t t = 0; t < projections_.size(); ++t) {
+      const Projection& target = projections_[t];
+      if (target.spec.post == projections_[j].spec.post && (target.pfpc || target.mfvn))
+        stamp_receivers_[j].push_back(static_cast<int>(t));
+    }
   }
   for (size_t d = 0; d < poisson_.size(); ++d) {
     PoissonDevice& dev = poisson_[d];
@@ -332,6 +353,11 @@ void Network::DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int6
       for (int e = 0; e < n; ++e)
         ring.Slot(0, k + proj.delay_steps[static_cast<size_t>(e0 + e)])[target[e]] += mult;
     }
+  } else if (proj.constant_delay && proj.contiguous_rows) {
+    // All-to-all and window rows: a contiguous add that vectorises (same sums, same order).
+    if (n > 0)
+      AddScaled(n, mult, w,
+                ring.Slot(ch, k + proj.delay_steps[static_cast<size_t>(e0)]) + target[0]);
   } else if (proj.constant_delay) {
     double* slot = ring.Slot(ch, k + proj.delay_steps[static_cast<size_t>(e0)]);
     for (int e = 0; e < n; ++e) slot[target[e]] += mult * w[e];
@@ -387,8 +413,8 @@ void Network::Step(int64_t k) {
         const int64_t stamp =
             static_cast<int64_t>(tick) + pr.delay_steps[static_cast<size_t>(e)] - 1;
         const int32_t post = pr.post[static_cast<size_t>(e)];
-        for (Projection& target : projections_) {
-          if (target.spec.post != pr.spec.post) continue;
+        for (int t : stamp_receivers_[static_cast<size_t>(j)]) {
+          Projection& target = projections_[static_cast<size_t>(t)];
           if (target.pfpc) target.pfpc->RecordComplexSpike(post, stamp);
           if (target.mfvn) target.mfvn->RecordTeaching(post, stamp);
         }

@@ -55,6 +55,7 @@ struct Projection {
   std::vector<int16_t> delay_steps;
   int max_delay_steps{1};
   bool constant_delay{true};
+  bool contiguous_rows{false};    ///< every row's targets are post[e0] + 0, 1, 2, ... (a range)
   PfPcPlasticity* pfpc{nullptr};  ///< non-null if spec.plasticity == kPfPc
   MfVnPlasticity* mfvn{nullptr};  ///< non-null if spec.plasticity == kMfVn
   int64_t Count() const { return static_cast<int64_t>(post.size()); }
@@ -158,6 +159,9 @@ class Network {
   std::vector<std::unique_ptr<MfVnPlasticity>> mfvn_;
   std::vector<int> teaching_projections_;  ///< port-3 projections, processed first (step c)
   std::vector<int> other_projections_;     ///< step d
+  /// Per projection: the plastic projections onto the same post population (config order), the
+  /// receivers of its teaching stamps in step c. Rebuilt by Reset().
+  std::vector<std::vector<int>> stamp_receivers_;
   std::vector<PoissonDevice> poisson_;
   std::vector<Readout> readouts_;
   std::vector<double> readout_values_;

@@ -829,18 +829,27 @@ void MfVnPlasticity::LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
     return;
   }
   const int32_t* pair = &pair_syn_[g * static_cast<size_t>(n_post_)];
+  // Local pointers, as in PfPcPlasticity::ApplyLogLtd.
+  const int64_t* const log_tick = log_.tick.data();
+  const int32_t* const log_post = log_.post.data();
+  const int32_t* const log_count = log_.count.data();
+  const double* const readout = pre_.readout.data();
+  double* const w_nS = w_nS_.data();
+  const double a_minus = p_.a_minus, w_min = p_.w_min_nS, w_max = p_.w_max_nS;
   const size_t capacity = static_cast<size_t>(log_.capacity());
+  const int64_t written = log_.written();
   int64_t i = log_.FirstAfter(lo_tick);
   size_t slot = log_.Slot(i);
-  for (; i < log_.written(); ++i) {
-    const int64_t tau = log_.tick[slot];
+  for (; i < written; ++i) {
+    const int64_t tau = log_tick[slot];
     if (tau > hi_tick) break;
-    const int32_t j = pair[log_.post[slot]];
+    const int32_t j = pair[log_post[slot]];
     if (j >= 0) {
-      const double d = p_.a_minus * Dot3(&pre_.readout[static_cast<size_t>(tau - lo_tick) * 3], x);
-      double w = w_nS_[static_cast<size_t>(j)];
-      for (int32_t c = 0; c < log_.count[slot]; ++c) w = Clip(w - d, p_.w_min_nS, p_.w_max_nS);
-      w_nS_[static_cast<size_t>(j)] = w;
+      const double d = a_minus * Dot3(&readout[static_cast<size_t>(tau - lo_tick) * 3], x);
+      double w = w_nS[j];
+      const int32_t n = log_count[slot];
+      for (int32_t c = 0; c < n; ++c) w = Clip(w - d, w_min, w_max);
+      w_nS[j] = w;
     }
     if (++slot == capacity) slot = 0;
   }
