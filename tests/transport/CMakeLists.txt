@@ -15,6 +15,26 @@ vl_add_gtest(transport_lockstep_tests
   LABELS "slow;dds"
   TIMEOUT 90)
 add_dependencies(transport_lockstep_tests transport_test_peer)
+
+# `fastdds shm clean` removes shared-memory segments left by crashed processes (toolchain note
+# §0 #18/#19). It runs once, as a ctest fixture before all lockstep tests, never next to a running
+# DDS test: cleaning while another process is creating its segments is not known to be safe (one
+# segfault was seen while every test process cleaned at its start under ctest -j2).
+find_program(VL_FASTDDS_CLI fastdds)
+if(VL_FASTDDS_CLI)
+  add_test(NAME transport_shm_clean COMMAND ${VL_FASTDDS_CLI} shm clean)
+  set_tests_properties(transport_shm_clean PROPERTIES FIXTURES_SETUP vl_dds_shm_clean
+                       LABELS "slow;dds" TIMEOUT 30 RUN_SERIAL TRUE)
+  # The lockstep tests are discovered at test time (gtest_discover_tests writes their names into
+  # transport_lockstep_tests_TESTS); this include file runs after that and adds the fixture.
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake
+       "if(transport_lockstep_tests_TESTS)\n"
+       "  set_tests_properties(\${transport_lockstep_tests_TESTS} PROPERTIES\n"
+       "                       FIXTURES_REQUIRED vl_dds_shm_clean)\n"
+       "endif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
+               ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake)
+endif()
 target_compile_definitions(transport_lockstep_tests PRIVATE
   VL_TEST_PEER="$<TARGET_FILE:transport_test_peer>")
 

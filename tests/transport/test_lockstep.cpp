@@ -28,24 +28,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// Removes shared-memory segments left behind by crashed processes (toolchain note §0 #18/#19).
-// Segments still in use are kept by `fastdds shm clean`, so this is safe next to other tests.
-class ShmClean : public ::testing::Environment {
- public:
-  void SetUp() override {
-    if (!fs::exists("/usr/bin/fastdds")) return;
-    vt::ChildSpec spec;
-    spec.executable = "/usr/bin/fastdds";
-    spec.args = {"shm", "clean"};
-    spec.stdout_file = "/dev/null";
-    spec.stderr_file = "/dev/null";
-    vt::ChildProcess p(spec);
-    p.WaitFor(20s);
-  }
-};
-[[maybe_unused]] ::testing::Environment* const kShmClean =
-    ::testing::AddGlobalTestEnvironment(new ShmClean);
-
 std::string ReadFile(const fs::path& p) {
   std::ifstream f(p);
   std::stringstream s;
