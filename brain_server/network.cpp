@@ -1,8 +1,10 @@
 #include "brain_server/network.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <stdexcept>
+#include <thread>
 
 #ifdef VL_HAVE_PLASTICITY
 #include "brain_server/plasticity/plasticity.h"
@@ -94,6 +96,17 @@ Network::Network(const NetworkSpec& spec) : spec_(spec) {
       other_projections_.push_back(static_cast<int>(j));
     }
   }
+  // Per post population: incoming port-3 projections, then the others, each in config order. Every
+  // ring and every plasticity rule is fed by the projections into one population only, so
+  // delivering population by population gives each of them the same sequence of operations as
+  // the spec order "all port-3 projections, then all others".
+  incoming_.assign(static_cast<size_t>(n_pop), {});
+  for (int j : teaching_projections_) {
+    incoming_[static_cast<size_t>(projections_[static_cast<size_t>(j)].spec.post)].push_back(j);
+  }
+  for (int j : other_projections_) {
+    incoming_[static_cast<size_t>(projections_[static_cast<size_t>(j)].spec.post)].push_back(j);
+  }
 
   readouts_.resize(spec_.readouts.size());
   for (size_t r = 0; r < spec_.readouts.size(); ++r) {
@@ -113,15 +126,106 @@ Network::Network(const NetworkSpec& spec) : spec_(spec) {
   }
   readout_values_.assign(readouts_.size(), 0.0);
 
-  step_spikes_.resize(static_cast<size_t>(n_pop));
-  for (int p = 0; p < n_pop; ++p)
-    step_spikes_[static_cast<size_t>(p)].Reserve(populations_[p]->size());
+  step_spikes_.resize(2 * static_cast<size_t>(n_pop));
+  for (int p = 0; p < n_pop; ++p) {
+    StepSpikes* sp = &step_spikes_[static_cast<size_t>(p)];
+    sp[0].Reserve(populations_[p]->size());
+    sp[n_pop].Reserve(populations_[p]->size());
+  }
+  owner_.assign(static_cast<size_t>(n_pop), 0);
+  thread_events_.assign(1, {});
   window_spikes_.resize(static_cast<size_t>(spec_.steps_per_window) * num_neurons());
   injections_.resize(std::max<size_t>(1024, window_spikes_.size()));
   Reset();
 }
 
-Network::~Network() = default;
+// Sense-reversing barrier: spins for a few microseconds (the step loop meets every ~10 us), then
+// sleeps on the generation counter (futex) so that a descheduled partner costs no CPU.
+class StepBarrier {
+ public:
+  explicit StepBarrier(int n) : n_(n) {}
+  void Wait() {
+    const uint32_t gen = generation_.load(std::memory_order_acquire);
+    if (arrived_.fetch_add(1, std::memory_order_acq_rel) == n_ - 1) {
+      arrived_.store(0, std::memory_order_relaxed);
+      generation_.fetch_add(1, std::memory_order_acq_rel);
+      generation_.notify_all();
+      return;
+    }
+    for (int i = 0; i < kSpins; ++i) {
+      if (generation_.load(std::memory_order_acquire) != gen) return;
+      __builtin_ia32_pause();
+    }
+    while (generation_.load(std::memory_order_acquire) == gen)
+      generation_.wait(gen, std::memory_order_acquire);
+  }
+
+ private:
+  static constexpr int kSpins = 20000;
+  const int n_;
+  alignas(64) std::atomic<int> arrived_{0};
+  alignas(64) std::atomic<uint32_t> generation_{0};
+};
+
+struct Network::Pool {
+  explicit Pool(int n) : barrier(n) {}
+  StepBarrier barrier;
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> workers;
+};
+
+Network::~Network() { SetThreads(1); }
+
+void Network::SetThreads(int threads) {
+  if (threads < 1 || threads > 16) {
+    Invalid("SetThreads: " + std::to_string(threads) + " threads is not in [1, 16]");
+  }
+  if (pool_) {
+    pool_->stop.store(true, std::memory_order_release);
+    pool_->barrier.Wait();  // the workers wake, see stop and return
+    for (std::thread& w : pool_->workers) w.join();
+    pool_.reset();
+  }
+  // Greedy split of the populations by estimated cost (integration + incoming synapses, plastic
+  // ones weighted more), largest first; ties keep config order. Deterministic, and the results do
+  // not depend on it.
+  const int n_pop = num_populations();
+  std::vector<double> cost(static_cast<size_t>(n_pop), 0.0);
+  for (int p = 0; p < n_pop; ++p) {
+    const Population& pop = *populations_[static_cast<size_t>(p)];
+    cost[static_cast<size_t>(p)] = pop.size() * (IsLif(pop.model()) ? 1.0 * spec_.substeps : 0.1);
+  }
+  for (const Projection& pr : projections_) {
+    const double per_synapse = pr.spec.plasticity != PlasticityKind::kNone ? 0.1 : 0.01;
+    cost[static_cast<size_t>(pr.spec.post)] += per_synapse * static_cast<double>(pr.Count());
+  }
+  std::vector<int> order(static_cast<size_t>(n_pop));
+  for (int p = 0; p < n_pop; ++p) order[static_cast<size_t>(p)] = p;
+  std::stable_sort(order.begin(), order.end(), [&cost](int a, int b) {
+    return cost[static_cast<size_t>(a)] > cost[static_cast<size_t>(b)];
+  });
+  std::vector<double> load(static_cast<size_t>(threads), 0.0);
+  for (int p : order) {
+    const auto t = static_cast<size_t>(std::min_element(load.begin(), load.end()) - load.begin());
+    owner_[static_cast<size_t>(p)] = static_cast<int>(t);
+    load[t] += cost[static_cast<size_t>(p)];
+  }
+  int64_t pending = 0;
+  for (const auto& e : thread_events_) pending += e.n;
+  thread_events_.assign(static_cast<size_t>(threads), {});
+  thread_events_[0].n = pending;
+  if (threads == 1) return;
+  pool_ = std::make_unique<Pool>(threads);
+  for (int t = 1; t < threads; ++t) {
+    pool_->workers.emplace_back([this, t] {
+      for (;;) {
+        pool_->barrier.Wait();  // start of a window (or stop)
+        if (pool_->stop.load(std::memory_order_acquire)) return;
+        RunWindowPart(t);
+      }
+    });
+  }
+}
 
 void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
   const ProjectionSpec& s = proj.spec;
@@ -253,6 +357,7 @@ void Network::Reset() {
   step_ = 0;
   spike_count_.assign(populations_.size(), 0);
   synaptic_events_ = 0;
+  for (auto& e : thread_events_) e.n = 0;
 }
 
 int Network::num_neurons() const {
@@ -325,17 +430,31 @@ void Network::AdvanceWindow(StepObserver* observer) {
   n_window_spikes_ = 0;
   std::sort(injections_.begin(), injections_.begin() + n_injections_,
             [](const Injection& a, const Injection& b) { return a.tick < b.tick; });
-  for (int s = 0; s < spec_.steps_per_window; ++s) {
-    Step(step_);
-    ++step_;
-    if (observer) observer->OnStep(step_ - 1);
+  if (pool_ && observer == nullptr) {
+    pool_->barrier.Wait();  // releases the workers into this window
+    RunWindowPart(0);
+    step_ += spec_.steps_per_window;
+  } else {
+    // One thread (or an observer, which sees each step complete): the spec order step by step.
+    for (int s = 0; s < spec_.steps_per_window; ++s) {
+      const int n_threads = static_cast<int>(thread_events_.size());
+      for (int t = 0; t < n_threads; ++t) EvolvePart(t, step_);
+      RecordStep(step_);
+      for (int t = 0; t < n_threads; ++t) DeliverPart(t, step_);
+      ++step_;
+      if (observer) observer->OnStep(step_ - 1);
+    }
+  }
+  for (auto& e : thread_events_) {
+    synaptic_events_ += e.n;
+    e.n = 0;
   }
   n_injections_ = 0;
   for (size_t r = 0; r < readouts_.size(); ++r) readout_values_[r] = readouts_[r].v_mV;
 }
 
-void Network::DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int64_t k,
-                           const double* w) {
+int64_t Network::DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int64_t k,
+                              const double* w) {
   const int32_t e0 = proj.row_begin[static_cast<size_t>(pre)];
   const int32_t e1 = proj.row_begin[static_cast<size_t>(pre) + 1];
   Population& post = *populations_[static_cast<size_t>(proj.spec.post)];
@@ -365,12 +484,17 @@ void Network::DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int6
     const int16_t* delay = proj.delay_steps.data() + e0;
     for (int e = 0; e < n; ++e) ring.Slot(ch, k + delay[e])[target[e]] += mult * w[e];
   }
-  synaptic_events_ += n;
+  return n;
 }
 
-void Network::Step(int64_t k) {
+const StepSpikes& Network::Spikes(int pop, int64_t k) const {
+  return step_spikes_[static_cast<size_t>((k & 1) * num_populations() + pop)];
+}
+
+void Network::EvolvePart(int thread, int64_t k) {
   // a. Poisson sources of step k: events of tick k+1 enter the relay chain.
   for (PoissonDevice& dev : poisson_) {
+    if (owner_[static_cast<size_t>(dev.spec.target)] != thread) continue;
     double* slot = populations_[static_cast<size_t>(dev.spec.target)]->input().Slot(
         0, k + dev.total_delay_steps);
     const size_t n = dev.mu.size();
@@ -381,54 +505,48 @@ void Network::Step(int64_t k) {
     }
   }
   // Injected parrot spikes of tick k+1 are parrot input of step k.
-  static_assert(sizeof(Injection) > 0);
   for (int q = 0; q < n_injections_; ++q) {
     const Injection& inj = injections_[static_cast<size_t>(q)];
-    if (inj.tick == k + 1)
+    if (inj.tick == k + 1 && owner_[static_cast<size_t>(inj.pop)] == thread)
       populations_[static_cast<size_t>(inj.pop)]->input().Slot(0, k)[inj.index] += 1.0;
   }
-
   // b. Populations.
+  const int n_pop = num_populations();
+  for (int p = 0; p < n_pop; ++p) {
+    if (owner_[static_cast<size_t>(p)] != thread) continue;
+    populations_[static_cast<size_t>(p)]->Evolve(
+        k, step_spikes_[static_cast<size_t>((k & 1) * n_pop + p)]);
+  }
+}
+
+void Network::DeliverInto(int post, int64_t k, int64_t* events) {
   const auto tick = static_cast<uint32_t>(k + 1);
-  for (size_t p = 0; p < populations_.size(); ++p) {
-    StepSpikes& sp = step_spikes_[p];
-    populations_[p]->Evolve(k, sp);
-    for (int s = 0; s < sp.count; ++s) {
-      spike_count_[p] += sp.multiplicity[static_cast<size_t>(s)];
-      window_spikes_[static_cast<size_t>(n_window_spikes_++)] =
-          SpikeRecord{tick, static_cast<uint32_t>(sp.index[static_cast<size_t>(s)]),
-                      static_cast<uint16_t>(p), sp.multiplicity[static_cast<size_t>(s)]};
-    }
-  }
-
-  // c. Teaching events of step k: stamp = emission tick + D - 1 (spec 3.3, 3.4, 5).
-  for (int j : teaching_projections_) {
-    const Projection& pr = projections_[static_cast<size_t>(j)];
-    const StepSpikes& sp = step_spikes_[static_cast<size_t>(pr.spec.pre)];
-    for (int s = 0; s < sp.count; ++s) {
-      const int32_t pre = sp.index[static_cast<size_t>(s)];
-#ifdef VL_HAVE_PLASTICITY
-      for (int32_t e = pr.row_begin[static_cast<size_t>(pre)];
-           e < pr.row_begin[static_cast<size_t>(pre) + 1]; ++e) {
-        const int64_t stamp =
-            static_cast<int64_t>(tick) + pr.delay_steps[static_cast<size_t>(e)] - 1;
-        const int32_t post = pr.post[static_cast<size_t>(e)];
-        for (int t : stamp_receivers_[static_cast<size_t>(j)]) {
-          Projection& target = projections_[static_cast<size_t>(t)];
-          if (target.pfpc) target.pfpc->RecordComplexSpike(post, stamp);
-          if (target.mfvn) target.mfvn->RecordTeaching(post, stamp);
-        }
-      }
-#endif
-      DeliverSpike(pr, pre, sp.multiplicity[static_cast<size_t>(s)], k,
-                   pr.weight_nS.data() + pr.row_begin[static_cast<size_t>(pre)]);
-    }
-  }
-
-  // d. Plastic updates (processing moment right after step k) and delivery.
-  for (int j : other_projections_) {
+  for (int j : incoming_[static_cast<size_t>(post)]) {
     Projection& pr = projections_[static_cast<size_t>(j)];
-    const StepSpikes& sp = step_spikes_[static_cast<size_t>(pr.spec.pre)];
+    const StepSpikes& sp = Spikes(pr.spec.pre, k);
+    if (pr.spec.channel == Channel::kThird) {
+      // c. Teaching events of step k: stamp = emission tick + D - 1 (spec 3.3, 3.4, 5).
+      for (int s = 0; s < sp.count; ++s) {
+        const int32_t pre = sp.index[static_cast<size_t>(s)];
+#ifdef VL_HAVE_PLASTICITY
+        for (int32_t e = pr.row_begin[static_cast<size_t>(pre)];
+             e < pr.row_begin[static_cast<size_t>(pre) + 1]; ++e) {
+          const int64_t stamp =
+              static_cast<int64_t>(tick) + pr.delay_steps[static_cast<size_t>(e)] - 1;
+          const int32_t target_post = pr.post[static_cast<size_t>(e)];
+          for (int t : stamp_receivers_[static_cast<size_t>(j)]) {
+            Projection& target = projections_[static_cast<size_t>(t)];
+            if (target.pfpc) target.pfpc->RecordComplexSpike(target_post, stamp);
+            if (target.mfvn) target.mfvn->RecordTeaching(target_post, stamp);
+          }
+        }
+#endif
+        *events += DeliverSpike(pr, pre, sp.multiplicity[static_cast<size_t>(s)], k,
+                                pr.weight_nS.data() + pr.row_begin[static_cast<size_t>(pre)]);
+      }
+      continue;
+    }
+    // d. Plastic updates (processing moment right after step k) and delivery.
     for (int s = 0; s < sp.count; ++s) {
       const int32_t pre = sp.index[static_cast<size_t>(s)];
       const uint16_t m = sp.multiplicity[static_cast<size_t>(s)];
@@ -437,10 +555,29 @@ void Network::Step(int64_t k) {
       if (pr.pfpc) w = pr.pfpc->OnPreSpike(pre, tick, m).data();
       if (pr.mfvn) w = pr.mfvn->OnPreSpike(pre, tick, m).data();
 #endif
-      DeliverSpike(pr, pre, m, k, w);
+      *events += DeliverSpike(pr, pre, m, k, w);
     }
   }
+}
 
+void Network::DeliverPart(int thread, int64_t k) {
+  int64_t* events = &thread_events_[static_cast<size_t>(thread)].n;
+  for (int p = 0; p < num_populations(); ++p) {
+    if (owner_[static_cast<size_t>(p)] == thread) DeliverInto(p, k, events);
+  }
+}
+
+void Network::RecordStep(int64_t k) {
+  const auto tick = static_cast<uint32_t>(k + 1);
+  for (int p = 0; p < num_populations(); ++p) {
+    const StepSpikes& sp = Spikes(p, k);
+    for (int s = 0; s < sp.count; ++s) {
+      spike_count_[static_cast<size_t>(p)] += sp.multiplicity[static_cast<size_t>(s)];
+      window_spikes_[static_cast<size_t>(n_window_spikes_++)] =
+          SpikeRecord{tick, static_cast<uint32_t>(sp.index[static_cast<size_t>(s)]),
+                      static_cast<uint16_t>(p), sp.multiplicity[static_cast<size_t>(s)]};
+    }
+  }
   // e. Read-outs: exact propagation over step k, then the input arriving at the end of step k.
   for (Readout& ro : readouts_) {
     const int mask = static_cast<int>(ro.ring_pA.size()) - 1;
@@ -449,7 +586,7 @@ void Network::Step(int64_t k) {
     double& in = ro.ring_pA[static_cast<size_t>(k & mask)];
     ro.i_pA += in;
     in = 0.0;
-    const StepSpikes& sp = step_spikes_[static_cast<size_t>(ro.spec.source)];
+    const StepSpikes& sp = Spikes(ro.spec.source, k);
     double add = 0.0;
     for (int s = 0; s < sp.count; ++s) {
       const int32_t i = sp.index[static_cast<size_t>(s)];
@@ -458,6 +595,24 @@ void Network::Step(int64_t k) {
     }
     ro.ring_pA[static_cast<size_t>((k + ro.delay_steps) & mask)] += add;
   }
+}
+
+// The window run by thread `thread` of the pool (thread 0 is the caller of AdvanceWindow). Step k
+// of thread t: deliver the spikes of step k-1 into its populations, then integrate them over step
+// k; one barrier per step makes the spikes of step k visible to all. Delivering step k-1 at the
+// start of step k changes no result: delays are >= 1 step, so nothing delivered then is read
+// before step k+1, and each ring / rule still sees its operations in the serial order.
+void Network::RunWindowPart(int thread) {
+  const int64_t first = step_;
+  const int64_t end = step_ + spec_.steps_per_window;
+  for (int64_t k = first; k < end; ++k) {
+    if (k > first) DeliverPart(thread, k - 1);
+    EvolvePart(thread, k);
+    pool_->barrier.Wait();
+    if (thread == 0) RecordStep(k);
+  }
+  DeliverPart(thread, end - 1);
+  pool_->barrier.Wait();
 }
 
 }  // namespace vorloop::brain

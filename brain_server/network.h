@@ -109,7 +109,17 @@ class Network {
   bool InjectSpike(int pop, int index, int64_t tick);
 
   // --- advance ---------------------------------------------------------------------------------
+  /// With threads() > 1 and no observer the window runs on the pool (see SetThreads); the results
+  /// are bit-identical for every thread count.
   void AdvanceWindow(StepObserver* observer = nullptr);
+  /// Runs the step loop on `threads` threads (1 = the caller only, the default; at most 16).
+  /// Each population, with its input ring, its Poisson devices and the plasticity rules and
+  /// deliveries of its incoming projections, is owned by one thread (a deterministic greedy split
+  /// by estimated cost); the threads meet at one barrier per step, spinning briefly before they
+  /// sleep. Starts or stops the worker threads, so it allocates: call it between windows, not
+  /// from a step observer. Throws std::invalid_argument for a count outside [1, 16].
+  void SetThreads(int threads);
+  int threads() const { return static_cast<int>(thread_events_.size()); }
   /// Returns to t = 0: initial state, initial plastic weights, reseeded Poisson streams.
   void Reset();
 
@@ -148,9 +158,23 @@ class Network {
     int index;
   };
   void BuildProjection(Projection& proj, uint64_t stream_id);
-  void Step(int64_t k);
-  /// Adds m * w_e to the post ring at step k + D_e for every synapse e of row `pre`.
-  void DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int64_t k, const double* w);
+  struct Pool;
+  /// Per-thread counter on its own cache line.
+  struct alignas(64) EventCounter {
+    int64_t n{0};
+  };
+  /// Poisson input, injections and integration of step k for the populations of `thread`.
+  void EvolvePart(int thread, int64_t k);
+  /// Teaching stamps, plastic updates and delivery of the spikes of step k into population `post`.
+  void DeliverInto(int post, int64_t k, int64_t* events);
+  void DeliverPart(int thread, int64_t k);
+  /// Appends the spikes of step k to the window record and advances the read-outs (thread 0).
+  void RecordStep(int64_t k);
+  void RunWindowPart(int thread);
+  const StepSpikes& Spikes(int pop, int64_t k) const;
+  /// Adds m * w_e to the post ring at step k + D_e for every synapse e of row `pre`; returns the
+  /// number of synapses.
+  int64_t DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int64_t k, const double* w);
 
   NetworkSpec spec_;
   std::vector<std::unique_ptr<Population>> populations_;
@@ -166,7 +190,13 @@ class Network {
   std::vector<Readout> readouts_;
   std::vector<double> readout_values_;
 
-  std::vector<StepSpikes> step_spikes_;  ///< per population, spikes of the current step
+  std::vector<std::vector<int>> incoming_;  ///< per post population: port-3, then other projections
+  /// Spikes of steps k (index (k & 1) * n_pop + pop): the last two steps, so that one thread can
+  /// deliver step k - 1 while another writes step k.
+  std::vector<StepSpikes> step_spikes_;
+  std::vector<int> owner_;                   ///< per population: its thread
+  std::vector<EventCounter> thread_events_;  ///< per thread: events of the running window
+  std::unique_ptr<Pool> pool_;               ///< worker threads 1.. (null for one thread)
   std::vector<SpikeRecord> window_spikes_;
   int n_window_spikes_{0};
   std::vector<Injection> injections_;  ///< preallocated queue, sorted at AdvanceWindow

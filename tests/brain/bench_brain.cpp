@@ -1,6 +1,7 @@
 // bench_brain: the open-loop VOR drive on the spec-default cerebellum with plasticity on (not a
 // test). BM_OpenLoopVor/60 is the 60 s run of the performance target; /1 is the smoke run that
-// ctest executes with label "bench".
+// ctest executes with label "bench". The second argument is the thread count (Network::SetThreads);
+// the reported time is wall time.
 //   build*/bin/bench_brain --benchmark_filter=OpenLoopVor/60
 #include <benchmark/benchmark.h>
 
@@ -25,6 +26,7 @@ void BM_OpenLoopVor(benchmark::State& state) {
   for (auto _ : state) {
     state.PauseTiming();
     Network net(spec);
+    net.SetThreads(static_cast<int>(state.range(1)));
     const int mf = net.FindPoisson("mf");
     const int cf = net.FindPoisson("cf");
     std::array<double, 100> mf_hz{};
@@ -60,7 +62,13 @@ void BM_OpenLoopVor(benchmark::State& state) {
   const double sizes[6] = {100, 100, 2000, 200, 200, 200};
   for (int p = 0; p < 6; ++p) state.counters[names[p]] = pop_spikes[p] / (sizes[p] * sim_s);
 }
-BENCHMARK(BM_OpenLoopVor)->Arg(1)->Arg(60)->Unit(benchmark::kSecond)->Iterations(1);
+BENCHMARK(BM_OpenLoopVor)
+    ->Args({1, 1})
+    ->Args({60, 1})
+    ->Args({60, 2})
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace vorloop::brain

@@ -1,8 +1,10 @@
 // Full-network runs (label "slow"): determinism of the raster and the allocation-free step loop.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
 #include <vector>
 
 #include "brain_server/network.h"
@@ -63,24 +65,68 @@ TEST(Determinism, SameSeedSameRasterDifferentSeedDifferent) {
   EXPECT_NE(ha, RasterHash(c, 100, true));
 }
 
+// The thread count changes nothing (Network::SetThreads): same raster, read-outs, plastic weights
+// and event count for 1, 2 and 3 threads, and when the count changes between windows.
+TEST(Determinism, ThreadCountDoesNotChangeResults) {
+  if (!PlasticityAvailable()) GTEST_SKIP() << "plasticity component not built";
+  const NetworkSpec spec = CerebellumSpec();
+  int pf_pc = -1, mf_vn = -1;
+  for (size_t j = 0; j < spec.projections.size(); ++j) {
+    if (spec.projections[j].name == "pf_pc") pf_pc = static_cast<int>(j);
+    if (spec.projections[j].name == "mf_vn") mf_vn = static_cast<int>(j);
+  }
+  ASSERT_GE(pf_pc, 0);
+  ASSERT_GE(mf_vn, 0);
+  Network serial(spec);
+  const uint64_t h1 = RasterHash(serial, 150, true);
+  const std::vector<double> w_pfpc(serial.weights(pf_pc).begin(), serial.weights(pf_pc).end());
+  const std::vector<double> w_mfvn(serial.weights(mf_vn).begin(), serial.weights(mf_vn).end());
+  for (int threads : {2, 3}) {
+    Network net(spec);
+    net.SetThreads(threads);
+    EXPECT_EQ(net.threads(), threads);
+    EXPECT_EQ(h1, RasterHash(net, 150, true)) << threads << " threads";
+    EXPECT_EQ(serial.synaptic_events(), net.synaptic_events()) << threads << " threads";
+    const auto w = net.weights(pf_pc);
+    EXPECT_TRUE(std::equal(w.begin(), w.end(), w_pfpc.begin(), w_pfpc.end()));
+    const auto v = net.weights(mf_vn);
+    EXPECT_TRUE(std::equal(v.begin(), v.end(), w_mfvn.begin(), w_mfvn.end()));
+  }
+  // Switching between windows: 50 windows on 2 threads, then serial, then 2 threads again.
+  Network mixed(spec);
+  mixed.SetThreads(2);
+  RasterHash(mixed, 50, true);
+  mixed.Reset();
+  mixed.SetThreads(1);
+  const uint64_t first = RasterHash(mixed, 75, true);
+  mixed.Reset();
+  mixed.SetThreads(2);
+  EXPECT_EQ(first, RasterHash(mixed, 75, true));
+  EXPECT_THROW(mixed.SetThreads(0), std::invalid_argument);
+  EXPECT_THROW(mixed.SetThreads(17), std::invalid_argument);
+}
+
 TEST(StepLoop, AdvanceWindowDoesNotAllocate) {
   if (!PlasticityAvailable()) GTEST_SKIP() << "plasticity component not built";
-  Network net(CerebellumSpec());
-  RasterHash(net, 20, true);  // warm up
-  std::vector<double> mf(100, 300.0), cf(200, 25.0);
-  net.SetPoissonRates(0, mf);
-  net.SetPoissonRates(1, cf);
-  ASSERT_TRUE(net.InjectSpike(0, 3, net.current_step() + 5));
-  testing::CountAllocations(true);
-  for (int w = 0; w < 50; ++w) net.AdvanceWindow();
-  testing::CountAllocations(false);
-  EXPECT_EQ(testing::AllocationCount(), 0);
-  // The counter itself works: a vector allocation is seen.
-  testing::CountAllocations(true);
-  std::vector<double> probe(1000, 1.0);
-  testing::CountAllocations(false);
-  EXPECT_GE(testing::AllocationCount(), 1) << probe[0];
-  EXPECT_GT(net.synaptic_events(), 0);
+  for (int threads : {1, 2}) {
+    Network net(CerebellumSpec());
+    net.SetThreads(threads);
+    RasterHash(net, 20, true);  // warm up
+    std::vector<double> mf(100, 300.0), cf(200, 25.0);
+    net.SetPoissonRates(0, mf);
+    net.SetPoissonRates(1, cf);
+    ASSERT_TRUE(net.InjectSpike(0, 3, net.current_step() + 5));
+    testing::CountAllocations(true);
+    for (int w = 0; w < 50; ++w) net.AdvanceWindow();
+    testing::CountAllocations(false);
+    EXPECT_EQ(testing::AllocationCount(), 0);
+    // The counter itself works: a vector allocation is seen.
+    testing::CountAllocations(true);
+    std::vector<double> probe(1000, 1.0);
+    testing::CountAllocations(false);
+    EXPECT_GE(testing::AllocationCount(), 1) << probe[0];
+    EXPECT_GT(net.synaptic_events(), 0);
+  }
 }
 
 }  // namespace
