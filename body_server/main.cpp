@@ -1,6 +1,7 @@
 // body_server: the iCub head and eyes as a process.
 //   body_server --serve ...    answer an orchestrator's step requests over Fast DDS (serve.h)
-//   body_server --offline ...  run the plant alone from a command CSV or a built-in drive (offline.h)
+//   body_server --offline ...  run the plant alone from a command CSV or a built-in drive
+//   (offline.h)
 #include <iostream>
 #include <string>
 #include <vector>

@@ -15,8 +15,7 @@ BrainService::BrainService(const std::filesystem::path& config, std::optional<ui
   spec_seed_ = spec.seed;
   // The hash covers the file and the effective seed: two runs with equal hashes build the same
   // network and draw the same Poisson streams.
-  config_sha256_ =
-      Sha256OfString(Sha256OfFile(config) + " seed=" + std::to_string(spec.seed));
+  config_sha256_ = Sha256OfString(Sha256OfFile(config) + " seed=" + std::to_string(spec.seed));
   network_ = std::make_unique<Network>(spec);
   for (int p = 0; p < network_->num_populations(); ++p)
     population_names_.push_back(network_->population(p).name());
@@ -27,8 +26,8 @@ msg::StepStatus BrainService::Step(uint64_t window, const msg::BrainInput& in,
   Network& net = *network_;
   const int64_t steps = net.spec().steps_per_window;
   if (static_cast<int64_t>(window) != net.window_index()) {
-    *detail = "brain: asked for window " + std::to_string(window) + " but the network is at window " +
-              std::to_string(net.window_index());
+    *detail = "brain: asked for window " + std::to_string(window) +
+              " but the network is at window " + std::to_string(net.window_index());
     return msg::STEP_HANDLER_FAILED;
   }
   for (const msg::DeviceRates& d : in.devices()) {

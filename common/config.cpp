@@ -23,7 +23,10 @@ std::string RangeText(T lo, T hi) {
 
 ConfigNode::ConfigNode(YAML::Node node, std::shared_ptr<const std::string> file, std::string path,
                        std::shared_ptr<std::set<std::string>> used)
-    : node_(std::move(node)), file_(std::move(file)), path_(std::move(path)), used_(std::move(used)) {}
+    : node_(std::move(node)),
+      file_(std::move(file)),
+      path_(std::move(path)),
+      used_(std::move(used)) {}
 
 ConfigNode ConfigNode::LoadFile(const std::filesystem::path& file) {
   std::ifstream in(file);
@@ -38,8 +41,8 @@ ConfigNode ConfigNode::LoadString(std::string_view text, std::string source_name
   try {
     root = YAML::Load(std::string(text));
   } catch (const YAML::Exception& e) {
-    throw ConfigError(source_name + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " +
-                      e.msg);
+    throw ConfigError(source_name + ":" + std::to_string(e.mark.line + 1) +
+                      ": YAML syntax error: " + e.msg);
   }
   if (root && !root.IsNull() && !root.IsMap())
     throw ConfigError(source_name + ":1: the document must be a mapping of keys to values");
@@ -118,7 +121,8 @@ double ConfigNode::AsDouble(double lo, double hi) const {
   try {
     v = node_.as<double>();
   } catch (const YAML::Exception&) {
-    Fail({}, "value " + Quote(node_) + " is not a number; expected a number in " + RangeText(lo, hi));
+    Fail({},
+         "value " + Quote(node_) + " is not a number; expected a number in " + RangeText(lo, hi));
   }
   if (!std::isfinite(v) || v < lo || v > hi)
     Fail({}, "value " + node_.Scalar() + " is out of range " + RangeText(lo, hi));
@@ -134,7 +138,8 @@ int64_t ConfigNode::AsInt(int64_t lo, int64_t hi) const {
     Fail({}, "value " + Quote(node_) + " is not an integer; expected an integer in " +
                  RangeText(lo, hi));
   }
-  if (v < lo || v > hi) Fail({}, "value " + node_.Scalar() + " is out of range " + RangeText(lo, hi));
+  if (v < lo || v > hi)
+    Fail({}, "value " + node_.Scalar() + " is out of range " + RangeText(lo, hi));
   return v;
 }
 
@@ -205,7 +210,8 @@ void ConfigNode::ReadChoice(std::string_view key, std::string* value,
   Fail(key, "value '" + v + "' is not one of: " + list);
 }
 
-void ConfigNode::Read(std::string_view key, std::vector<double>* value, double lo, double hi) const {
+void ConfigNode::Read(std::string_view key, std::vector<double>* value, double lo,
+                      double hi) const {
   YAML::Node n = Get(key);
   if (!n.IsDefined()) return;
   ConfigNode c(n, file_, KeyPath(key), used_);

@@ -1,9 +1,11 @@
 // Typed, validated reading of YAML configuration files.
 //
-// Every room parses its own sub-config through ConfigNode, so that every error a user can cause in a
-// config names the file, the line, the full key path, the offending value and what was expected:
-//   configs/brain/cerebellum.yaml:12: key 'populations.grc.size': value -3 is out of range [1, 10000000]
-// Unknown keys are errors too (RequireAllKeysUsed), so a typo never silently falls back to a default.
+// Every room parses its own sub-config through ConfigNode, so that every error a user can cause in
+// a config names the file, the line, the full key path, the offending value and what was expected:
+//   configs/brain/cerebellum.yaml:12: key 'populations.grc.size': value -3 is out of range [1,
+//   10000000]
+// Unknown keys are errors too (RequireAllKeysUsed), so a typo never silently falls back to a
+// default.
 #pragma once
 
 #include <cstdint>
@@ -69,8 +71,9 @@ class ConfigNode {
   int64_t RequireInt(std::string_view key, int64_t lo, int64_t hi) const;
   std::string RequireString(std::string_view key) const;
 
-  /// The subtree under `key` as YAML text ("" if absent), marked used as a whole: for sub-configs that
-  /// another component validates itself (e.g. a plugin's parameters). `line` receives its line (1-based).
+  /// The subtree under `key` as YAML text ("" if absent), marked used as a whole: for sub-configs
+  /// that another component validates itself (e.g. a plugin's parameters). `line` receives its line
+  /// (1-based).
   std::string SubtreeYaml(std::string_view key, int* line = nullptr) const;
   /// Line (1-based) of this node in its file.
   int line() const { return LineOf(node_); }
@@ -101,7 +104,7 @@ class ConfigNode {
 
   YAML::Node node_;
   std::shared_ptr<const std::string> file_;
-  std::string path_;  // dotted key path of this node ("" for the root)
+  std::string path_;                             // dotted key path of this node ("" for the root)
   std::shared_ptr<std::set<std::string>> used_;  // shared by all views of one document
 };
 

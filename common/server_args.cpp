@@ -15,13 +15,20 @@ bool ParseNumber(const std::string& s, T* v) {
 
 std::vector<std::string> ServerArgs::ToArgs() const {
   std::vector<std::string> a{"--serve",
-                             "--name", name,
-                             "--run-id", std::to_string(run_id),
-                             "--domain", std::to_string(domain_id),
-                             "--profiles", profiles_xml.string(),
-                             "--participant-profile", participant_profile,
-                             "--config", config.string(),
-                             "--idle-timeout-s", std::to_string(idle_timeout_s)};
+                             "--name",
+                             name,
+                             "--run-id",
+                             std::to_string(run_id),
+                             "--domain",
+                             std::to_string(domain_id),
+                             "--profiles",
+                             profiles_xml.string(),
+                             "--participant-profile",
+                             participant_profile,
+                             "--config",
+                             config.string(),
+                             "--idle-timeout-s",
+                             std::to_string(idle_timeout_s)};
   if (seed) a.insert(a.end(), {"--seed", std::to_string(*seed)});
   if (!urdf.empty()) a.insert(a.end(), {"--urdf", urdf.string()});
   if (!out_dir.empty()) a.insert(a.end(), {"--out", out_dir.string()});

@@ -16,16 +16,16 @@
 namespace vorloop {
 
 struct ServerArgs {
-  std::string name;                     // unique server name in the run ("brain", "body")
+  std::string name;  // unique server name in the run ("brain", "body")
   uint64_t run_id{0};
-  int domain_id{0};                     // DDS domain 0..232
-  std::filesystem::path profiles_xml;   // Fast DDS XML profiles
+  int domain_id{0};                    // DDS domain 0..232
+  std::filesystem::path profiles_xml;  // Fast DDS XML profiles
   std::string participant_profile{"shm"};
-  std::filesystem::path config;         // the room's own config file
-  std::optional<uint64_t> seed;         // overrides the config's seed
-  std::filesystem::path urdf;           // body only: overrides the config's URDF
-  std::filesystem::path out_dir;        // where the server writes its final files (may be empty)
-  int64_t idle_timeout_s{60};           // exit if no request arrives for this long (backstop)
+  std::filesystem::path config;   // the room's own config file
+  std::optional<uint64_t> seed;   // overrides the config's seed
+  std::filesystem::path urdf;     // body only: overrides the config's URDF
+  std::filesystem::path out_dir;  // where the server writes its final files (may be empty)
+  int64_t idle_timeout_s{60};     // exit if no request arrives for this long (backstop)
 
   std::vector<std::string> ToArgs() const;
 };

@@ -10,12 +10,12 @@
 // Time is the integer window index k; T_k = k · window_ns.
 #include "orchestrator/closed_loop.h"
 
+#include <unistd.h>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <random>
 #include <sstream>
-#include <unistd.h>
 
 #include <nlohmann/json.hpp>
 
@@ -178,8 +178,9 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   summary["stage_us"]["step_round_trip"] = HistogramJson(round_trip_hist);
   summary["barrier_us"] = {{"median", overhead_hist.median().count() / 1e3},
                            {"p99", overhead_hist.p99().count() / 1e3},
-                           {"definition", "per window: step round trip minus the slower server's "
-                                          "compute time"}};
+                           {"definition",
+                            "per window: step round trip minus the slower server's "
+                            "compute time"}};
 
   const double wall = std::chrono::duration<double>(Clock::now() - wall_start).count();
   const double sim = static_cast<double>(outcome.windows_done) * window_s;
@@ -188,8 +189,10 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   summary["real_time_factor"] = wall > 0 ? sim / wall : 0.0;
   summary["windows"] = outcome.windows_done;
   summary["config_sha256"] = Sha256OfFile(config.file);
-  summary["versions"] = {{"vorloop", "0.1.0"}, {"fast_dds", "2.9 (Debian)"},
-                         {"simbody", "3.7 (Debian)"}, {"compiler", __VERSION__}};
+  summary["versions"] = {{"vorloop", "0.1.0"},
+                         {"fast_dds", "2.9 (Debian)"},
+                         {"simbody", "3.7 (Debian)"},
+                         {"compiler", __VERSION__}};
   if (recorder) {
     recorder->Flush();
     const auto& trials = recorder->trials();

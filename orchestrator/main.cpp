@@ -1,4 +1,5 @@
-// orchestrator: runs an experiment (three processes over Fast DDS by default) and writes its results.
+// orchestrator: runs an experiment (three processes over Fast DDS by default) and writes its
+// results.
 #include <charconv>
 #include <filesystem>
 #include <iostream>
@@ -19,7 +20,8 @@ constexpr const char* kUsage =
     "                           [--no-figures] [--quiet]\n"
     "  Runs the experiment CONFIG (e.g. configs/experiments/rvor.yaml): starts brain_server and\n"
     "  body_server, advances them in 10 ms windows, evaluates the TF plugins at every barrier and\n"
-    "  writes DIR (default runs/<name>-seed<N>): summary.json, trials.csv, cycles.csv, spikes.bin,\n"
+    "  writes DIR (default runs/<name>-seed<N>): summary.json, trials.csv, cycles.csv, "
+    "spikes.bin,\n"
     "  final weights, server logs and figures/ (docs/run_outputs.md).\n"
     "  --in-process  run brain and body inside this process (no DDS), for debugging\n";
 

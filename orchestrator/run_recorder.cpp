@@ -107,7 +107,8 @@ bool RunRecorder::AddWindow(uint64_t window, const CycleSignals& s, const msg::B
       // Spike time = (window·steps + tick + 1)·h: the end of the step it was emitted in.
       records_.push_back({first_tick + p.tick()[j] + 1, idx, p.pop(), p.multiplicity()[j]});
       for (int g : gs)
-        if (static_cast<int32_t>(idx) >= groups[g].begin && static_cast<int32_t>(idx) < groups[g].end)
+        if (static_cast<int32_t>(idx) >= groups[g].begin &&
+            static_cast<int32_t>(idx) < groups[g].end)
           ++counts_[g];
     }
   }
@@ -116,9 +117,8 @@ bool RunRecorder::AddWindow(uint64_t window, const CycleSignals& s, const msg::B
     spikes_.write(reinterpret_cast<const char*>(records_.data()),
                   static_cast<std::streamsize>(records_.size() * sizeof(Record)));
 
-  cycles_ << window << ',' << s.t_s << ',' << s.p_h << ',' << s.v_h << ',' << s.p_e << ','
-          << s.v_e << ',' << s.cmd_head << ',' << s.cmd_eye << ',' << s.r_ag << ',' << s.r_an
-          << ',' << s.e;
+  cycles_ << window << ',' << s.t_s << ',' << s.p_h << ',' << s.v_h << ',' << s.p_e << ',' << s.v_e
+          << ',' << s.cmd_head << ',' << s.cmd_eye << ',' << s.r_ag << ',' << s.r_an << ',' << s.e;
   for (int d : {mf_device_, cf_device_}) {
     if (d < 0 || d >= static_cast<int>(rates.devices().size())) continue;
     for (double r : rates.devices()[d].rates_hz()) cycles_ << ',' << r;

@@ -9,12 +9,12 @@
 // Threads: the orchestrator's loop thread. AddWindow allocates only when a trial completes.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <memory>
 #include <string>
-#include <algorithm>
 #include <vector>
 
 #include "common/sha256.h"

@@ -33,18 +33,17 @@ TfChain::TfChain(const std::vector<PluginSpec>& plugins, tf::LogSink log) {
   for (const PluginSpec& spec : plugins) {
     auto library = std::make_shared<const tf::PluginLibrary>(spec.library);
     Entry e;
-    e.instance = std::make_unique<tf::PluginInstance>(library, spec.name, spec.params_yaml,
-                                                      spec.where + ": params of plugin '" +
-                                                          spec.name + "'",
-                                                      log);
+    e.instance = std::make_unique<tf::PluginInstance>(
+        library, spec.name, spec.params_yaml, spec.where + ": params of plugin '" + spec.name + "'",
+        log);
     std::vector<tf::PortBinding> in, out;
     for (const tf::PortInfo& port : e.instance->ports()) {
       std::size_t s = 0;
       while (s < kStreams.size() && port.name != kStreams[s].port) ++s;
       if (s == kStreams.size())
-        throw tf::PluginError(spec.where + ": plugin '" + spec.name + "' has port '" + port.name +
-                              "', which the orchestrator does not provide; known ports: " +
-                              KnownPorts());
+        throw tf::PluginError(
+            spec.where + ": plugin '" + spec.name + "' has port '" + port.name +
+            "', which the orchestrator does not provide; known ports: " + KnownPorts());
       // Bind with the orchestrator's type for that port: PluginInstance::Bind refuses a
       // different declared type or direction and names both.
       const tf::PortBinding b{kStreams[s].port, kStreams[s].type};

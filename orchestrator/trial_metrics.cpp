@@ -20,10 +20,13 @@ TrialAccumulator::TrialAccumulator(std::vector<RateGroup> groups, int windows_pe
 bool TrialAccumulator::AddWindow(int64_t window, double v_head_rad_s, double v_eye_rad_s,
                                  std::span<const int64_t> spike_counts) {
   if (spike_counts.size() != counts_.size())
-    throw std::invalid_argument("AddWindow: spike_counts has " + std::to_string(spike_counts.size()) +
-                                " groups, expected " + std::to_string(counts_.size()));
-  // Phase of the stimulus at the TF time argument T_n = n·window (integer window index, no float clock).
-  const double phase = 2.0 * std::numbers::pi * stimulus_hz_ * static_cast<double>(window) * window_s_;
+    throw std::invalid_argument("AddWindow: spike_counts has " +
+                                std::to_string(spike_counts.size()) + " groups, expected " +
+                                std::to_string(counts_.size()));
+  // Phase of the stimulus at the TF time argument T_n = n·window (integer window index, no float
+  // clock).
+  const double phase =
+      2.0 * std::numbers::pi * stimulus_hz_ * static_cast<double>(window) * window_s_;
   const double s = std::sin(phase), c = std::cos(phase);
   abs_sum_ += std::abs(v_head_rad_s + v_eye_rad_s);
   h_sin_ += v_head_rad_s * s;
@@ -38,7 +41,8 @@ bool TrialAccumulator::AddWindow(int64_t window, double v_head_rad_s, double v_e
   m.mae_rad_s = abs_sum_ / n_;
   const double amp_h = std::hypot(h_sin_, h_cos_), amp_e = std::hypot(e_sin_, e_cos_);
   m.vor_gain = amp_h > 0 ? amp_e / amp_h : 0.0;
-  double phase_deg = (std::atan2(e_cos_, e_sin_) - std::atan2(h_cos_, h_sin_)) * 180.0 / std::numbers::pi;
+  double phase_deg =
+      (std::atan2(e_cos_, e_sin_) - std::atan2(h_cos_, h_sin_)) * 180.0 / std::numbers::pi;
   while (phase_deg > 180.0) phase_deg -= 360.0;
   while (phase_deg <= -180.0) phase_deg += 360.0;
   m.vor_phase_deg = amp_e > 0 ? phase_deg : 0.0;

@@ -1,8 +1,8 @@
 // Per-trial metrics of the r-VOR experiment (spec 8.2), accumulated window by window.
 //
-// A trial is one period of the 1 Hz head rotation: trial k (1-based) covers windows 100(k-1) ... 100k-1.
-// Velocities are those seen by the transfer functions of each window (rad/s); t_s is the TF time argument
-// T_n = n * window (the start of the window that has just been simulated, spec 1.2).
+// A trial is one period of the 1 Hz head rotation: trial k (1-based) covers windows 100(k-1) ...
+// 100k-1. Velocities are those seen by the transfer functions of each window (rad/s); t_s is the TF
+// time argument T_n = n * window (the start of the window that has just been simulated, spec 1.2).
 #pragma once
 
 #include <cstdint>
@@ -28,16 +28,17 @@ struct TrialMetrics {
   std::vector<double> rates_hz;  // one per RateGroup: spikes / (group size · trial duration)
 };
 
-/// Accumulates windows into trials. Not thread-safe; called once per window from the barrier thread.
-/// Allocation happens only when a trial completes (rates vector of the finished trial).
+/// Accumulates windows into trials. Not thread-safe; called once per window from the barrier
+/// thread. Allocation happens only when a trial completes (rates vector of the finished trial).
 class TrialAccumulator {
  public:
-  /// `windows_per_trial` windows of `window_s` seconds each; the stimulus has frequency `stimulus_hz`.
+  /// `windows_per_trial` windows of `window_s` seconds each; the stimulus has frequency
+  /// `stimulus_hz`.
   TrialAccumulator(std::vector<RateGroup> groups, int windows_per_trial, double window_s,
                    double stimulus_hz);
 
-  /// Adds window n (0-based, consecutive). `spike_counts[g]` = spikes of group g emitted in the window.
-  /// Returns true if this window completed a trial; its metrics are then in last().
+  /// Adds window n (0-based, consecutive). `spike_counts[g]` = spikes of group g emitted in the
+  /// window. Returns true if this window completed a trial; its metrics are then in last().
   bool AddWindow(int64_t window, double v_head_rad_s, double v_eye_rad_s,
                  std::span<const int64_t> spike_counts);
 

@@ -9,13 +9,9 @@
 namespace vorloop::transport::topics {
 
 inline std::string Hello(std::string_view server) { return "vl/" + std::string(server) + "/hello"; }
-inline std::string StepRequest(std::string_view server) {
-  return "vl/" + std::string(server) + "/step_request";
-}
-inline std::string StepReply(std::string_view server) {
-  return "vl/" + std::string(server) + "/step_reply";
-}
+/// Orchestrator -> server: the window's step request with its input (BrainStep, BodyStep).
 inline std::string Input(std::string_view server) { return "vl/" + std::string(server) + "/input"; }
+/// Server -> orchestrator: the reply with the window's output (BrainStepResult, BodyStepResult).
 inline std::string Output(std::string_view server) {
   return "vl/" + std::string(server) + "/output";
 }

@@ -10,14 +10,14 @@ using vorloop::ConfigError;
 using vorloop::ConfigNode;
 
 // Expects `stmt` to throw ConfigError whose message matches `pattern`.
-#define EXPECT_CONFIG_ERROR(stmt, pattern)                                              \
-  do {                                                                                  \
-    try {                                                                               \
-      stmt;                                                                             \
-      ADD_FAILURE() << "expected ConfigError matching " << pattern;                    \
-    } catch (const ConfigError& e) {                                                    \
-      EXPECT_TRUE(std::regex_search(e.what(), std::regex(pattern))) << e.what();       \
-    }                                                                                   \
+#define EXPECT_CONFIG_ERROR(stmt, pattern)                                       \
+  do {                                                                           \
+    try {                                                                        \
+      stmt;                                                                      \
+      ADD_FAILURE() << "expected ConfigError matching " << pattern;              \
+    } catch (const ConfigError& e) {                                             \
+      EXPECT_TRUE(std::regex_search(e.what(), std::regex(pattern))) << e.what(); \
+    }                                                                            \
   } while (0)
 
 TEST(Config, ReadsTypedValuesAndKeepsDefaults) {
@@ -48,18 +48,21 @@ TEST(Config, OutOfRangeNamesFileLineKeyValueAndRange) {
 TEST(Config, WrongTypeIsReported) {
   auto c = ConfigNode::LoadString("rate: fast\n", "r.yaml");
   double r = 0;
-  EXPECT_CONFIG_ERROR(c.Read("rate", &r, 0, 1), "r\\.yaml:1: key 'rate': value 'fast' is not a number");
+  EXPECT_CONFIG_ERROR(c.Read("rate", &r, 0, 1),
+                      "r\\.yaml:1: key 'rate': value 'fast' is not a number");
 }
 
 TEST(Config, UnknownKeyListsKnownKeys) {
   auto c = ConfigNode::LoadString("seed: 1\nsede: 2\n", "e.yaml");
   int64_t seed = 0;
   c.Read("seed", &seed, 0, 100);
-  EXPECT_CONFIG_ERROR(c.RequireAllKeysUsed(), "e\\.yaml:2: unknown key 'sede'; known keys here: seed");
+  EXPECT_CONFIG_ERROR(c.RequireAllKeysUsed(),
+                      "e\\.yaml:2: unknown key 'sede'; known keys here: seed");
 }
 
 TEST(Config, SyntaxErrorNamesLine) {
-  EXPECT_CONFIG_ERROR(ConfigNode::LoadString("a: [1, 2\nb: 3\n", "s.yaml"), "s\\.yaml:[0-9]+: YAML syntax error");
+  EXPECT_CONFIG_ERROR(ConfigNode::LoadString("a: [1, 2\nb: 3\n", "s.yaml"),
+                      "s\\.yaml:[0-9]+: YAML syntax error");
 }
 
 TEST(Config, ChoiceListsAllowedValues) {
@@ -70,7 +73,8 @@ TEST(Config, ChoiceListsAllowedValues) {
 }
 
 TEST(Config, MissingFileIsAClearError) {
-  EXPECT_CONFIG_ERROR(ConfigNode::LoadFile("/nonexistent/x.yaml"), "/nonexistent/x\\.yaml: cannot open");
+  EXPECT_CONFIG_ERROR(ConfigNode::LoadFile("/nonexistent/x.yaml"),
+                      "/nonexistent/x\\.yaml: cannot open");
 }
 
 }  // namespace

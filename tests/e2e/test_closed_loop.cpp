@@ -37,7 +37,8 @@ TEST(ClosedLoop, ShortRunOverDdsIsBitIdenticalToInProcessAndRepeatable) {
   ASSERT_TRUE(dds1.status.ok()) << dds1.status.Describe() << "\n" << dds1.log;
   const OrchestratorRun dds2 = RunOrchestrator(cfg, dir / "dds2", {"--seed", "7"});
   ASSERT_TRUE(dds2.status.ok()) << dds2.log;
-  const OrchestratorRun local = RunOrchestrator(cfg, dir / "local", {"--seed", "7", "--in-process"});
+  const OrchestratorRun local =
+      RunOrchestrator(cfg, dir / "local", {"--seed", "7", "--in-process"});
   ASSERT_TRUE(local.status.ok()) << local.log;
   const OrchestratorRun other = RunOrchestrator(cfg, dir / "seed8", {"--seed", "8"});
   ASSERT_TRUE(other.status.ok()) << other.log;
@@ -70,8 +71,8 @@ TEST(ClosedLoop, ShortRunOverDdsIsBitIdenticalToInProcessAndRepeatable) {
 TEST(ClosedLoop, UdpLoopbackProfileGivesTheSameRun) {
   const fs::path dir = FreshDir("udp_run");
   const fs::path shm = WriteExperimentConfig(dir, "shm.yaml", {{"trials", "1"}});
-  const fs::path udp = WriteExperimentConfig(dir, "udp.yaml",
-                                             {{"trials", "1"}, {"participant_profile", "udp_loopback"}});
+  const fs::path udp = WriteExperimentConfig(
+      dir, "udp.yaml", {{"trials", "1"}, {"participant_profile", "udp_loopback"}});
   const OrchestratorRun a = RunOrchestrator(shm, dir / "shm", {"--seed", "3"});
   const OrchestratorRun b = RunOrchestrator(udp, dir / "udp", {"--seed", "3"});
   ASSERT_TRUE(a.status.ok()) << a.log;
@@ -82,8 +83,8 @@ TEST(ClosedLoop, UdpLoopbackProfileGivesTheSameRun) {
 
 TEST(ClosedLoop, KilledServerIsReportedAndOutputsUpToThatWindowAreKept) {
   const fs::path dir = FreshDir("kill");
-  const fs::path cfg = WriteExperimentConfig(dir, "rvor.yaml",
-                                             {{"trials", "60"}, {"barrier_timeout_ms", "3000"}});
+  const fs::path cfg =
+      WriteExperimentConfig(dir, "rvor.yaml", {{"trials", "60"}, {"barrier_timeout_ms", "3000"}});
   const fs::path out = dir / "run";
   auto orch = StartOrchestrator(cfg, out, {"--seed", "1"});
   // Wait until the run is well under way (a few trials written), then kill the brain server.
@@ -159,7 +160,8 @@ TEST(ClosedLoop, ConfigErrorsNameFileLineAndKey) {
   EXPECT_NE(r.log.find("key 'experiment.trials': value -4 is out of range"), std::string::npos)
       << r.log;
 
-  const fs::path typo = WriteExperimentConfig(dir, "typo.yaml", {{"stimulus_hz", "1.0\n  sede: 3"}});
+  const fs::path typo =
+      WriteExperimentConfig(dir, "typo.yaml", {{"stimulus_hz", "1.0\n  sede: 3"}});
   const OrchestratorRun t = RunOrchestrator(typo, dir / "run2", {}, 30s);
   EXPECT_EQ(t.status.code, 2);
   EXPECT_NE(t.log.find("unknown key 'experiment.sede'"), std::string::npos) << t.log;

@@ -28,9 +28,9 @@ class RvorLearning : public ::testing::TestWithParam<int> {};
 TEST_P(RvorLearning, SixtyTrialsReduceTheRetinalSlip) {
   const int seed = GetParam();
   const fs::path dir = FreshDir("learning_seed" + std::to_string(seed));
-  const OrchestratorRun r = RunOrchestrator(SourceDir() / "configs/experiments/rvor.yaml",
-                                            dir / "run", {"--seed", std::to_string(seed)},
-                                            std::chrono::seconds(600));
+  const OrchestratorRun r =
+      RunOrchestrator(SourceDir() / "configs/experiments/rvor.yaml", dir / "run",
+                      {"--seed", std::to_string(seed)}, std::chrono::seconds(600));
   ASSERT_TRUE(r.status.ok()) << r.status.Describe() << "\n" << r.log;
   const auto s = ReadJson(dir / "run/summary.json");
   ASSERT_EQ(s["status"], "completed");
