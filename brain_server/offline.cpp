@@ -356,6 +356,23 @@ std::string ParseOfflineArgs(const std::vector<std::string>& args, OfflineOption
   return "";
 }
 
+void PrintNetworkSummary(const Network& net, std::ostream& out) {
+  // Start-up report: populations and synapse counts (spec 2.1, 4.1).
+  const NetworkSpec& spec = net.spec();
+  out << "brain: " << net.num_neurons() << " neurons, " << net.num_synapses()
+      << " synapses, h = " << spec.h_ms << " ms, " << spec.steps_per_window
+      << " steps/window, seed " << spec.seed << "\n";
+  for (int p = 0; p < net.num_populations(); ++p) {
+    out << "  population " << net.population(p).name() << ": " << net.population(p).size() << " "
+        << NeuronModelName(net.population(p).model()) << "\n";
+  }
+  for (int j = 0; j < net.num_projections(); ++j) {
+    const Projection& pr = net.projection(j);
+    out << "  projection " << pr.spec.name << " (" << spec.populations[pr.spec.pre].name << " -> "
+        << spec.populations[pr.spec.post].name << "): " << pr.Count() << " synapses\n";
+  }
+}
+
 int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) {
   try {
     NetworkSpec spec = LoadNetworkSpec(opt.config);
@@ -400,19 +417,7 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
     }
     if (n_windows < 1) throw InputError("--duration-s is shorter than one window");
 
-    // Start-up report: populations and synapse counts (spec 2.1, 4.1).
-    out << "brain: " << net.num_neurons() << " neurons, " << net.num_synapses()
-        << " synapses, h = " << spec.h_ms << " ms, " << spec.steps_per_window
-        << " steps/window, seed " << spec.seed << "\n";
-    for (int p = 0; p < net.num_populations(); ++p) {
-      out << "  population " << net.population(p).name() << ": " << net.population(p).size() << " "
-          << NeuronModelName(net.population(p).model()) << "\n";
-    }
-    for (int j = 0; j < net.num_projections(); ++j) {
-      const Projection& pr = net.projection(j);
-      out << "  projection " << pr.spec.name << " (" << spec.populations[pr.spec.pre].name << " -> "
-          << spec.populations[pr.spec.post].name << "): " << pr.Count() << " synapses\n";
-    }
+    PrintNetworkSummary(net, out);
     out.flush();
 
     std::filesystem::create_directories(opt.out_dir);

@@ -23,6 +23,8 @@
 
 namespace vorloop::brain {
 
+class Network;
+
 struct OfflineOptions {
   std::filesystem::path config;
   std::filesystem::path out_dir;
@@ -38,6 +40,9 @@ struct OfflineOptions {
 
 /// Parses the command line (after the program name). Returns "" on success, else the error.
 std::string ParseOfflineArgs(const std::vector<std::string>& args, OfflineOptions* options);
+
+/// Writes the start-up report: neuron and synapse counts per population and projection.
+void PrintNetworkSummary(const Network& net, std::ostream& out);
 
 /// Runs the offline simulation. All user errors (config, CSV, options) are reported on `err` with
 /// file/line/field and give exit code 2; I/O failures give 3; success 0.

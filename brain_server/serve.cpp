@@ -4,6 +4,7 @@
 #include <exception>
 
 #include "brain_server/brain_service.h"
+#include "brain_server/offline.h"
 #include "common/transport/step_server.h"
 
 namespace vorloop::brain {
@@ -11,6 +12,7 @@ namespace vorloop::brain {
 int RunBrainServe(const ServerArgs& args, std::ostream& err) {
   try {
     BrainService service(args.config, args.seed);
+    PrintNetworkSummary(service.network(), err);
     transport::TransportConfig tc;
     tc.domain_id = args.domain_id;
     tc.profiles_xml = args.profiles_xml;
