@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <numbers>
 #include <sstream>
 #include <stdexcept>
@@ -499,17 +500,43 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
   }
 }
 
-__attribute__((target_clones("avx2", "default"))) void PfPcPlasticity::KernelActivities(
-    const double* x, int64_t first_lag, int64_t last_lag) {
+// Blocks of 16 lags are accumulated in registers over all coefficients (one pass over the output
+// instead of dim); per lag the sum is still x_0 T_0 + x_1 T_1 + ... in this order, with separate
+// multiply and add (fp-contract=off: no FMA in any clone, so every clone gives the same bits). The
+// block is a pair of GCC vectors of 8 doubles.
+namespace {
+typedef double V8 __attribute__((vector_size(64)));
+}  // namespace
+
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) void
+PfPcPlasticity::KernelActivities(const double* x, int64_t first_lag, int64_t last_lag) {
   const size_t rows = static_cast<size_t>(tables_.cutoff_ticks) + 1;
   double* out = activity_.data();
   const double* col0 = readout_by_coeff_.data();
-  const double x0 = x[0];
-  for (int64_t L = first_lag; L <= last_lag; ++L) out[L] = x0 * col0[L];
-  for (int c = 1; c < tables_.dim; ++c) {
-    const double* col = col0 + static_cast<size_t>(c) * rows;
-    const double xc = x[c];
-    for (int64_t L = first_lag; L <= last_lag; ++L) out[L] += xc * col[L];
+  const int dim = tables_.dim;
+  int64_t L = first_lag;
+  for (; L + 16 <= last_lag + 1; L += 16) {
+    V8 a0, a1, t0, t1;
+    std::memcpy(&t0, col0 + L, sizeof(t0));
+    std::memcpy(&t1, col0 + L + 8, sizeof(t1));
+    a0 = x[0] * t0;
+    a1 = x[0] * t1;
+    for (int c = 1; c < dim; ++c) {
+      const double* col = col0 + static_cast<size_t>(c) * rows + L;
+      const double xc = x[c];
+      std::memcpy(&t0, col, sizeof(t0));
+      std::memcpy(&t1, col + 8, sizeof(t1));
+      a0 += xc * t0;
+      a1 += xc * t1;
+    }
+    std::memcpy(out + L, &a0, sizeof(a0));
+    std::memcpy(out + L + 8, &a1, sizeof(a1));
+  }
+  for (; L <= last_lag; ++L) {
+    double acc = x[0] * col0[L];
+    for (int c = 1; c < dim; ++c) acc += x[c] * col0[static_cast<size_t>(c) * rows + L];
+    out[L] = acc;
   }
 }
 

@@ -7,6 +7,8 @@
 
 #include <array>
 #include <chrono>
+#include <cstdint>
+#include <cstring>
 #include <string>
 
 #include "brain_server/network.h"
@@ -22,6 +24,9 @@ void BM_OpenLoopVor(benchmark::State& state) {
   const int64_t windows = state.range(0) * 100;
   const double window_ms = spec.h_ms * spec.steps_per_window;
   int64_t events = 0, steps = 0, spikes = 0;
+  // FNV-1a of the raster and of the final weights (48 bits, exact in a double counter): a quick
+  // check that an optimisation left the results bit-identical.
+  uint64_t raster_hash = 1469598103934665603ULL, weight_hash = 1469598103934665603ULL;
   std::array<int64_t, 6> pop_spikes{};
   for (auto _ : state) {
     state.PauseTiming();
@@ -40,9 +45,20 @@ void BM_OpenLoopVor(benchmark::State& state) {
       net.SetPoissonRates(mf, mf_hz);
       net.SetPoissonRates(cf, cf_hz);
       net.AdvanceWindow();
+      for (const SpikeRecord& r : net.window_spikes()) {
+        const uint64_t words[3] = {r.tick, r.index, (uint64_t{r.pop} << 16) | r.multiplicity};
+        for (uint64_t x : words) raster_hash = (raster_hash ^ x) * 1099511628211ULL;
+      }
     }
     state.PauseTiming();
     events = net.synaptic_events();
+    for (int j = 0; j < net.num_projections(); ++j) {
+      for (double w : net.weights(j)) {
+        uint64_t bits;
+        std::memcpy(&bits, &w, sizeof(bits));
+        weight_hash = (weight_hash ^ bits) * 1099511628211ULL;
+      }
+    }
     steps = net.current_step();
     spikes = 0;
     for (int p = 0; p < net.num_populations() && p < 6; ++p) {
@@ -58,12 +74,15 @@ void BM_OpenLoopVor(benchmark::State& state) {
   state.counters["syn_events_per_s"] = benchmark::Counter(
       static_cast<double>(events), benchmark::Counter::kIsIterationInvariantRate);
   state.counters["spikes"] = static_cast<double>(spikes);
+  state.counters["raster_hash"] = static_cast<double>(raster_hash >> 16);
+  state.counters["weight_hash"] = static_cast<double>(weight_hash >> 16);
   const char* names[6] = {"MF_Hz", "GoC_Hz", "GrC_Hz", "PC_Hz", "VN_Hz", "IO_Hz"};
   const double sizes[6] = {100, 100, 2000, 200, 200, 200};
   for (int p = 0; p < 6; ++p) state.counters[names[p]] = pop_spikes[p] / (sizes[p] * sim_s);
 }
 BENCHMARK(BM_OpenLoopVor)
     ->Args({1, 1})
+    ->Args({10, 1})
     ->Args({60, 1})
     ->Args({60, 2})
     ->Unit(benchmark::kSecond)
