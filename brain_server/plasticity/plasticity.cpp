@@ -439,6 +439,13 @@ PfPcPlasticity::PfPcPlasticity(const PfPcParams& p, CsrTopology topo, int n_post
   w_nS_.assign(topo_.post.size(), w_init_nS);
   newest_tick_.assign(static_cast<size_t>(n_post), kNoStamp);
   dense_ = BuildPairMap(topo_, n_pre_, n_post, &pair_syn_);
+  full_rows_ = true;
+  for (int32_t i = 0; i < n_pre_ && full_rows_; ++i) {
+    const int32_t b = topo_.row_begin[static_cast<size_t>(i)];
+    full_rows_ = topo_.row_begin[static_cast<size_t>(i) + 1] - b == n_post;
+    for (int32_t p = 0; p < n_post && full_rows_; ++p)
+      full_rows_ = topo_.post[static_cast<size_t>(b + p)] == p;
+  }
   ring_capacity_ = RingCapacity(tables_.cutoff_ticks);
   if (dense_) {
     // Every stamp an open window can need lies in the last cut-off+1 ticks (see README).
@@ -478,6 +485,9 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
   double* const w_nS = w_nS_.data();
   const double a_minus = p_.a_minus, w_min = p_.w_min_nS, w_max = p_.w_max_nS;
   const int64_t capacity = log_.capacity();
+  // All-to-all rows (synapse of PC p = row start + p) skip the pair map: one dependent load less.
+  const bool full_row = full_rows_;
+  const int32_t row0 = topo_.row_begin[g];
   int64_t remaining = log_.written() - i;
   size_t s = slot;
   while (remaining > 0) {
@@ -487,12 +497,11 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
     for (; s < end; ++s) {
       const int64_t tau = log_tick[s];
       if (tau > hi_tick) return;
-      const int32_t j = pair[log_post[s]];
+      const int32_t j = full_row ? row0 + log_post[s] : pair[log_post[s]];
       if (j < 0) continue;
       const double d = a_minus * a[tau - lo_tick];
-      double w = w_nS[j];
-      const int32_t n = log_count[s];
-      for (int32_t c = 0; c < n; ++c) w = Clip(w - d, w_min, w_max);
+      double w = Clip(w_nS[j] - d, w_min, w_max);
+      for (int32_t c = 1, n = log_count[s]; c < n; ++c) w = Clip(w - d, w_min, w_max);
       w_nS[j] = w;
     }
     remaining -= run;

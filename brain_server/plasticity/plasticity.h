@@ -169,6 +169,7 @@ class PfPcPlasticity {
   // Dense path: synapse index of each (pre, post) pair (−1: none) and one chronological log of all
   // stamps of all PCs.
   bool dense_{false};
+  bool full_rows_{false};  // every row is all n_post cells in order (all-to-all)
   std::vector<int32_t> pair_syn_;
   StampLog log_;
   // Sparse path, per postsynaptic neuron (PC): ring of distinct stamp ticks with their counts.
