@@ -134,6 +134,8 @@ void Population::Reset() {
   ref_steps_left_.assign(IsLif(model_) ? n : 0, 0);
   active_.assign(IsLif(model_) ? n : 0, 0);
   flag_.assign(IsLif(model_) ? n : 0, 0);
+  run_begin_.assign(IsLif(model_) ? n / 8 + 1 : 0, 0);
+  run_end_.assign(IsLif(model_) ? n / 8 + 1 : 0, 0);
   for (auto& sc : scratch_) sc.assign(IsLif(model_) ? n : 0, 0.0);
   std::fill(input_.value.begin(), input_.value.end(), 0.0);
 }
@@ -337,6 +339,12 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Scatter
   for (int j = 0; j < n; ++j) to[index[j]] = from[j];
 }
 
+// v[i] = saved[i] for the quiet neurons (active[i] == 0).
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void RestoreQuiet(
+    int n, const uint8_t* __restrict active, const double* __restrict saved, double* __restrict v) {
+  for (int i = 0; i < n; ++i) v[i] = active[i] ? v[i] : saved[i];
+}
+
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) bool AnyNonZero(
     int n, const double* __restrict x) {
   bool any = false;
@@ -381,25 +389,61 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
                         {p.E_ex_mV, p.E_in_mV, p.E_3_mV},
                         {decay_sub_[0], decay_sub_[1], decay_sub_[2]},
                         {decay_half_[0], decay_half_[1], decay_half_[2]}};
-  const bool in_place = n_active == n;
   double* const field[5] = {v, g0, g1, alpha ? gam0 : g2, alpha ? gam1 : nullptr};
-  double* work[5];
   const int n_fields = alpha ? 5 : 4;
-  for (int f = 0; f < n_fields; ++f) {
-    work[f] = in_place ? field[f] : scratch_[f].data();
-    if (!in_place) Gather(n_active, active_.data(), field[f], work[f]);
-  }
-  if (alpha) {
-    IntegrateAlpha(c, n_active, work[0], work[1], work[2], work[3], work[4]);
-  } else if (AnyNonZero(n_active, work[3])) {
-    IntegrateExp(c, n_active, work[0], work[1], work[2], work[3]);
-  } else {
-    // The third channel carries no conductance in the default network (IO->PC and PC->VN
-    // teaching weights are 0): IntegrateExp2 is IntegrateExp with g_3 = 0 (bit-identical).
-    IntegrateExp2(c, n_active, work[0], work[1], work[2]);
-  }
-  if (!in_place) {
-    for (int f = 0; f < n_fields; ++f) Scatter(n_active, active_.data(), work[f], field[f]);
+  // Integrates `count` neurons whose fields start at f[0..n_fields).
+  auto integrate = [&](double* const* f, int count) {
+    if (alpha) {
+      IntegrateAlpha(c, count, f[0], f[1], f[2], f[3], f[4]);
+    } else if (AnyNonZero(count, f[3])) {
+      IntegrateExp(c, count, f[0], f[1], f[2], f[3]);
+    } else {
+      // The third channel carries no conductance in the default network (IO->PC and PC->VN
+      // teaching weights are 0): IntegrateExp2 is IntegrateExp with g_3 = 0 (bit-identical).
+      IntegrateExp2(c, count, f[0], f[1], f[2]);
+    }
+  };
+  if (n_active == n) {
+    integrate(field, n);
+  } else if (n_active > 0) {
+    // Active neurons come in clusters (MF and GoC windows): integrate runs of 8-neuron blocks that
+    // hold an active neuron in place, and give their quiet neurons back the leak value of step 1
+    // (their conductances are 0 and stay 0). Per neuron the operations are the same as in the
+    // gathered path, which is used when the runs would more than double the work.
+    int n_runs = 0, covered = 0;
+    for (int b = 0; b < n; b += 8) {
+      const int e = std::min(b + 8, n);
+      uint64_t word = 0;
+      std::memcpy(&word, flag + b, static_cast<size_t>(e - b));
+      if (word == 0) continue;
+      if (n_runs > 0 && run_end_[static_cast<size_t>(n_runs - 1)] == b) {
+        run_end_[static_cast<size_t>(n_runs - 1)] = e;
+      } else {
+        run_begin_[static_cast<size_t>(n_runs)] = b;
+        run_end_[static_cast<size_t>(n_runs)] = e;
+        ++n_runs;
+      }
+      covered += e - b;
+    }
+    if (covered <= 2 * n_active) {
+      double* const saved_v = scratch_[0].data();
+      for (int r = 0; r < n_runs; ++r) {
+        const int b = run_begin_[static_cast<size_t>(r)];
+        const int len = run_end_[static_cast<size_t>(r)] - b;
+        std::memcpy(saved_v + b, v + b, static_cast<size_t>(len) * sizeof(double));
+        double* const f[5] = {v + b, g0 + b, g1 + b, field[3] + b, alpha ? gam1 + b : nullptr};
+        integrate(f, len);
+        RestoreQuiet(len, flag + b, saved_v + b, v + b);
+      }
+    } else {
+      double* work[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
+      for (int f = 0; f < n_fields; ++f) {
+        work[f] = scratch_[f].data();
+        Gather(n_active, active_.data(), field[f], work[f]);
+      }
+      integrate(work, n_active);
+      for (int f = 0; f < n_fields; ++f) Scatter(n_active, active_.data(), work[f], field[f]);
+    }
   }
 
   // 2.-4. Jumps, refractory clamp / threshold test, alpha jumps; the input slots are cleared.
