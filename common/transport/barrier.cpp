@@ -23,10 +23,6 @@ const char* ToString(msg::StepStatus s) {
       return "STEP_REFUSED_OUT_OF_ORDER";
     case msg::STEP_REFUSED_WRONG_RUN:
       return "STEP_REFUSED_WRONG_RUN";
-    case msg::STEP_REFUSED_BUSY:
-      return "STEP_REFUSED_BUSY";
-    case msg::STEP_INPUT_MISSING:
-      return "STEP_INPUT_MISSING";
     case msg::STEP_HANDLER_FAILED:
       return "STEP_HANDLER_FAILED";
   }
@@ -40,8 +36,6 @@ ServerLink::ServerLink(Participant& p, std::string name, uint64_t run_id)
     : participant_(p), name_(std::move(name)), run_id_(run_id) {
   const TransportConfig& cfg = p.config();
   hello_reader_ = p.MakeReader<msg::ServerHello>(topics::Hello(name_), cfg.latched_reader_profile);
-  requests_ = p.MakeWriter<msg::StepRequest>(topics::StepRequest(name_));
-  replies_ = p.MakeReader<msg::StepReply>(topics::StepReply(name_));
 }
 
 ServerLink::~ServerLink() = default;
@@ -64,8 +58,7 @@ Barrier::Barrier(std::vector<ServerLink*> links, BarrierOptions opts)
   timings_.wait.resize(links_.size());
   timings_.compute.resize(links_.size());
   for (ServerLink* l : links_) {
-    waitset_.attach_condition(l->replies_->condition());
-    waitset_.attach_condition(l->output_condition());
+    waitset_.attach_condition(l->result_condition());
     if (l->process_ != nullptr) pidfds_.push_back(l->process_->pidfd());
   }
   waitset_.attach_condition(process_exited_);
@@ -83,10 +76,7 @@ Barrier::~Barrier() {
     watcher_.join();
   }
   if (stop_fd_ >= 0) ::close(stop_fd_);
-  for (ServerLink* l : links_) {
-    waitset_.detach_condition(l->replies_->condition());
-    waitset_.detach_condition(l->output_condition());
-  }
+  for (ServerLink* l : links_) waitset_.detach_condition(l->result_condition());
   waitset_.detach_condition(process_exited_);
 }
 
@@ -124,12 +114,13 @@ std::string Barrier::CheckAlive(size_t i) {
              "; last status: " + l.LastStatusText();
     }
   }
-  const int matched = l.replies_->matched_writers();
-  const int alive = l.replies_->alive_writers();
+  const int matched = l.result_matched_writers();
+  const int alive = l.result_alive_writers();
   l.seen_alive_ = l.seen_alive_ || alive > 0;
   if (l.ready_ && matched == 0) {
-    return "server '" + l.name_ + "' left the DDS domain (its reply writer was unmatched) during " +
-           "window " + window + "; last status: " + l.LastStatusText();
+    return "server '" + l.name_ +
+           "' left the DDS domain (its result writer was unmatched) during " + "window " + window +
+           "; last status: " + l.LastStatusText();
   }
   if (l.seen_alive_ && alive == 0) {
     return "server '" + l.name_ + "' lost DDS liveliness during window " + window +
@@ -159,8 +150,7 @@ BarrierResult Barrier::WaitReady() {
                       ") exited before it was ready: " + st->Describe()};
         }
       }
-      const bool matched = l.requests_->matched_readers() > 0 && l.input_matched_readers() > 0 &&
-                           l.replies_->matched_writers() > 0 && l.output_matched_writers() > 0;
+      const bool matched = l.step_matched_readers() > 0 && l.result_matched_writers() > 0;
       if (l.ready_ && matched) ++ready;
     }
     if (ready == links_.size() && shutdown_->matched_readers() >= static_cast<int>(links_.size())) {
@@ -187,10 +177,8 @@ BarrierResult Barrier::WaitReady() {
       }
       std::string state;
       for (ServerLink* l : links_) {
-        state += " '" + l->name_ + "': request " + std::to_string(l->requests_->matched_readers()) +
-                 ", input " + std::to_string(l->input_matched_readers()) + ", reply " +
-                 std::to_string(l->replies_->matched_writers()) + ", output " +
-                 std::to_string(l->output_matched_writers()) + ";";
+        state += " '" + l->name_ + "': step " + std::to_string(l->step_matched_readers()) +
+                 ", result " + std::to_string(l->result_matched_writers()) + ";";
       }
       failed_ = true;
       return {false,
@@ -207,10 +195,14 @@ BarrierResult Barrier::WaitReady() {
   }
 }
 
+// Outside Step() nothing is expected on the result topics: pending samples are dropped, the
+// discovery statuses read, so that the WaitSet does not stay triggered.
 void Barrier::ClearStatuses() {
   for (ServerLink* l : links_) {
-    l->replies_->ClearDiscoveryStatus();
-    l->DrainOutputs(next_window_);
+    msg::StepReply ignored;
+    l->TakeResult(UINT64_MAX, &ignored);
+    static_cast<void>(l->result_matched_writers());
+    static_cast<void>(l->result_alive_writers());
   }
 }
 
@@ -225,25 +217,13 @@ BarrierResult Barrier::Step(uint64_t window) {
                 std::to_string(next_window_)};
   }
   const auto t0 = Clock::now();
-  const int64_t duration_ns = opts_.window_duration.count();
+  const auto duration_ns = static_cast<uint64_t>(opts_.window_duration.count());
   for (ServerLink* l : links_) {
-    l->reply_ok_ = false;
     l->done_at_ = {};
-    if (!l->WriteInput(window)) {
+    if (!l->WriteStep(window, duration_ns)) {
       failed_ = true;
       return {false, window, l->name_,
-              "could not publish the input of window " + std::to_string(window) + " to server '" +
-                  l->name_ + "' (DDS write failed); last status: " + l->LastStatusText()};
-    }
-    l->request_.run_id(l->run_id_);
-    l->request_.window(window);
-    l->request_.server(l->name_);
-    l->request_.t_start_ns(window * static_cast<uint64_t>(duration_ns));
-    l->request_.duration_ns(static_cast<uint64_t>(duration_ns));
-    if (!l->requests_->Write(l->request_)) {
-      failed_ = true;
-      return {false, window, l->name_,
-              "could not publish StepRequest " + std::to_string(window) + " to server '" +
+              "could not publish the step of window " + std::to_string(window) + " to server '" +
                   l->name_ + "' (DDS write failed); last status: " + l->LastStatusText()};
     }
   }
@@ -256,30 +236,18 @@ BarrierResult Barrier::Step(uint64_t window) {
     for (size_t i = 0; i < links_.size(); ++i) {
       ServerLink& l = *links_[i];
       if (l.done_at_ != Clock::time_point{}) {
-        l.replies_->ClearDiscoveryStatus();  // keep the WaitSet from waking for this one
+        // Keeps the WaitSet from waking for this one's discovery changes (read = acknowledged).
+        static_cast<void>(l.result_matched_writers());
+        static_cast<void>(l.result_alive_writers());
         continue;
       }
-      while (l.replies_->Take(&l.reply_)) {
-        if (l.reply_.run_id() != l.run_id_ || l.reply_.window() != window) continue;  // stale
-        std::swap(l.last_reply_, l.reply_);
+      if (l.TakeResult(window, &l.last_reply_)) {
         l.have_last_reply_ = true;
         if (l.last_reply_.status() != msg::STEP_OK) {
           failed_ = true;
           return {false, window, l.name_,
                   "server '" + l.name_ + "' failed window " + std::to_string(window) + ": " +
                       l.LastStatusText()};
-        }
-        l.reply_ok_ = true;
-      }
-      if (l.reply_ok_ && !l.output_wake_) {
-        l.output_wake_ = true;
-        l.WakeOnOutput(true);  // before draining: an output arriving after the drain still wakes
-      }
-      l.DrainOutputs(window);
-      if (l.reply_ok_ && l.HaveOutput(window)) {
-        if (l.output_wake_) {
-          l.output_wake_ = false;
-          l.WakeOnOutput(false);
         }
         l.done_at_ = Clock::now();
         timings_.wait[i].Record(l.done_at_ - t_sent);
@@ -300,10 +268,7 @@ BarrierResult Barrier::Step(uint64_t window) {
         failed_ = true;
         return {false, window, l->name_,
                 "server '" + l->name_ + "' did not complete window " + std::to_string(window) +
-                    " within " + Ms(opts_.reply_timeout) + " (reply " +
-                    (l->reply_ok_ ? "received" : "missing") + ", output " +
-                    (l->HaveOutput(window) ? "received" : "missing") +
-                    "); last status: " + l->LastStatusText()};
+                    " within " + Ms(opts_.reply_timeout) + "; last status: " + l->LastStatusText()};
       }
     }
     Wait(deadline);

@@ -1,9 +1,9 @@
-// Client side of the lockstep protocol (the orchestrator): one ServerClient per server, and a
+// Client side of the lockstep protocol (v2; the orchestrator): one ServerClient per server, and a
 // Barrier that advances all of them through window k together:
 //
-//   Step(k): for every server: publish its input of window k, then StepRequest{k}
+//   Step(k): for every server: publish one step sample {StepRequest k, input k}
 //            -> the servers run in parallel
-//            -> wait until every server has delivered its output of window k and StepReply{k}
+//            -> wait until every server has delivered its result sample {StepReply k, output k}
 //               with STEP_OK, or fail: a refusal or failure status, a reply timeout, a server
 //               process that exited (pidfd), or a server whose writers were unmatched or lost
 //               liveliness (DDS). A failure names the server, the window and its last status.
@@ -34,8 +34,8 @@ namespace vorloop::transport {
 
 const char* ToString(msg::StepStatus s);
 
-/// The untyped part of a client: hello, request and reply endpoints, and the state of the last
-/// exchange. Owned by the caller; the Barrier only borrows it.
+/// The untyped part of a client: the hello endpoint and the state of the last exchange. Owned by
+/// the caller; the Barrier only borrows it.
 class ServerLink {
  public:
   virtual ~ServerLink();
@@ -52,15 +52,15 @@ class ServerLink {
 
  protected:
   ServerLink(Participant& p, std::string name, uint64_t run_id);
-  virtual bool WriteInput(uint64_t window) = 0;
-  virtual void DrainOutputs(uint64_t window) = 0;
-  virtual bool HaveOutput(uint64_t window) const = 0;
-  virtual int input_matched_readers() const = 0;
-  virtual int output_matched_writers() const = 0;
-  virtual dds::StatusCondition& output_condition() = 0;
-  /// Whether an arriving output wakes the barrier (only once the reply is in and the output is
-  /// still missing: the server publishes the output first, so usually it is already here).
-  virtual void WakeOnOutput(bool on) = 0;
+  /// Fills the step request (and the input's run_id/window) of `window` and publishes the step.
+  virtual bool WriteStep(uint64_t window, uint64_t duration_ns) = 0;
+  /// Takes every pending result; the one of (run, window), if any, has its reply swapped into
+  /// *reply (and, if STEP_OK, its output becomes output()). Returns whether it was found.
+  virtual bool TakeResult(uint64_t window, msg::StepReply* reply) = 0;
+  virtual int step_matched_readers() const = 0;
+  virtual int result_matched_writers() const = 0;
+  virtual int result_alive_writers() const = 0;
+  virtual dds::StatusCondition& result_condition() = 0;
 
   uint64_t run_id() const { return run_id_; }
 
@@ -71,67 +71,65 @@ class ServerLink {
   uint64_t run_id_;
   ChildProcess* process_{nullptr};
   std::unique_ptr<Reader<msg::ServerHello>> hello_reader_;
-  std::unique_ptr<Writer<msg::StepRequest>> requests_;
-  std::unique_ptr<Reader<msg::StepReply>> replies_;
   msg::ServerHello hello_;
   bool ready_{false};
   bool stopped_{false};
-  msg::StepRequest request_;  // scratch, reused
-  msg::StepReply reply_;      // scratch, reused
   msg::StepReply last_reply_;
   bool have_last_reply_{false};
-  bool reply_ok_{false};  // STEP_OK reply for the current window received
   bool seen_alive_{false};
-  bool output_wake_{false};
   std::chrono::steady_clock::time_point done_at_{};
 };
 
-/// A client for one server with input type In and output type Out.
+/// A client for one server with input type In and output type Out (on the wire: StepOf<In> and
+/// ResultOf<Out>, msg_traits.h).
 template <class In, class Out>
 class ServerClient final : public ServerLink {
  public:
   ServerClient(Participant& p, std::string name, uint64_t run_id)
       : ServerLink(p, name, run_id),
-        inputs_(p.MakeWriter<In>(topics::Input(name))),
-        outputs_(p.MakeReader<Out>(topics::Output(name))) {
-    outputs_->WakeOn(false, false);
+        steps_(p.MakeWriter<StepOf<In>>(topics::Input(name))),
+        results_(p.MakeReader<ResultOf<Out>>(topics::Output(name))) {
+    step_.request().server(name);
   }
 
   /// The input of the next window; fill it before Barrier::Step (run_id and window are set by
   /// the barrier). It keeps its contents between windows.
-  In& next_input() { return input_; }
+  In& next_input() { return step_.input(); }
   /// The output of the last completed window (valid after a successful Barrier::Step).
-  const Out& output() const { return output_; }
+  const Out& output() const { return result_.output(); }
 
  private:
-  bool WriteInput(uint64_t window) override {
-    input_.run_id(run_id());
-    input_.window(window);
-    return inputs_->Write(input_);
+  bool WriteStep(uint64_t window, uint64_t duration_ns) override {
+    msg::StepRequest& r = step_.request();
+    r.run_id(run_id());
+    r.window(window);
+    r.t_start_ns(window * duration_ns);
+    r.duration_ns(duration_ns);
+    step_.input().run_id(run_id());
+    step_.input().window(window);
+    return steps_->Write(step_);
   }
-  void DrainOutputs(uint64_t window) override {
-    while (outputs_->Take(&scratch_)) {
-      if (scratch_.run_id() != run_id() || scratch_.window() != window) continue;  // stale
-      std::swap(output_, scratch_);
-      have_output_ = true;
-      output_window_ = window;
+  bool TakeResult(uint64_t window, msg::StepReply* reply) override {
+    bool found = false;
+    while (results_->Take(&scratch_)) {
+      const msg::StepReply& r = scratch_.reply();
+      if (r.run_id() != run_id() || r.window() != window) continue;  // stale
+      found = true;
+      std::swap(*reply, scratch_.reply());
+      if (reply->status() == msg::STEP_OK) std::swap(result_, scratch_);
     }
+    return found;
   }
-  void WakeOnOutput(bool on) override { outputs_->WakeOn(on, false); }
-  bool HaveOutput(uint64_t window) const override {
-    return have_output_ && output_window_ == window;
-  }
-  int input_matched_readers() const override { return inputs_->matched_readers(); }
-  int output_matched_writers() const override { return outputs_->matched_writers(); }
-  dds::StatusCondition& output_condition() override { return outputs_->condition(); }
+  int step_matched_readers() const override { return steps_->matched_readers(); }
+  int result_matched_writers() const override { return results_->matched_writers(); }
+  int result_alive_writers() const override { return results_->alive_writers(); }
+  dds::StatusCondition& result_condition() override { return results_->condition(); }
 
-  std::unique_ptr<Writer<In>> inputs_;
-  std::unique_ptr<Reader<Out>> outputs_;
-  In input_;
-  Out output_;
-  Out scratch_;
-  bool have_output_{false};
-  uint64_t output_window_{0};
+  std::unique_ptr<Writer<StepOf<In>>> steps_;
+  std::unique_ptr<Reader<ResultOf<Out>>> results_;
+  StepOf<In> step_;
+  ResultOf<Out> result_;   // the last STEP_OK result; output() is its output
+  ResultOf<Out> scratch_;  // samples are taken into this, then swapped into result_
 };
 
 struct BarrierOptions {

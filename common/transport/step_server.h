@@ -1,13 +1,14 @@
-// Server side of the lockstep protocol: a brain or body server never runs on its own clock; it
-// answers StepRequest{k} with exactly one output message and one StepReply{k}.
+// Server side of the lockstep protocol (v2): a brain or body server never runs on its own clock;
+// it answers every step sample {request k, input k} with exactly one result sample {reply k,
+// output k} (one message each way per window).
 //
 // Lifecycle (docs/transport.md, "Server state machine"):
 //   construct (creates all endpoints) -> Serve(): publish ServerHello{READY}
-//   -> loop: wait for StepRequest; refuse any request whose run or window is not the expected one
-//            (never obey out of order); otherwise wait for the input of the same window (it may
-//            arrive before or after the request), call the handler, publish output then reply
+//   -> loop: take the next step sample; refuse it if its run, server or window is not the expected
+//            one (never obey out of order: the result carries the refusal and an empty output);
+//            otherwise call the handler on its input and publish the result (reply + output)
 //   -> ends on Shutdown (publishes ServerHello{STOPPED}), when the orchestrator disappears
-//      (its request writer unmatched or not alive: DDS discovery/liveliness), or after
+//      (its step writer unmatched or not alive: DDS discovery/liveliness), or after
 //      `idle_timeout` without any request (backstop). A server never outlives its orchestrator.
 //
 // Threads: Serve() runs in the caller's thread and calls the handler in that thread.
@@ -29,11 +30,10 @@ struct StepServerOptions {
   std::string role;    // "brain", "body", "test"
   uint64_t run_id{0};  // requests of another run are refused
   std::string config_sha256;
-  std::string software_version{"vorloop 0.1.0"};
+  std::string software_version{"vorloop 0.2.0"};
   uint64_t first_window{0};  // the first window expected (non-zero when resuming a checkpoint)
   std::chrono::nanoseconds idle_timeout{std::chrono::seconds(60)};
-  std::chrono::nanoseconds input_timeout{std::chrono::seconds(5)};  // request k -> input k
-  std::chrono::nanoseconds match_timeout{std::chrono::seconds(2)};  // our writers -> peer readers
+  std::chrono::nanoseconds match_timeout{std::chrono::seconds(2)};  // result writer -> a reader
 };
 
 enum class ServeEnd { kShutdown, kOrchestratorLost, kIdleTimeout, kTransportError };
@@ -55,40 +55,42 @@ class StepServerBase {
 
  protected:
   StepServerBase(Participant& participant, StepServerOptions opts);
-  /// Attaches the typed input reader's condition (called by the derived constructor).
-  void AttachInput(dds::StatusCondition& c);
+  /// Attaches the typed step reader's condition (called by the derived constructor).
+  void AttachSteps(dds::StatusCondition& c);
 
   // Typed hooks. Hot path: no allocation once capacities have grown, no throw.
-  /// Takes every pending input sample; keeps those of windows >= `expected`.
-  virtual void DrainInputs(uint64_t expected) = 0;
-  virtual bool HaveInput(uint64_t window) const = 0;
-  /// Whether an arriving input wakes the loop (only while a request waits for its input).
-  virtual void WakeOnInput(bool on) = 0;
-  /// Runs the handler for `req` with its input and publishes the output. Returns the status;
-  /// sets *detail for failures.
-  virtual msg::StepStatus RunWindow(const msg::StepRequest& req, std::string* detail) = 0;
-  virtual int output_matched_readers() const = 0;
+  /// Takes the next step sample (false if there is none); request() is then its request.
+  virtual bool TakeStep() = 0;
+  virtual const msg::StepRequest& request() const = 0;
+  /// Runs the handler on the taken sample's input, filling the output. Sets *detail on failure.
+  virtual msg::StepStatus RunHandler(std::string* detail) = 0;
+  /// Publishes the result of the taken request: *reply with the handler's output if `with_output`,
+  /// else with an empty output (refusals, failures). *reply is unchanged afterwards (it is
+  /// swapped into the envelope and back, so its strings are not copied). False if the write failed.
+  virtual bool PublishResult(msg::StepReply* reply, bool with_output) = 0;
+  virtual int step_matched_writers() const = 0;
+  virtual int step_alive_writers() const = 0;
+  virtual int result_matched_readers() const = 0;
+  virtual dds::StatusCondition& result_condition() = 0;
 
  private:
   void PublishHello(msg::ServerState state, uint64_t next_window);
-  bool Reply(const msg::StepRequest& req, msg::StepStatus status, std::string detail,
-             uint64_t compute_ns);
-  bool WaitWritersMatched(bool with_output);
+  bool Answer(msg::StepStatus status, std::string detail, uint64_t compute_ns, uint64_t expected,
+              bool with_output);
+  bool WaitResultMatched();
 
   Participant& participant_;
   StepServerOptions opts_;
   std::unique_ptr<Writer<msg::ServerHello>> hello_;
-  std::unique_ptr<Reader<msg::StepRequest>> requests_;
-  std::unique_ptr<Writer<msg::StepReply>> replies_;
   std::unique_ptr<Reader<msg::Shutdown>> shutdown_;
   dds::WaitSet waitset_;
-  dds::StatusCondition* input_condition_{nullptr};
-  msg::StepRequest request_;  // scratch, reused
-  msg::StepReply reply_;      // scratch, reused
-  bool writers_matched_{false};
+  dds::StatusCondition* step_condition_{nullptr};
+  msg::StepReply reply_;  // scratch, reused (its strings keep their capacity)
+  bool result_matched_{false};
 };
 
-/// A server for one input type and one output type, e.g. StepServer<BrainInput, BrainOutput>.
+/// A server for one input type and one output type, e.g. StepServer<BrainInput, BrainOutput>;
+/// on the wire they travel in the envelopes StepOf<In> and ResultOf<Out> (msg_traits.h).
 /// The handler simulates window request.window with `input` and fills `*output`. `*output` is
 /// the object of the previous window (reuse its capacity); the handler sets every field except
 /// run_id and window, which the server sets. It returns STEP_OK or STEP_HANDLER_FAILED with
@@ -102,61 +104,43 @@ class StepServer final : public StepServerBase {
   StepServer(Participant& participant, StepServerOptions opts, Handler handler)
       : StepServerBase(participant, opts),
         handler_(std::move(handler)),
-        inputs_(participant.MakeReader<In>(topics::Input(opts.server))),
-        outputs_(participant.MakeWriter<Out>(topics::Output(opts.server))) {
-    inputs_->WakeOn(false, false);
-    AttachInput(inputs_->condition());
+        steps_(participant.MakeReader<StepOf<In>>(topics::Input(opts.server))),
+        results_(participant.MakeWriter<ResultOf<Out>>(topics::Output(opts.server))) {
+    AttachSteps(steps_->condition());
   }
   ~StepServer() override = default;
 
  private:
-  // Two slots, indexed by window parity: in lockstep at most windows k and k+1 are in flight.
-  void DrainInputs(uint64_t expected) override {
-    while (inputs_->Take(&scratch_)) {
-      if (scratch_.run_id() != options().run_id) continue;  // another run's sample
-      if (scratch_.window() < expected || scratch_.window() > expected + 1) continue;  // stale
-      const size_t i = scratch_.window() % 2;
-      if (slot_full_[i] && slot_window_[i] == scratch_.window()) continue;  // duplicate
-      std::swap(slot_[i], scratch_);
-      slot_window_[i] = slot_[i].window();
-      slot_full_[i] = true;
-    }
-  }
-  void WakeOnInput(bool on) override { inputs_->WakeOn(on, false); }
-  bool HaveInput(uint64_t window) const override {
-    const size_t i = window % 2;
-    return slot_full_[i] && slot_window_[i] == window;
-  }
-  msg::StepStatus RunWindow(const msg::StepRequest& req, std::string* detail) override {
-    const size_t i = req.window() % 2;
-    msg::StepStatus status = msg::STEP_HANDLER_FAILED;
+  bool TakeStep() override { return steps_->Take(&step_); }
+  const msg::StepRequest& request() const override { return step_.request(); }
+  msg::StepStatus RunHandler(std::string* detail) override {
     try {
-      status = handler_(req, slot_[i], &out_, detail);
+      return handler_(step_.request(), step_.input(), &result_.output(), detail);
     } catch (const std::exception& e) {
       *detail = std::string("step handler threw: ") + e.what();
-      status = msg::STEP_HANDLER_FAILED;
-    }
-    slot_full_[i] = false;
-    if (status != msg::STEP_OK) return status;
-    out_.run_id(req.run_id());
-    out_.window(req.window());
-    if (!outputs_->Write(out_)) {
-      *detail = "could not publish the output of window " + std::to_string(req.window()) + " on " +
-                topics::Output(options().server) + " (DDS write failed)";
       return msg::STEP_HANDLER_FAILED;
     }
-    return status;
   }
-  int output_matched_readers() const override { return outputs_->matched_readers(); }
+  bool PublishResult(msg::StepReply* reply, bool with_output) override {
+    ResultOf<Out>& r = with_output ? result_ : refusal_;
+    std::swap(r.reply(), *reply);
+    r.output().run_id(r.reply().run_id());
+    r.output().window(r.reply().window());
+    const bool ok = results_->Write(r);
+    std::swap(r.reply(), *reply);
+    return ok;
+  }
+  int step_matched_writers() const override { return steps_->matched_writers(); }
+  int step_alive_writers() const override { return steps_->alive_writers(); }
+  int result_matched_readers() const override { return results_->matched_readers(); }
+  dds::StatusCondition& result_condition() override { return results_->condition(); }
 
   Handler handler_;
-  std::unique_ptr<Reader<In>> inputs_;
-  std::unique_ptr<Writer<Out>> outputs_;
-  In slot_[2];
-  uint64_t slot_window_[2]{0, 0};
-  bool slot_full_[2]{false, false};
-  In scratch_;
-  Out out_;
+  std::unique_ptr<Reader<StepOf<In>>> steps_;
+  std::unique_ptr<Writer<ResultOf<Out>>> results_;
+  StepOf<In> step_;        // the taken sample; reused
+  ResultOf<Out> result_;   // the handler's output lives in result_.output(); reused
+  ResultOf<Out> refusal_;  // output stays empty: sent for refusals and failures
 };
 
 }  // namespace vorloop::transport

@@ -2,14 +2,15 @@
 // measured in the same run, on the same participant profile, in alternating blocks (so that load
 // from other processes on the machine hits both alike). Prints one JSON object per profile.
 //
-//   bench_barrier [--profile shm|udp_loopback] [--windows N] [--block B]
+//   bench_barrier [--profile shm|udp_loopback] [--windows N] [--block B] [--rates R]
 //
 // bare:    this process writes StepRequest{k} to a pong process (this binary, --pong), which
 //          answers StepReply{k} (WaitSet wake-up, take, write): one message each way.
 // fanout2: the same to two pongs at once (one message each way per peer): the floor for any
 //          barrier over two servers.
 // barrier: Barrier::Step(k) with two no-work servers (transport_test_peer brain + body): per
-//          server an input and a request out, an output and a reply back; both in parallel.
+//          server one step sample {request, input} out and one result {reply, output} back
+//          (protocol v2), both servers in parallel.
 // Targets (issue 4): barrier median <= 1.3 x bare median, barrier p99 <= 500 us.
 // Nobody spins: every wait is a WaitSet wait (2 shared cores).
 #include <unistd.h>
@@ -35,6 +36,10 @@ namespace {
 
 constexpr uint64_t kStopWindow = UINT64_MAX;
 
+// The bare ping-pong's own topics (not part of the lockstep protocol).
+std::string PingTopic(const std::string& name) { return "vl_bench/" + name + "/ping"; }
+std::string PongTopic(const std::string& name) { return "vl_bench/" + name + "/pong"; }
+
 vt::TransportConfig Config(int domain, const std::string& profile) {
   vt::TransportConfig cfg;
   cfg.domain_id = domain;
@@ -45,8 +50,8 @@ vt::TransportConfig Config(int domain, const std::string& profile) {
 
 int Pong(int domain, const std::string& profile, const std::string& name) {
   vt::Participant p(Config(domain, profile), "vl_bench_" + name);
-  auto requests = p.MakeReader<msg::StepRequest>(vt::topics::StepRequest(name));
-  auto replies = p.MakeWriter<msg::StepReply>(vt::topics::StepReply(name));
+  auto requests = p.MakeReader<msg::StepRequest>(PingTopic(name));
+  auto replies = p.MakeWriter<msg::StepReply>(PongTopic(name));
   msg::StepRequest req;
   msg::StepReply reply;
   reply.server(name);
@@ -63,6 +68,7 @@ struct Bench {
   std::string profile;
   int windows{4000};
   int block{250};
+  int rates{300};  // brain input size: rates/3 MF rates + 2*rates/3 CF rates (doubles)
 };
 
 std::string Measure(const Bench& b, const fs::path& self) {
@@ -95,10 +101,10 @@ std::string Measure(const Bench& b, const fs::path& self) {
   vt::ChildProcess body_proc(peer("body"));
 
   vt::Participant p(Config(domain, b.profile), "vl_bench_orchestrator");
-  auto ping = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("pong"));
-  auto pong_replies = p.MakeReader<msg::StepReply>(vt::topics::StepReply("pong"));
-  auto ping2 = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("pong2"));
-  auto pong2_replies = p.MakeReader<msg::StepReply>(vt::topics::StepReply("pong2"));
+  auto ping = p.MakeWriter<msg::StepRequest>(PingTopic("pong"));
+  auto pong_replies = p.MakeReader<msg::StepReply>(PongTopic("pong"));
+  auto ping2 = p.MakeWriter<msg::StepRequest>(PingTopic("pong2"));
+  auto pong2_replies = p.MakeReader<msg::StepReply>(PongTopic("pong2"));
   vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id);
   vt::ServerClient<msg::JointCommands, msg::JointState> body(p, "body", run_id);
   brain.WatchProcess(&brain_proc);
@@ -112,12 +118,14 @@ std::string Measure(const Bench& b, const fs::path& self) {
     if (Clock::now() - t0 > 20s) throw std::runtime_error("pong did not match within 20 s");
     std::this_thread::sleep_for(5ms);
   }
-  // Small, realistic inputs: 100 MF rates + 200 CF rates for the brain, 3 joints for the body.
+  // Small, realistic inputs: by default 100 MF rates + 200 CF rates for the brain, 3 joints for
+  // the body.
   brain.next_input().devices().resize(2);
   brain.next_input().devices()[0].device("mf");
-  brain.next_input().devices()[0].rates_hz().assign(100, 10.0);
+  brain.next_input().devices()[0].rates_hz().assign(static_cast<size_t>(b.rates / 3), 10.0);
   brain.next_input().devices()[1].device("cf");
-  brain.next_input().devices()[1].rates_hz().assign(200, 1.0);
+  brain.next_input().devices()[1].rates_hz().assign(static_cast<size_t>(b.rates - b.rates / 3),
+                                                    1.0);
   body.next_input().commands().resize(3);
   for (auto& c : body.next_input().commands()) {
     c.joint("neck_yaw");
@@ -216,12 +224,16 @@ int main(int argc, char** argv) {
         b.windows = std::stoi(value());
       } else if (args[i] == "--block") {
         b.block = std::stoi(value());
+      } else if (args[i] == "--rates") {
+        b.rates = std::stoi(value());
       } else {
         throw std::invalid_argument("unknown argument '" + args[i] +
-                                    "' (expected --profile, --windows, --block)");
+                                    "' (expected --profile, --windows, --block, --rates)");
       }
     }
-    if (b.windows < 1 || b.block < 1) throw std::invalid_argument("--windows/--block must be >= 1");
+    if (b.windows < 1 || b.block < 1 || b.rates < 0) {
+      throw std::invalid_argument("--windows/--block must be >= 1, --rates >= 0");
+    }
     if (pong) return Pong(domain, profile, pong_name);
     const fs::path self = fs::read_symlink("/proc/self/exe");
     std::vector<std::string> profiles = profile.empty()

@@ -208,47 +208,59 @@ TEST_P(LockstepTest, RoundTripOfEveryMessageType) {
   EXPECT_TRUE(d->ok()) << d->Describe();
 }
 
-// A raw request for the wrong window is refused (and nothing is simulated); the server then
-// still serves the expected window normally.
+// Raw steps for the wrong window, run or server are refused (nothing is simulated, the result's
+// output is empty); a repeated past window is refused too. The server then still serves the
+// expected window normally.
 TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
   // All our endpoints exist before the server starts, so that the server discovers them together
-  // (its writers wait only until they see one reader of their topic).
+  // (its result writer waits only until it sees one reader of its topic).
   vt::Participant& p = Orchestrator();
   vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
-  // The test's own writer on the same topics: the orchestrator would never send this.
-  auto raw_in = p.MakeWriter<msg::BrainInput>(vt::topics::Input("brain"));
-  auto raw_req = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("brain"));
-  auto raw_reply = p.MakeReader<msg::StepReply>(vt::topics::StepReply("brain"));
+  // The test's own endpoints on the same topics: the orchestrator would never send these steps.
+  auto raw_step = p.MakeWriter<msg::BrainStep>(vt::topics::Input("brain"));
+  auto raw_result = p.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"));
   vt::Barrier barrier({&brain});
   auto proc = StartPeer("serve", "brain", "brain");
   ASSERT_TRUE(barrier.WaitReady().ok);
 
   const auto t0 = Clock::now();
-  while (raw_reply->matched_writers() == 0 || raw_req->matched_readers() == 0) {
+  while (raw_result->matched_writers() == 0 || raw_step->matched_readers() == 0) {
     ASSERT_LT(Clock::now() - t0, 10s) << "raw endpoints did not match";
     std::this_thread::sleep_for(5ms);
   }
-  msg::BrainInput in;
-  in.run_id(run_id_);
-  in.window(5);
-  ASSERT_TRUE(raw_in->Write(in));
-  msg::StepRequest req;
-  req.run_id(run_id_);
-  req.window(5);
-  req.server("brain");
-  ASSERT_TRUE(raw_req->Write(req));
-  msg::StepReply reply;
-  ASSERT_TRUE(raw_reply->WaitTake(&reply, 5s));
-  EXPECT_EQ(reply.status(), msg::STEP_REFUSED_OUT_OF_ORDER);
-  EXPECT_EQ(reply.window(), 5u);
-  EXPECT_EQ(reply.expected_window(), 0u);
-  EXPECT_NE(reply.detail().find("expected window 0"), std::string::npos) << reply.detail();
+  msg::BrainStep step;
+  FillBrainInput(5, &step.input());
+  step.request().run_id(run_id_);
+  step.request().window(5);
+  step.request().server("brain");
+  ASSERT_TRUE(raw_step->Write(step));
+  msg::BrainStepResult result;
+  ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+  EXPECT_EQ(result.reply().status(), msg::STEP_REFUSED_OUT_OF_ORDER);
+  EXPECT_EQ(result.reply().window(), 5u);
+  EXPECT_EQ(result.reply().expected_window(), 0u);
+  EXPECT_EQ(result.reply().server(), "brain");
+  EXPECT_NE(result.reply().detail().find("expected window 0"), std::string::npos)
+      << result.reply().detail();
+  EXPECT_EQ(result.output().window(), 5u);
+  EXPECT_TRUE(result.output().readout_names().empty()) << "a refused step was simulated";
+  EXPECT_TRUE(result.output().populations().empty());
 
-  req.run_id(run_id_ + 1);  // another run's request
-  req.window(0);
-  ASSERT_TRUE(raw_req->Write(req));
-  ASSERT_TRUE(raw_reply->WaitTake(&reply, 5s));
-  EXPECT_EQ(reply.status(), msg::STEP_REFUSED_WRONG_RUN);
+  step.request().run_id(run_id_ + 1);  // another run's request
+  step.request().window(0);
+  ASSERT_TRUE(raw_step->Write(step));
+  ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+  EXPECT_EQ(result.reply().status(), msg::STEP_REFUSED_WRONG_RUN);
+  // Addressed to another server. (Window 7: the barrier's reader sees this result too, and a
+  // refusal for the run and window it is waiting for would fail its step.)
+  step.request().run_id(run_id_);
+  step.request().window(7);
+  step.request().server("body");
+  ASSERT_TRUE(raw_step->Write(step));
+  ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+  EXPECT_EQ(result.reply().status(), msg::STEP_REFUSED_WRONG_RUN);
+  EXPECT_NE(result.reply().detail().find("server 'body'"), std::string::npos)
+      << result.reply().detail();
 
   for (uint64_t k = 0; k < 3; ++k) {
     FillBrainInput(k, &brain.next_input());
@@ -256,64 +268,65 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
     ASSERT_TRUE(r.ok) << r.detail;
     ExpectBrainOutput(k, brain.next_input(), brain.output());
   }
+  // The raw reader also saw the three results of the barrier's windows.
+  for (uint64_t k = 0; k < 3; ++k) {
+    ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+    EXPECT_EQ(result.reply().status(), msg::STEP_OK);
+    EXPECT_EQ(result.reply().window(), k);
+    EXPECT_EQ(result.reply().expected_window(), k + 1);
+  }
+  step.request().server("brain");  // a replay of window 1
+  step.request().window(1);
+  ASSERT_TRUE(raw_step->Write(step));
+  ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+  EXPECT_EQ(result.reply().status(), msg::STEP_REFUSED_OUT_OF_ORDER);
+  EXPECT_EQ(result.reply().expected_window(), 3u);
+
+  FillBrainInput(3, &brain.next_input());
+  const vt::BarrierResult r = barrier.Step(3);
+  ASSERT_TRUE(r.ok) << r.detail;
+  ExpectBrainOutput(3, brain.next_input(), brain.output());
   EXPECT_TRUE(barrier.Shutdown("test done").empty());
   const auto st = proc->WaitFor(5s);
   ASSERT_TRUE(st);
   EXPECT_TRUE(st->ok()) << st->Describe();
 }
 
-// Inputs are matched to their window by the window index, whatever the arrival order: the
-// input of window 0 arrives after its request and after the input of window 1.
-TEST_P(LockstepTest, InputsAreMatchedToTheirWindowInAnyArrivalOrder) {
+// The step sample carries the window's input: a server answers each raw step with the output
+// of exactly that input, and reports its compute time; the reply and the output of one result
+// belong to the same window.
+TEST_P(LockstepTest, EachStepIsAnsweredWithTheOutputOfItsOwnInput) {
   auto proc = StartPeer("serve", "brain", "brain");
   vt::Participant& p = Orchestrator();
   auto hello = p.MakeReader<msg::ServerHello>(vt::topics::Hello("brain"), "vl_latched");
-  auto raw_in = p.MakeWriter<msg::BrainInput>(vt::topics::Input("brain"));
-  auto raw_req = p.MakeWriter<msg::StepRequest>(vt::topics::StepRequest("brain"));
-  auto raw_reply = p.MakeReader<msg::StepReply>(vt::topics::StepReply("brain"));
-  auto raw_out = p.MakeReader<msg::BrainOutput>(vt::topics::Output("brain"));
+  auto raw_step = p.MakeWriter<msg::BrainStep>(vt::topics::Input("brain"));
+  auto raw_result = p.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"));
   msg::ServerHello h;
   ASSERT_TRUE(hello->WaitTake(&h, 20s)) << "no hello";
   const auto t0 = Clock::now();
-  while (raw_reply->matched_writers() == 0 || raw_req->matched_readers() == 0 ||
-         raw_in->matched_readers() == 0 || raw_out->matched_writers() == 0) {
+  while (raw_result->matched_writers() == 0 || raw_step->matched_readers() == 0) {
     ASSERT_LT(Clock::now() - t0, 10s) << "raw endpoints did not match";
     std::this_thread::sleep_for(5ms);
   }
-  msg::BrainInput in0, in1;
-  FillBrainInput(0, &in0);
-  in0.run_id(run_id_);
-  in0.window(0);
-  FillBrainInput(1, &in1);
-  in1.run_id(run_id_);
-  in1.window(1);
-  msg::StepRequest req;
-  req.run_id(run_id_);
-  req.server("brain");
-  req.window(0);
-  req.duration_ns(10'000'000);
-  ASSERT_TRUE(raw_req->Write(req));
-  std::this_thread::sleep_for(100ms);  // the request waits for its input
-  msg::StepReply reply;
-  EXPECT_FALSE(raw_reply->Take(&reply)) << "replied before its input arrived";
-  ASSERT_TRUE(raw_in->Write(in1));
-  std::this_thread::sleep_for(50ms);
-  EXPECT_FALSE(raw_reply->Take(&reply)) << "window 0 ran with the input of window 1";
-  ASSERT_TRUE(raw_in->Write(in0));
-  ASSERT_TRUE(raw_reply->WaitTake(&reply, 5s));
-  EXPECT_EQ(reply.status(), msg::STEP_OK) << reply.detail();
-  EXPECT_EQ(reply.window(), 0u);
-  msg::BrainOutput out;
-  ASSERT_TRUE(raw_out->WaitTake(&out, 5s));
-  ExpectBrainOutput(0, in0, out);
-
-  req.window(1);  // its input is already buffered
-  ASSERT_TRUE(raw_req->Write(req));
-  ASSERT_TRUE(raw_reply->WaitTake(&reply, 5s));
-  EXPECT_EQ(reply.status(), msg::STEP_OK) << reply.detail();
-  EXPECT_EQ(reply.expected_window(), 2u);
-  ASSERT_TRUE(raw_out->WaitTake(&out, 5s));
-  ExpectBrainOutput(1, in1, out);
+  for (uint64_t k = 0; k < 4; ++k) {
+    msg::BrainStep step;
+    FillBrainInput(k, &step.input());
+    step.input().run_id(run_id_);
+    step.input().window(k);
+    step.request().run_id(run_id_);
+    step.request().server("brain");
+    step.request().window(k);
+    step.request().duration_ns(10'000'000);
+    ASSERT_TRUE(raw_step->Write(step));
+    msg::BrainStepResult result;
+    ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+    EXPECT_EQ(result.reply().status(), msg::STEP_OK) << result.reply().detail();
+    EXPECT_EQ(result.reply().window(), k);
+    EXPECT_EQ(result.reply().run_id(), run_id_);
+    EXPECT_GT(result.reply().compute_ns(), 0u);
+    EXPECT_EQ(result.output().run_id(), run_id_);
+    ExpectBrainOutput(k, step.input(), result.output());
+  }
 }
 
 // kill -9 of one server mid-run: the barrier reports it at once (pidfd), with name and window,
@@ -478,11 +491,11 @@ TEST(Participant, UnknownEndpointProfileIsReported) {
   cfg.profiles_xml = VL_DDS_PROFILES_XML;
   vt::Participant p(cfg, "vl_test_bad_endpoint");
   try {
-    auto w = p.MakeWriter<msg::StepRequest>("vl/x/step_request", "vl_best_effort");
+    auto w = p.MakeWriter<msg::BrainStep>("vl/x/input", "vl_best_effort");
     FAIL() << "expected DdsError";
   } catch (const vt::DdsError& e) {
     EXPECT_NE(std::string(e.what()).find("'vl_best_effort'"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("vl/x/step_request"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("vl/x/input"), std::string::npos) << e.what();
   }
 }
 
@@ -498,7 +511,7 @@ TEST(Participant, ProfilesFromXmlAreApplied) {
     EXPECT_FALSE(pq.transport().use_builtin_transports) << profile;
     ASSERT_EQ(pq.transport().user_transports.size(), 1u) << profile;
     EXPECT_EQ(pq.wire_protocol().builtin.discovery_config.leaseDuration.seconds, 3);
-    auto w = p.MakeWriter<msg::StepRequest>("vl/qos/step_request");
+    auto w = p.MakeWriter<msg::BodyStep>("vl/qos/input");
     const auto wq = w->raw()->get_qos();
     EXPECT_EQ(wq.reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
     EXPECT_EQ(wq.history().kind, vt::dds::KEEP_ALL_HISTORY_QOS);
