@@ -97,6 +97,13 @@ int64_t CutoffTicks(double rate_per_ms, double h_ms, bool emulate) {
 
 double Clip(double w, double lo, double hi) { return std::min(std::max(w, lo), hi); }
 
+// w[j] = Clip(w[j] + a) for a row of weights: an LTP quantum. Add, max and min only (no FMA), so
+// every clone gives the same bits.
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void AddClipped(
+    int n, double a, double lo, double hi, double* __restrict w) {
+  for (int j = 0; j < n; ++j) w[j] = std::min(std::max(w[j] + a, lo), hi);
+}
+
 // Binomial coefficient C(n, k) for n ≤ 20 (exact in double).
 double Binomial(int n, int k) {
   double c = 1.0;
@@ -635,10 +642,8 @@ void PfPcPlasticity::CloseWindowsBefore(int64_t tick) {
     const size_t g = static_cast<size_t>(pre);
     const int64_t lo = t_last_[g];
     if (ltp_pending_[g]) {
-      for (int32_t j = topo_.row_begin[g]; j < topo_.row_begin[g + 1]; ++j) {
-        w_nS_[static_cast<size_t>(j)] =
-            Clip(w_nS_[static_cast<size_t>(j)] + p_.a_plus, p_.w_min_nS, p_.w_max_nS);
-      }
+      AddClipped(topo_.row_begin[g + 1] - topo_.row_begin[g], p_.a_plus, p_.w_min_nS, p_.w_max_nS,
+                 w_nS_.data() + topo_.row_begin[g]);
     }
     LtdOfWindow(pre, lo, lo + tables_.cutoff_ticks);
     ltp_pending_[g] = 0;
@@ -701,18 +706,11 @@ std::span<const double> PfPcPlasticity::OnPreSpike(int32_t pre, int64_t t_tick, 
   // 1. pending LTP of the previous spike (one vectorisable pass), 2. the LTD of the new complex
   // spikes of the target PCs in chronological order. Per synapse this is the literal order LTP,
   // LTD, LTD, …
-  if (a_plus != 0.0) {
-    for (int32_t j = b; j < e; ++j) {
-      w_nS_[static_cast<size_t>(j)] = Clip(w_nS_[static_cast<size_t>(j)] + a_plus, lo_w, hi_w);
-    }
-  }
+  if (a_plus != 0.0) AddClipped(e - b, a_plus, lo_w, hi_w, w_nS_.data() + b);
   if (window_open_[g]) LtdOfWindow(pre, lo, hi);
   // Extra spikes of a multiplicity event: each is a spike at the same tick, i.e. one more LTP
   // quantum.
-  for (int r = 1; r < spikes; ++r) {
-    for (int32_t j = b; j < e; ++j)
-      w_nS_[static_cast<size_t>(j)] = Clip(w_nS_[static_cast<size_t>(j)] + p_.a_plus, lo_w, hi_w);
-  }
+  for (int r = 1; r < spikes; ++r) AddClipped(e - b, p_.a_plus, lo_w, hi_w, w_nS_.data() + b);
   // 3. advance the trace to t and add the spike(s).
   const int64_t lag = t_tick - lo;
   const int m = p_.exponent / 2;
@@ -764,6 +762,7 @@ MfVnPlasticity::MfVnPlasticity(const MfVnParams& p, CsrTopology topo, int n_post
   k_post_.assign(static_cast<size_t>(n_post), 0.0);
   dense_ = p_.mfvn_pre_side_ltd && BuildPairMap(topo_, n_pre_, n_post, &pair_syn_);
   if (dense_) log_.Init(pre_.cutoff_ticks, n_post);
+  ltd_by_lag_.assign(static_cast<size_t>(pre_.cutoff_ticks) + 1, 0.0);
   ring_capacity_ = RingCapacity(pre_.cutoff_ticks);
   const size_t ring = static_cast<size_t>(n_post) * static_cast<size_t>(ring_capacity_);
   ring_tick_.assign(ring, kNoStamp);
@@ -875,16 +874,23 @@ void MfVnPlasticity::LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
   const size_t capacity = static_cast<size_t>(log_.capacity());
   const int64_t written = log_.written();
   int64_t i = log_.FirstAfter(lo_tick);
+  if (i >= written) return;
   size_t slot = log_.Slot(i);
+  // The LTD step A_minus·P_s(τ) depends only on the lag τ − lo: computed once per lag of the
+  // window (there are many more stamps than lags), with the same operations as per stamp.
+  const int64_t first_lag = log_tick[slot] - lo_tick;
+  const int64_t last_lag = std::min(hi_tick, log_.latest_tick()) - lo_tick;
+  double* const ltd = ltd_by_lag_.data();
+  for (int64_t L = std::max<int64_t>(first_lag, 0); L <= last_lag; ++L)
+    ltd[L] = a_minus * Dot3(&readout[static_cast<size_t>(L) * 3], x);
   for (; i < written; ++i) {
     const int64_t tau = log_tick[slot];
     if (tau > hi_tick) break;
     const int32_t j = pair[log_post[slot]];
     if (j >= 0) {
-      const double d = a_minus * Dot3(&readout[static_cast<size_t>(tau - lo_tick) * 3], x);
-      double w = w_nS[j];
-      const int32_t n = log_count[slot];
-      for (int32_t c = 0; c < n; ++c) w = Clip(w - d, w_min, w_max);
+      const double d = ltd[tau - lo_tick];
+      double w = Clip(w_nS[j] - d, w_min, w_max);
+      for (int32_t c = 1, n = log_count[slot]; c < n; ++c) w = Clip(w - d, w_min, w_max);
       w_nS[j] = w;
     }
     if (++slot == capacity) slot = 0;

@@ -244,6 +244,7 @@ class MfVnPlasticity {
   std::vector<double> ring_pqr_;
   std::vector<int64_t> n_written_;
   std::vector<int64_t> newest_tick_;
+  std::vector<double> ltd_by_lag_;  // scratch: A_minus·P_s(lo + lag) of the window being applied
   // Per VN: K_post at tick k_post_tick_[post] (all MF spikes of a step share it); RecordTeaching
   // invalidates its VN's entry.
   std::vector<int64_t> k_post_tick_;
