@@ -134,8 +134,6 @@ void Population::Reset() {
   ref_steps_left_.assign(IsLif(model_) ? n : 0, 0);
   active_.assign(IsLif(model_) ? n : 0, 0);
   flag_.assign(IsLif(model_) ? n : 0, 0);
-  run_begin_.assign(IsLif(model_) ? n / 8 + 1 : 0, 0);
-  run_end_.assign(IsLif(model_) ? n / 8 + 1 : 0, 0);
   for (auto& sc : scratch_) sc.assign(IsLif(model_) ? n : 0, 0.0);
   std::fill(input_.value.begin(), input_.value.end(), 0.0);
 }
@@ -235,10 +233,11 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
 // Classification of one step (spec 3.5 step 1, quiet-cell rule of quiet_bound_): marks the active
 // neurons in `active` (1/0) and gives the quiet ones the exact leak propagator with conductances
 // set to 0. Element-wise and branch-free, so it vectorises; identical results in every clone.
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void ClassifyAlpha(
-    int n, double bound, double tau0, double tau1, double v_inf_leak, double leak,
-    double* __restrict v, double* __restrict g0, double* __restrict g1, double* __restrict gam0,
-    double* __restrict gam1, uint8_t* __restrict active) {
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) void
+ClassifyAlpha(int n, double bound, double tau0, double tau1, double v_inf_leak, double leak,
+              double* __restrict v, double* __restrict g0, double* __restrict g1,
+              double* __restrict gam0, double* __restrict gam1, uint8_t* __restrict active) {
   for (int i = 0; i < n; ++i) {
     const bool quiet = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound;
     active[i] = quiet ? 0 : 1;
@@ -250,10 +249,11 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Classif
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void ClassifyExp(
-    int n, double bound, double v_inf_leak, double leak, double* __restrict v,
-    double* __restrict g0, double* __restrict g1, double* __restrict g2,
-    uint8_t* __restrict active) {
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) void
+ClassifyExp(int n, double bound, double v_inf_leak, double leak, double* __restrict v,
+            double* __restrict g0, double* __restrict g1, double* __restrict g2,
+            uint8_t* __restrict active) {
   for (int i = 0; i < n; ++i) {
     const bool quiet = g0[i] + g1[i] + g2[i] < bound;
     active[i] = quiet ? 0 : 1;
@@ -293,10 +293,11 @@ struct ThresholdConsts {
   int32_t n_ref;
 };
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void ThresholdAlpha(
-    const ThresholdConsts c, int n, double* __restrict v, int32_t* __restrict ref,
-    double* __restrict gam0, double* __restrict gam1, double* __restrict in0,
-    double* __restrict in1, uint8_t* __restrict fired) {
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) void
+ThresholdAlpha(const ThresholdConsts c, int n, double* __restrict v, int32_t* __restrict ref,
+               double* __restrict gam0, double* __restrict gam1, double* __restrict in0,
+               double* __restrict in1, uint8_t* __restrict fired) {
   for (int i = 0; i < n; ++i) {
     const int32_t r = ref[i];
     const bool fire = r <= 0 && v[i] >= c.v_th;
@@ -310,10 +311,12 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Thresho
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void ThresholdExp(
-    const ThresholdConsts c, int n, double* __restrict v, int32_t* __restrict ref,
-    double* __restrict g0, double* __restrict g1, double* __restrict g2, double* __restrict in0,
-    double* __restrict in1, double* __restrict in2, uint8_t* __restrict fired) {
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) void
+ThresholdExp(const ThresholdConsts c, int n, double* __restrict v, int32_t* __restrict ref,
+             double* __restrict g0, double* __restrict g1, double* __restrict g2,
+             double* __restrict in0, double* __restrict in1, double* __restrict in2,
+             uint8_t* __restrict fired) {
   for (int i = 0; i < n; ++i) {
     g0[i] += in0[i];
     g1[i] += in1[i];
@@ -329,24 +332,23 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Thresho
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Gather(
-    int n, const int32_t* __restrict index, const double* __restrict from, double* __restrict to) {
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) void
+Gather(int n, const int32_t* __restrict index, const double* __restrict from,
+       double* __restrict to) {
   for (int j = 0; j < n; ++j) to[j] = from[index[j]];
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Scatter(
-    int n, const int32_t* __restrict index, const double* __restrict from, double* __restrict to) {
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) void
+Scatter(int n, const int32_t* __restrict index, const double* __restrict from,
+        double* __restrict to) {
   for (int j = 0; j < n; ++j) to[index[j]] = from[j];
 }
 
-// v[i] = saved[i] for the quiet neurons (active[i] == 0).
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void RestoreQuiet(
-    int n, const uint8_t* __restrict active, const double* __restrict saved, double* __restrict v) {
-  for (int i = 0; i < n; ++i) v[i] = active[i] ? v[i] : saved[i];
-}
-
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) bool AnyNonZero(
-    int n, const double* __restrict x) {
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) bool
+AnyNonZero(int n, const double* __restrict x) {
   bool any = false;
   for (int j = 0; j < n; ++j) any |= x[j] != 0.0;
   return any;
@@ -406,44 +408,16 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   if (n_active == n) {
     integrate(field, n);
   } else if (n_active > 0) {
-    // Active neurons come in clusters (MF and GoC windows): integrate runs of 8-neuron blocks that
-    // hold an active neuron in place, and give their quiet neurons back the leak value of step 1
-    // (their conductances are 0 and stay 0). Per neuron the operations are the same as in the
-    // gathered path, which is used when the runs would more than double the work.
-    int n_runs = 0, covered = 0;
-    for (int b = 0; b < n; b += 8) {
-      const int e = std::min(b + 8, n);
-      uint64_t word = 0;
-      std::memcpy(&word, flag + b, static_cast<size_t>(e - b));
-      if (word == 0) continue;
-      if (n_runs > 0 && run_end_[static_cast<size_t>(n_runs - 1)] == b) {
-        run_end_[static_cast<size_t>(n_runs - 1)] = e;
-      } else {
-        run_begin_[static_cast<size_t>(n_runs)] = b;
-        run_end_[static_cast<size_t>(n_runs)] = e;
-        ++n_runs;
-      }
-      covered += e - b;
+    // Gathered into contiguous scratch arrays. (Integrating clusters of active neurons in place
+    // was tried: the kernel's results depend in the last bits on a neuron's position in the
+    // array, vector body versus remainder, so it changed V although not the raster.)
+    double* work[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
+    for (int f = 0; f < n_fields; ++f) {
+      work[f] = scratch_[f].data();
+      Gather(n_active, active_.data(), field[f], work[f]);
     }
-    if (covered <= 2 * n_active) {
-      double* const saved_v = scratch_[0].data();
-      for (int r = 0; r < n_runs; ++r) {
-        const int b = run_begin_[static_cast<size_t>(r)];
-        const int len = run_end_[static_cast<size_t>(r)] - b;
-        std::memcpy(saved_v + b, v + b, static_cast<size_t>(len) * sizeof(double));
-        double* const f[5] = {v + b, g0 + b, g1 + b, field[3] + b, alpha ? gam1 + b : nullptr};
-        integrate(f, len);
-        RestoreQuiet(len, flag + b, saved_v + b, v + b);
-      }
-    } else {
-      double* work[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
-      for (int f = 0; f < n_fields; ++f) {
-        work[f] = scratch_[f].data();
-        Gather(n_active, active_.data(), field[f], work[f]);
-      }
-      integrate(work, n_active);
-      for (int f = 0; f < n_fields; ++f) Scatter(n_active, active_.data(), work[f], field[f]);
-    }
+    integrate(work, n_active);
+    for (int f = 0; f < n_fields; ++f) Scatter(n_active, active_.data(), work[f], field[f]);
   }
 
   // 2.-4. Jumps, refractory clamp / threshold test, alpha jumps; the input slots are cleared.

@@ -153,8 +153,7 @@ class Population {
   InputRing input_;
   // Per-step scratch (no state between steps): indices and gathered state of active neurons.
   std::vector<int32_t> active_;
-  std::vector<int32_t> run_begin_, run_end_;  // runs of 8-neuron blocks with active neurons
-  std::vector<uint8_t> flag_;                 // per neuron: active (step 1), then fired (steps 2-4)
+  std::vector<uint8_t> flag_;  // per neuron: active (step 1), then fired (steps 2-4)
   std::vector<double> scratch_[5];
 };
 

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstdint>
 #include <cstring>
+#include <span>
 #include <string>
 
 #include "brain_server/network.h"
@@ -27,6 +28,8 @@ void BM_OpenLoopVor(benchmark::State& state) {
   // FNV-1a of the raster and of the final weights (48 bits, exact in a double counter): a quick
   // check that an optimisation left the results bit-identical.
   uint64_t raster_hash = 1469598103934665603ULL, weight_hash = 1469598103934665603ULL;
+  // And of the membrane potentials and conductances of all LIF neurons at every window end.
+  uint64_t state_hash = 1469598103934665603ULL;
   std::array<int64_t, 6> pop_spikes{};
   for (auto _ : state) {
     state.PauseTiming();
@@ -45,6 +48,18 @@ void BM_OpenLoopVor(benchmark::State& state) {
       net.SetPoissonRates(mf, mf_hz);
       net.SetPoissonRates(cf, cf_hz);
       net.AdvanceWindow();
+      for (int p = 0; p < net.num_populations(); ++p) {
+        const Population& pop = net.population(p);
+        if (!IsLif(pop.model())) continue;
+        for (std::span<const double> field :
+             {pop.v_mV(), pop.g_nS(Channel::kEx), pop.g_nS(Channel::kIn)}) {
+          for (double x : field) {
+            uint64_t bits;
+            std::memcpy(&bits, &x, sizeof(bits));
+            state_hash = (state_hash ^ bits) * 1099511628211ULL;
+          }
+        }
+      }
       for (const SpikeRecord& r : net.window_spikes()) {
         const uint64_t words[3] = {r.tick, r.index, (uint64_t{r.pop} << 16) | r.multiplicity};
         for (uint64_t x : words) raster_hash = (raster_hash ^ x) * 1099511628211ULL;
@@ -76,6 +91,7 @@ void BM_OpenLoopVor(benchmark::State& state) {
   state.counters["spikes"] = static_cast<double>(spikes);
   state.counters["raster_hash"] = static_cast<double>(raster_hash >> 16);
   state.counters["weight_hash"] = static_cast<double>(weight_hash >> 16);
+  state.counters["state_hash"] = static_cast<double>(state_hash >> 16);
   const char* names[6] = {"MF_Hz", "GoC_Hz", "GrC_Hz", "PC_Hz", "VN_Hz", "IO_Hz"};
   const double sizes[6] = {100, 100, 2000, 200, 200, 200};
   for (int p = 0; p < 6; ++p) state.counters[names[p]] = pop_spikes[p] / (sizes[p] * sim_s);
