@@ -15,7 +15,9 @@ function(vl_fastddsgen idl subdir)
     OUTPUT ${srcs} ${hdrs}
     COMMAND ${CMAKE_COMMAND} -E make_directory ${out}  # fastddsgen -d needs an existing directory
     COMMAND ${VL_FASTDDSGEN} -typeobject ${ARGN} -replace -d ${out} ${CMAKE_CURRENT_SOURCE_DIR}/${idl}
-    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${idl}
+    COMMAND ${CMAKE_COMMAND} -DFILE=${out}/${stem}TypeObject.cxx -DSTEM=${stem}
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/register_types_once.cmake
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${idl} ${CMAKE_CURRENT_SOURCE_DIR}/register_types_once.cmake
     COMMENT "fastddsgen ${idl}"
     VERBATIM)
   set(VL_MSGS_SOURCES ${VL_MSGS_SOURCES} ${srcs} PARENT_SCOPE)

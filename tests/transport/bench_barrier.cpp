@@ -2,7 +2,8 @@
 // measured in the same run, on the same participant profile, in alternating blocks (so that load
 // from other processes on the machine hits both alike). Prints one JSON object per profile.
 //
-//   bench_barrier [--profile shm|udp_loopback] [--windows N] [--block B] [--rates R]
+//   bench_barrier [--profile shm|udp_loopback] [--windows N] [--block B] [--servers 1|2]
+//                 [--rates R]
 //
 // bare:    this process writes StepRequest{k} to a pong process (this binary, --pong), which
 //          answers StepReply{k} (WaitSet wake-up, take, write): one message each way.
@@ -10,7 +11,8 @@
 //          barrier over two servers.
 // barrier: Barrier::Step(k) with two no-work servers (transport_test_peer brain + body): per
 //          server one step sample {request, input} out and one result {reply, output} back
-//          (protocol v2), both servers in parallel.
+//          (protocol v2), both servers in parallel. --servers 1: brain only (the same exchange
+//          as bare, through StepServer/Barrier). --rates: size of the brain input (default 300).
 // Targets (issue 4): barrier median <= 1.3 x bare median, barrier p99 <= 500 us.
 // Nobody spins: every wait is a WaitSet wait (2 shared cores).
 #include <unistd.h>
@@ -68,6 +70,7 @@ struct Bench {
   std::string profile;
   int windows{4000};
   int block{250};
+  int servers{2};  // servers in the barrier: 2 (brain + body) or 1 (brain only)
   int rates{300};  // brain input size: rates/3 MF rates + 2*rates/3 CF rates (doubles)
 };
 
@@ -109,7 +112,9 @@ std::string Measure(const Bench& b, const fs::path& self) {
   vt::ServerClient<msg::JointCommands, msg::JointState> body(p, "body", run_id);
   brain.WatchProcess(&brain_proc);
   body.WatchProcess(&body_proc);
-  vt::Barrier barrier({&brain, &body});
+  std::vector<vt::ServerLink*> links{&brain, &body};
+  if (b.servers == 1) links = {&brain};
+  vt::Barrier barrier(links);
   const vt::BarrierResult ready = barrier.WaitReady();
   if (!ready.ok) throw std::runtime_error(ready.detail);
   const auto t0 = Clock::now();
@@ -193,6 +198,7 @@ std::string Measure(const Bench& b, const fs::path& self) {
                 "\"barrier_p99_max_us\":500,\"pass\":%s",
                 ratio, p99_us, (ratio <= 1.3 && p99_us <= 500) ? "true" : "false");
   return "{\"profile\":\"" + b.profile + "\",\"windows\":" + std::to_string(b.windows) +
+         ",\"servers\":" + std::to_string(b.servers) + ",\"rates\":" + std::to_string(b.rates) +
          ",\"bare_rtt\":" + bare.ToJson() + ",\"fanout2_rtt\":" + fanout.ToJson() +
          ",\"barrier_step\":" + step.ToJson() + ",\"barrier_stages\":" + barrier.TimingsJson() +
          "," + buf + "}";
@@ -224,15 +230,18 @@ int main(int argc, char** argv) {
         b.windows = std::stoi(value());
       } else if (args[i] == "--block") {
         b.block = std::stoi(value());
+      } else if (args[i] == "--servers") {
+        b.servers = std::stoi(value());
       } else if (args[i] == "--rates") {
         b.rates = std::stoi(value());
       } else {
-        throw std::invalid_argument("unknown argument '" + args[i] +
-                                    "' (expected --profile, --windows, --block, --rates)");
+        throw std::invalid_argument(
+            "unknown argument '" + args[i] +
+            "' (expected --profile, --windows, --block, --servers, --rates)");
       }
     }
-    if (b.windows < 1 || b.block < 1 || b.rates < 0) {
-      throw std::invalid_argument("--windows/--block must be >= 1, --rates >= 0");
+    if (b.windows < 1 || b.block < 1 || b.rates < 0 || (b.servers != 1 && b.servers != 2)) {
+      throw std::invalid_argument("--windows/--block must be >= 1, --rates >= 0, --servers 1 or 2");
     }
     if (pong) return Pong(domain, profile, pong_name);
     const fs::path self = fs::read_symlink("/proc/self/exe");
