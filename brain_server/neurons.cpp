@@ -163,8 +163,11 @@ namespace {
 
 // Membrane integration of the active neurons of one step, SoA over neurons with the sub-step loop
 // outside so that the neuron loop vectorises (ExpNonPositive has no branches). target_clones lets
-// the same source run with AVX2 where available; every operation is IEEE and FMA contraction is
-// off (ISO C++ mode), so all clones give bit-identical results.
+// the same source run with AVX-512 / AVX2 where available. Caveat (measured, see docs/brain.md):
+// g++ 12 contracts a*b+c into FMA in the x86-64-v4 clone even with -std=c++20, so on AVX-512
+// machines V can differ in the last bits from the avx2/default clones (which have no FMA); the
+// results are deterministic on one machine for any thread count. The helper kernels below are
+// built with fp-contract=off and match the scalar code bit for bit.
 struct SubstepConsts {
   int substeps;
   double dt_ms, half_dt_ms, dt_over_c, g_l, gl_el_ie;
