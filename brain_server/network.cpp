@@ -202,8 +202,9 @@ void Network::SetThreads(int threads) {
   }
   std::vector<int> order(static_cast<size_t>(n_pop));
   for (int p = 0; p < n_pop; ++p) order[static_cast<size_t>(p)] = p;
-  std::stable_sort(order.begin(), order.end(), [&cost](int a, int b) {
-    return cost[static_cast<size_t>(a)] > cost[static_cast<size_t>(b)];
+  std::sort(order.begin(), order.end(), [&cost](int a, int b) {
+    const double ca = cost[static_cast<size_t>(a)], cb = cost[static_cast<size_t>(b)];
+    return ca != cb ? ca > cb : a < b;
   });
   std::vector<double> load(static_cast<size_t>(threads), 0.0);
   for (int p : order) {
