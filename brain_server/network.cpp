@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 #include <thread>
@@ -173,6 +174,11 @@ struct Network::Pool {
   StepBarrier barrier;
   std::atomic<bool> stop{false};
   std::vector<std::thread> workers;
+  // Main thread only: windows run since the pool started, moving averages of the wall time of a
+  // window on the pool and serially (0 = not measured yet).
+  int64_t windows{0};
+  double parallel_ns{0.0};
+  double serial_ns{0.0};
 };
 
 Network::~Network() { SetThreads(1); }
@@ -432,7 +438,18 @@ void Network::AdvanceWindow(StepObserver* observer) {
   n_window_spikes_ = 0;
   std::sort(injections_.begin(), injections_.begin() + n_injections_,
             [](const Injection& a, const Injection& b) { return a.tick < b.tick; });
+  // With a pool, each window runs either on the pool or serially, whichever was faster lately
+  // (wall time; the results are the same). Every 64 windows one of each is measured, so a loaded
+  // machine, where a descheduled partner makes every step barrier slow, falls back to one thread.
+  bool on_pool = false;
   if (pool_ && observer == nullptr) {
+    const int64_t phase = pool_->windows++ % 64;
+    on_pool = phase == 0    ? true
+              : phase == 32 ? false
+                            : pool_->serial_ns == 0.0 || pool_->parallel_ns <= pool_->serial_ns;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  if (on_pool) {
     pool_->barrier.Wait();  // releases the workers into this window
     RunWindowPart(0);
     step_ += spec_.steps_per_window;
@@ -446,6 +463,13 @@ void Network::AdvanceWindow(StepObserver* observer) {
       ++step_;
       if (observer) observer->OnStep(step_ - 1);
     }
+  }
+  if (pool_ && observer == nullptr) {
+    const double ns = static_cast<double>(
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0)
+            .count());
+    double& average = on_pool ? pool_->parallel_ns : pool_->serial_ns;
+    average = average == 0.0 ? ns : 0.75 * average + 0.25 * ns;
   }
   for (auto& e : thread_events_) {
     synaptic_events_ += e.n;
