@@ -24,6 +24,10 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 add_library(vorloop_build_flags INTERFACE)
 add_library(vorloop::build_flags ALIAS vorloop_build_flags)
 target_compile_options(vorloop_build_flags INTERFACE -Wall -Wextra $<$<BOOL:${VL_WERROR}>:-Werror>)
+# Bit-identical results on every x86-64 machine: without this, g++ contracts a*b+c into FMA in the
+# AVX-512 clones of the brain's kernels (target_clones) but not in the AVX2/baseline ones, so the
+# membrane potentials would depend on the CPU (docs/brain.md, "Determinism across machines").
+target_compile_options(vorloop_build_flags INTERFACE -ffp-contract=off)
 if(VL_SANITIZE)
   target_compile_options(vorloop_build_flags INTERFACE -fsanitize=address,undefined
                                                        -fno-sanitize-recover=undefined -fno-omit-frame-pointer)

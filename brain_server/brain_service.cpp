@@ -17,6 +17,7 @@ BrainService::BrainService(const std::filesystem::path& config, std::optional<ui
   // network and draw the same Poisson streams.
   config_sha256_ = Sha256OfString(Sha256OfFile(config) + " seed=" + std::to_string(spec.seed));
   network_ = std::make_unique<Network>(spec);
+  network_->SetThreads(spec.threads);
   for (int p = 0; p < network_->num_populations(); ++p)
     population_names_.push_back(network_->population(p).name());
 }

@@ -91,6 +91,7 @@ NetworkSpec ReadNetworkSpec(const ConfigNode& root) {
     sim.Read("h_ms", &spec.h_ms, 1e-3, 10.0);
     sim.Read("steps_per_window", &spec.steps_per_window, 1, 100000);
     sim.Read("substeps", &spec.substeps, 1, 1000);
+    sim.Read("threads", &spec.threads, 1, 16);
     sim.Read("seed", &spec.seed);
     sim.RequireAllKeysUsed();
   }

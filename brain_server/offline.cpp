@@ -378,6 +378,7 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
     NetworkSpec spec = LoadNetworkSpec(opt.config);
     if (opt.seed) spec.seed = *opt.seed;
     Network net(spec);
+    net.SetThreads(spec.threads);
     const double window_ms = spec.h_ms * spec.steps_per_window;
 
     RatesTable rates;
