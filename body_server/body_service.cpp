@@ -20,11 +20,18 @@ BodyService::BodyService(const std::filesystem::path& config,
   commands_.reserve(64);
 }
 
-msg::StepStatus BodyService::Step(uint64_t window, const msg::JointCommands& in,
-                                  msg::JointState* out, std::string* detail) {
+msg::StepStatus BodyService::Step(uint64_t window, uint64_t duration_ns,
+                                  const msg::JointCommands& in, msg::JointState* out,
+                                  std::string* detail) {
   if (static_cast<int64_t>(window) != state_.window()) {
     *detail = "body: asked for window " + std::to_string(window) + " but the plant is at window " +
               std::to_string(state_.window());
+    return msg::STEP_HANDLER_FAILED;
+  }
+  if (static_cast<int64_t>(duration_ns) != window_ns()) {
+    *detail = "body: window " + std::to_string(window) + " is " + std::to_string(duration_ns) +
+              " ns long, but the body config makes windows of " + std::to_string(window_ns()) +
+              " ns (physics.window_steps x step_us); the experiment's window_us must match";
     return msg::STEP_HANDLER_FAILED;
   }
   commands_.clear();
@@ -41,9 +48,22 @@ msg::StepStatus BodyService::Step(uint64_t window, const msg::JointCommands& in,
                 c.joint() + "' has a non-finite value";
       return msg::STEP_HANDLER_FAILED;
     }
-    const CommandMode mode = c.mode() == msg::JOINT_POSITION   ? CommandMode::kPosition
-                             : c.mode() == msg::JOINT_VELOCITY ? CommandMode::kVelocity
-                                                               : CommandMode::kEffort;
+    CommandMode mode = CommandMode::kEffort;
+    switch (c.mode()) {
+      case msg::JOINT_POSITION:
+        mode = CommandMode::kPosition;
+        break;
+      case msg::JOINT_VELOCITY:
+        mode = CommandMode::kVelocity;
+        break;
+      case msg::JOINT_TORQUE:
+        mode = CommandMode::kEffort;
+        break;
+      default:
+        *detail = "body: JointCommands of window " + std::to_string(window) + ": joint '" +
+                  c.joint() + "' has an unknown mode " + std::to_string(static_cast<int>(c.mode()));
+        return msg::STEP_HANDLER_FAILED;
+    }
     commands_.push_back({joint, mode, c.value()});
   }
   if (!plant_->StepWindow(commands_, &state_, &sample_)) {

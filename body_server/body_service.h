@@ -33,8 +33,11 @@ class BodyService {
 
   /// Simulates window `window` (must be the next one) under `in`; fills `*out` except run_id and
   /// window. Returns STEP_OK, or STEP_HANDLER_FAILED with *detail naming the bad command.
-  msg::StepStatus Step(uint64_t window, const msg::JointCommands& in, msg::JointState* out,
-                       std::string* detail);
+  msg::StepStatus Step(uint64_t window, uint64_t duration_ns, const msg::JointCommands& in,
+                       msg::JointState* out, std::string* detail);
+
+  /// The body's window: window_steps physics steps, in ns.
+  int64_t window_ns() const { return plant_->physics_step_ns() * plant_->window_steps(); }
 
   const std::string& config_sha256() const { return config_sha256_; }
   const BodyPlant& plant() const { return *plant_; }

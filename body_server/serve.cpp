@@ -34,7 +34,7 @@ int RunBodyServe(const ServerArgs& args, std::ostream& err) {
         participant, opts,
         [&](const msg::StepRequest& req, const msg::JointCommands& in, msg::JointState* out,
             std::string* detail) {
-          const msg::StepStatus s = service.Step(req.window(), in, out, detail);
+          const msg::StepStatus s = service.Step(req.window(), req.duration_ns(), in, out, detail);
           if (s != msg::STEP_OK) return s;
           const JointState& q = service.last_sample();
           ros.header().stamp().sec(static_cast<int32_t>(out->sim_time_ns() / 1'000'000'000));

@@ -1,5 +1,6 @@
 #include "brain_server/brain_service.h"
 
+#include <cmath>
 #include <fstream>
 #include <span>
 
@@ -22,7 +23,11 @@ BrainService::BrainService(const std::filesystem::path& config, std::optional<ui
     population_names_.push_back(network_->population(p).name());
 }
 
-msg::StepStatus BrainService::Step(uint64_t window, const msg::BrainInput& in,
+int64_t BrainService::window_ns() const {
+  return std::llround(network_->spec().h_ms * 1e6) * network_->spec().steps_per_window;
+}
+
+msg::StepStatus BrainService::Step(uint64_t window, uint64_t duration_ns, const msg::BrainInput& in,
                                    msg::BrainOutput* out, std::string* detail) {
   Network& net = *network_;
   const int64_t steps = net.spec().steps_per_window;
@@ -31,6 +36,13 @@ msg::StepStatus BrainService::Step(uint64_t window, const msg::BrainInput& in,
               " but the network is at window " + std::to_string(net.window_index());
     return msg::STEP_HANDLER_FAILED;
   }
+  if (static_cast<int64_t>(duration_ns) != window_ns()) {
+    *detail = "brain: window " + std::to_string(window) + " is " + std::to_string(duration_ns) +
+              " ns long, but the brain config makes windows of " + std::to_string(window_ns()) +
+              " ns (simulation.steps_per_window x h_ms); the experiment's window_us must match";
+    return msg::STEP_HANDLER_FAILED;
+  }
+  // Validate every device before applying any, so that a refused input changes nothing.
   for (const msg::DeviceRates& d : in.devices()) {
     const int dev = net.FindPoisson(d.device());
     if (dev < 0) {
@@ -53,8 +65,9 @@ msg::StepStatus BrainService::Step(uint64_t window, const msg::BrainInput& in,
         return msg::STEP_HANDLER_FAILED;
       }
     }
-    net.SetPoissonRates(dev, d.rates_hz());
   }
+  for (const msg::DeviceRates& d : in.devices())
+    net.SetPoissonRates(net.FindPoisson(d.device()), d.rates_hz());
   const int64_t first_tick = static_cast<int64_t>(window) * steps;
   for (const msg::InjectedSpike& s : in.spikes()) {
     if (s.tick() >= steps ||
@@ -62,8 +75,8 @@ msg::StepStatus BrainService::Step(uint64_t window, const msg::BrainInput& in,
       *detail = "brain: injected spike (tick " + std::to_string(s.tick()) + ", pop " +
                 std::to_string(s.pop()) + ", index " + std::to_string(s.index()) + ") of window " +
                 std::to_string(window) +
-                " refused: the tick must be < steps per window, the target a parrot population "
-                "and the index in range";
+                " refused: the tick must be < steps per window, the target a parrot population, "
+                "the index in range, and the injection queue not full";
       return msg::STEP_HANDLER_FAILED;
     }
   }

@@ -33,10 +33,14 @@ class BrainService {
   /// `seed` overrides the config's seed.
   BrainService(const std::filesystem::path& config, std::optional<uint64_t> seed);
 
-  /// Simulates window `window` (must equal the next window) with `in`; fills `*out` except
-  /// run_id and window. Returns STEP_OK, or STEP_HANDLER_FAILED with *detail naming the bad field.
-  msg::StepStatus Step(uint64_t window, const msg::BrainInput& in, msg::BrainOutput* out,
-                       std::string* detail);
+  /// Simulates window `window` (must equal the next window) of `duration_ns` (must equal
+  /// window_ns()) with `in`; fills `*out` except run_id and window. Returns STEP_OK, or
+  /// STEP_HANDLER_FAILED with *detail naming the bad field.
+  msg::StepStatus Step(uint64_t window, uint64_t duration_ns, const msg::BrainInput& in,
+                       msg::BrainOutput* out, std::string* detail);
+
+  /// The brain's window: steps_per_window steps of h, in ns.
+  int64_t window_ns() const;
 
   /// Writes the final plastic weights (weights_<projection>.bin: float64 in CSR order, with a
   /// JSON side file giving pre/post sizes) into `dir`.

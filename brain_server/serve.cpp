@@ -28,7 +28,9 @@ int RunBrainServe(const ServerArgs& args, std::ostream& err) {
     transport::StepServer<msg::BrainInput, msg::BrainOutput> server(
         participant, opts,
         [&service](const msg::StepRequest& req, const msg::BrainInput& in, msg::BrainOutput* out,
-                   std::string* detail) { return service.Step(req.window(), in, out, detail); });
+                   std::string* detail) {
+          return service.Step(req.window(), req.duration_ns(), in, out, detail);
+        });
     const transport::ServeResult r = server.Serve();
     if (!args.out_dir.empty()) service.WriteWeights(args.out_dir);
     err << "brain server '" << args.name << "': " << transport::ToString(r.end) << " after "

@@ -1,4 +1,4 @@
-# vorloop::orchestrator: the barrier loop (TF -> brain -> TF -> body -> TF, closed_loop.cpp), the TF
+# vorloop::orchestrator: the barrier loop (closed_loop.cpp: brain and body advance, then the TFs), the TF
 # plugin chain, the engines (server processes over DDS, or in-process), and the run recorder.
 add_library(vorloop_orchestrator STATIC
   trial_metrics.cpp

@@ -66,8 +66,6 @@ nlohmann::json HistogramJson(const transport::LogHistogram& h) {
 
 RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& options,
                          std::ostream& progress) {
-  namespace fs = std::filesystem;
-  fs::create_directories(options.out_dir);
   const auto wall_start = Clock::now();
   const uint64_t run_id = NewRunId();
   const int64_t n_windows = config.total_windows();
@@ -78,6 +76,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   summary["experiment"] = config.name;
   summary["seed"] = config.seed;
   summary["transport"] = config.transport;
+  if (config.transport == "dds") summary["participant_profile"] = config.dds_profile;
   summary["trials_requested"] = config.trials;
   summary["config_file"] = config.file.string();
 
@@ -87,7 +86,8 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   int64_t k = 0;
   try {
     recorder = std::make_unique<RunRecorder>(options.out_dir, config.windows_per_trial, window_s,
-                                             config.stimulus_hz, 20, config.write_spikes);
+                                             config.stimulus_hz, config.write_spikes,
+                                             config.mf_device, config.cf_device);
     TfChain tfs(config.plugins);
     summary["plugins"] = tfs.Describe();
     engines = StartEngines(config, {run_id, config.seed, options.bin_dir, options.out_dir});
@@ -126,6 +126,10 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
           throw std::runtime_error("the body's joint state has no joint '" +
                                    (head < 0 ? config.head_joint : config.eye_joint) +
                                    "' (signals.head_joint / signals.eye_joint)");
+        if (r_ag < 0 || r_an < 0)
+          throw std::runtime_error("the brain's output has no read-out '" +
+                                   (r_ag < 0 ? config.agonist_readout : config.antagonist_readout) +
+                                   "' (signals.agonist_readout / signals.antagonist_readout)");
       }
       CycleSignals s;
       s.t_s = static_cast<double>(t_ns) * 1e-9;
@@ -135,8 +139,8 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       s.v_e = joints.joints()[eye].velocity();
       s.cmd_head = CommandFor(engines->body_input(), config.head_joint);
       s.cmd_eye = CommandFor(engines->body_input(), config.eye_joint);
-      s.r_ag = r_ag >= 0 ? brain.readout_values()[r_ag] : 0.0;
-      s.r_an = r_an >= 0 ? brain.readout_values()[r_an] : 0.0;
+      s.r_ag = brain.readout_values()[r_ag];
+      s.r_an = brain.readout_values()[r_an];
       s.e = tf::GazeError(s.p_h, s.p_e, s.v_h, s.v_e, gaze_error_params);
       if (recorder->AddWindow(static_cast<uint64_t>(k), s, brain, engines->brain_input()) &&  // 4
           options.progress) {
@@ -168,11 +172,16 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     progress << "run aborted at window " << k << ": " << outcome.error << "\n" << std::flush;
   }
 
+  // Clean-up never loses the summary: each step that can fail records why instead of throwing.
   if (engines) {
-    const std::string stop_report =
-        engines->Stop(outcome.completed ? "run completed" : "run aborted: " + outcome.error);
-    if (!stop_report.empty()) summary["shutdown"] = stop_report;
-    summary["stage_us"] = nlohmann::json::parse(engines->TimingsJson());
+    try {
+      const std::string stop_report =
+          engines->Stop(outcome.completed ? "run completed" : "run aborted: " + outcome.error);
+      if (!stop_report.empty()) summary["shutdown"] = stop_report;
+      summary["stage_us"] = nlohmann::json::parse(engines->TimingsJson());
+    } catch (const std::exception& e) {
+      summary["shutdown"] = std::string("stopping the engines failed: ") + e.what();
+    }
   }
   summary["stage_us"]["transfer_functions"] = HistogramJson(tf_hist);
   summary["stage_us"]["step_round_trip"] = HistogramJson(round_trip_hist);
@@ -188,7 +197,11 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   summary["sim_seconds"] = sim;
   summary["real_time_factor"] = wall > 0 ? sim / wall : 0.0;
   summary["windows"] = outcome.windows_done;
-  summary["config_sha256"] = Sha256OfFile(config.file);
+  try {
+    summary["config_sha256"] = Sha256OfFile(config.file);
+  } catch (const std::exception& e) {
+    summary["config_sha256"] = std::string("unavailable: ") + e.what();
+  }
   summary["versions"] = {{"vorloop", "0.1.0"},
                          {"fast_dds", "2.9 (Debian)"},
                          {"simbody", "3.7 (Debian)"},

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -21,7 +22,10 @@ using Clock = std::chrono::steady_clock;
 class InProcessEngines final : public Engines {
  public:
   InProcessEngines(const ExperimentConfig& c, const EngineOptions& o)
-      : brain_(c.brain_config, o.seed), body_(c.body_config, c.body_urdf), out_dir_(o.out_dir) {}
+      : brain_(c.brain_config, o.seed),
+        body_(c.body_config, c.body_urdf),
+        out_dir_(o.out_dir),
+        window_ns_(static_cast<uint64_t>(c.window_ns)) {}
 
   msg::BrainInput& brain_input() override { return brain_in_; }
   msg::JointCommands& body_input() override { return body_in_; }
@@ -29,10 +33,10 @@ class InProcessEngines final : public Engines {
     EngineStepResult r;
     const auto t0 = Clock::now();
     std::string detail;
-    if (brain_.Step(window, brain_in_, &brain_out_, &detail) != msg::STEP_OK)
+    if (brain_.Step(window, window_ns_, brain_in_, &brain_out_, &detail) != msg::STEP_OK)
       return {false, "brain", "brain, window " + std::to_string(window) + ": " + detail, {}, {}};
     const auto t1 = Clock::now();
-    if (body_.Step(window, body_in_, &body_out_, &detail) != msg::STEP_OK)
+    if (body_.Step(window, window_ns_, body_in_, &body_out_, &detail) != msg::STEP_OK)
       return {false, "body", "body, window " + std::to_string(window) + ": " + detail, {}, {}};
     const auto t2 = Clock::now();
     brain_out_.window(window);
@@ -55,6 +59,7 @@ class InProcessEngines final : public Engines {
   brain::BrainService brain_;
   body::BodyService body_;
   std::filesystem::path out_dir_;
+  uint64_t window_ns_;
   msg::BrainInput brain_in_;
   msg::BrainOutput brain_out_;
   msg::JointCommands body_in_;
@@ -75,7 +80,10 @@ class DdsEngines final : public Engines {
     common.domain_id = tc.domain_id;
     common.profiles_xml = tc.profiles_xml;
     common.participant_profile = tc.participant_profile;
-    common.idle_timeout_s = std::max<int64_t>(10, 2 * c.barrier_timeout_ms / 1000 + 5);
+    // Backstop only (DDS notices a lost orchestrator first): longer than any legitimate silence,
+    // i.e. the other server's start-up plus a barrier timeout.
+    common.idle_timeout_s =
+        std::max<int64_t>(10, (c.startup_timeout_ms + 2 * c.barrier_timeout_ms) / 1000 + 5);
 
     ServerArgs brain = common;
     brain.name = "brain";
@@ -139,14 +147,18 @@ class DdsEngines final : public Engines {
   const msg::JointState& body_output() const override { return body_client_->output(); }
   std::string Stop(const std::string& reason) override {
     std::string report;
-    for (const std::string& s : barrier_->Shutdown(reason))
-      report += "server '" + s + "' did not confirm the shutdown; it was stopped by signal\n";
-    // A server that confirmed the shutdown still writes its final files (weights): give it time
-    // to exit by itself before any signal.
+    const std::vector<std::string> silent = barrier_->Shutdown(reason);
+    // A server that confirmed the shutdown still writes its final files (weights): it gets time
+    // to exit by itself. One that did not confirm (dead or hung) is stopped at once.
     for (auto* p : {brain_proc_.get(), body_proc_.get()}) {
-      std::optional<transport::ExitStatus> st = p->WaitFor(std::chrono::seconds(10));
+      const bool confirmed = std::find(silent.begin(), silent.end(),
+                                       p == brain_proc_.get() ? "brain" : "body") == silent.end();
+      std::optional<transport::ExitStatus> st;
+      if (confirmed) st = p->WaitFor(std::chrono::seconds(10));
       if (!st) st = p->Stop(std::chrono::seconds(2));
-      if (!st->ok()) report += p->name() + ": " + st->Describe() + "\n";
+      if (!confirmed || !st->ok())
+        report += p->name() + (confirmed ? "" : " (did not confirm the shutdown)") + ": " +
+                  st->Describe() + "\n";
     }
     return report;
   }

@@ -33,7 +33,7 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
   int64_t window_us = c.window_ns / 1000;
   exp.Read("window_us", &window_us, 500, 1000000);
   c.window_ns = window_us * 1000;
-  exp.Read("stimulus_hz", &c.stimulus_hz, 0.0, 1000.0);
+  exp.Read("stimulus_hz", &c.stimulus_hz, 1e-3, 1000.0);
   exp.RequireAllKeysUsed();
 
   const ConfigNode brain = root.Child("brain");
@@ -52,6 +52,8 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
     std::string xml = "../dds/vorloop_profiles.xml";
     t.Read("profiles_xml", &xml);
     c.dds_profiles_xml = Resolve(dir, xml);
+    if (!fs::is_regular_file(c.dds_profiles_xml))
+      t.Fail("profiles_xml", "file '" + c.dds_profiles_xml.string() + "' does not exist");
     t.Read("domain_id", &c.domain_id, -1, 232);
     t.Read("barrier_timeout_ms", &c.barrier_timeout_ms, 10, 600000);
     t.Read("startup_timeout_ms", &c.startup_timeout_ms, 100, 600000);
@@ -83,6 +85,8 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
     sig.Read("eye_joint", &c.eye_joint);
     sig.Read("agonist_readout", &c.agonist_readout);
     sig.Read("antagonist_readout", &c.antagonist_readout);
+    sig.Read("mf_device", &c.mf_device);
+    sig.Read("cf_device", &c.cf_device);
     sig.RequireAllKeysUsed();
   }
   if (root.Has("outputs")) {

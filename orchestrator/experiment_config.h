@@ -35,7 +35,7 @@ struct ExperimentConfig {
   std::string transport{"dds"};  // "dds": three processes over Fast DDS; "in-process": one process
   std::string dds_profile{"shm"};  // participant profile: shm | udp_loopback (docs/transport.md)
   std::filesystem::path dds_profiles_xml;
-  int domain_id{-1};  // -1: derived from the orchestrator's pid (0..232)
+  int domain_id{-1};  // -1: derived from the orchestrator's pid (1..232)
   int64_t barrier_timeout_ms{5000};
   int64_t startup_timeout_ms{20000};
 
@@ -46,6 +46,8 @@ struct ExperimentConfig {
   std::string eye_joint{"eye_version"};  // p_e, v_e and the eye command
   std::string agonist_readout{"r_ag"};
   std::string antagonist_readout{"r_an"};
+  std::string mf_device{"mf"};  // rate devices whose rates go into cycles.csv
+  std::string cf_device{"cf"};
 
   bool write_spikes{true};  // spikes.bin of all populations
   bool draw_figures{true};  // run tools/plot_run.py at the end

@@ -3,6 +3,7 @@
 #include <charconv>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -60,16 +61,18 @@ int main(int argc, char** argv) {
       out_dir = *v;
     } else if (a == "--seed") {
       const std::string* v = value("a non-negative integer");
+      if (!v) return 2;
       uint64_t s = 0;
-      if (!v || !ParseNumber(*v, &s)) {
+      if (!ParseNumber(*v, &s)) {
         std::cerr << "error: --seed needs a non-negative integer\n";
         return 2;
       }
       seed = s;
     } else if (a == "--trials") {
       const std::string* v = value("a positive integer");
+      if (!v) return 2;
       int t = 0;
-      if (!v || !ParseNumber(*v, &t) || t < 1) {
+      if (!ParseNumber(*v, &t) || t < 1) {
         std::cerr << "error: --trials needs a positive integer\n";
         return 2;
       }
@@ -108,7 +111,13 @@ int main(int argc, char** argv) {
   std::cerr << "orchestrator: " << config.name << ", seed " << config.seed << ", " << config.trials
             << " trials, transport " << config.transport << ", output " << options.out_dir.string()
             << "\n";
-  const auto outcome = vorloop::orchestrator::RunExperiment(config, options, std::cerr);
+  vorloop::orchestrator::RunOutcome outcome;
+  try {
+    outcome = vorloop::orchestrator::RunExperiment(config, options, std::cerr);
+  } catch (const std::exception& e) {  // e.g. the run directory cannot be created
+    std::cerr << "orchestrator: " << e.what() << "\n";
+    return 1;
+  }
   std::cerr << "orchestrator: " << (outcome.completed ? "completed" : "ABORTED") << "; results in "
             << options.out_dir.string() << " (summary.json, trials.csv, figures/)\n";
   return outcome.completed ? 0 : 1;

@@ -1,6 +1,7 @@
 #include "orchestrator/run_recorder.h"
 
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 
 namespace vorloop::orchestrator {
@@ -21,13 +22,15 @@ bool HasMicrocomplexes(const std::string& population) {
 }  // namespace
 
 RunRecorder::RunRecorder(const std::filesystem::path& dir, int windows_per_trial, double window_s,
-                         double stimulus_hz, int steps_per_window, bool write_spikes)
+                         double stimulus_hz, bool write_spikes, std::string mf_device,
+                         std::string cf_device)
     : dir_(dir),
       windows_per_trial_(windows_per_trial),
       window_s_(window_s),
       stimulus_hz_(stimulus_hz),
-      steps_per_window_(steps_per_window),
-      write_spikes_(write_spikes) {
+      write_spikes_(write_spikes),
+      mf_name_(std::move(mf_device)),
+      cf_name_(std::move(cf_device)) {
   std::filesystem::create_directories(dir_);
   cycles_.open(dir_ / "cycles.csv");
   trials_.open(dir_ / "trials.csv");
@@ -58,11 +61,15 @@ void RunRecorder::Begin(const msg::BrainOutput& first, const msg::BrainInput& ra
   acc_ = std::make_unique<TrialAccumulator>(groups, windows_per_trial_, window_s_, stimulus_hz_);
 
   for (std::size_t d = 0; d < rates.devices().size(); ++d) {
-    if (rates.devices()[d].device() == "mf") mf_device_ = static_cast<int>(d);
-    if (rates.devices()[d].device() == "cf") cf_device_ = static_cast<int>(d);
+    if (rates.devices()[d].device() == mf_name_) mf_device_ = static_cast<int>(d);
+    if (rates.devices()[d].device() == cf_name_) cf_device_ = static_cast<int>(d);
   }
-  cycles_.precision(10);
-  if (first.steps() > 0) steps_per_window_ = static_cast<int>(first.steps());
+  // Enough digits to read every double back exactly (the files are compared across runs).
+  cycles_.precision(std::numeric_limits<double>::max_digits10);
+  trials_.precision(std::numeric_limits<double>::max_digits10);
+  if (first.steps() == 0)
+    throw std::runtime_error("BrainOutput of window 0 reports 0 brain steps per window");
+  steps_per_window_ = static_cast<int>(first.steps());
   cycles_ << "window,t_s,p_h,v_h,p_e,v_e,cmd_head,cmd_eye,r_ag,r_an,e";
   for (int d : {mf_device_, cf_device_}) {
     if (d < 0) continue;
@@ -106,10 +113,11 @@ bool RunRecorder::AddWindow(uint64_t window, const CycleSignals& s, const msg::B
       const uint32_t idx = p.index()[j];
       // Spike time = (window·steps + tick + 1)·h: the end of the step it was emitted in.
       records_.push_back({first_tick + p.tick()[j] + 1, idx, p.pop(), p.multiplicity()[j]});
+      // A parrot's multiplicity-n event is n spikes for its rate (as the brain counts them).
       for (int g : gs)
         if (static_cast<int32_t>(idx) >= groups[g].begin &&
             static_cast<int32_t>(idx) < groups[g].end)
-          ++counts_[g];
+          counts_[g] += p.multiplicity()[j];
     }
   }
   raster_.Update(records_.data(), records_.size() * sizeof(Record));

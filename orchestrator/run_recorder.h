@@ -2,9 +2,9 @@
 //   spikes.bin   every spike of every population, appended window by window
 //   cycles.csv   one row per window: the loop's signals as the TFs saw them (spec 8.4)
 //   trials.csv   one row per completed trial (spec 8.2 metrics)
-//   summary.json written by WriteSummary at the end, also for an aborted run
-// Everything written so far is flushed at every trial end and in WriteSummary, so an aborted run
-// keeps all windows before the failure.
+// (summary.json is written by RunExperiment at the end, also for an aborted run.)
+// Everything written so far is flushed at every trial end and by Flush(), so an aborted run keeps
+// all windows before the failure.
 //
 // Threads: the orchestrator's loop thread. AddWindow allocates only when a trial completes.
 #pragma once
@@ -33,10 +33,10 @@ struct CycleSignals {
 
 class RunRecorder {
  public:
-  /// Opens the files in `dir` (created if needed). The rates of the devices named "mf" and "cf"
-  /// go into cycles.csv; `steps_per_window` brain steps make one window (for spike ticks).
+  /// Opens the files in `dir` (created if needed). The rates of the devices `mf_device` and
+  /// `cf_device` go into cycles.csv (columns mf_i, cf_i).
   RunRecorder(const std::filesystem::path& dir, int windows_per_trial, double window_s,
-              double stimulus_hz, int steps_per_window, bool write_spikes);
+              double stimulus_hz, bool write_spikes, std::string mf_device, std::string cf_device);
 
   /// Window k's outputs. `rates` are the rates the TFs of window k produced (for window k+1).
   /// Returns true when the window completed a trial (metrics in trials().back()).
@@ -55,8 +55,9 @@ class RunRecorder {
   std::filesystem::path dir_;
   int windows_per_trial_;
   double window_s_, stimulus_hz_;
-  int steps_per_window_;
+  int steps_per_window_{0};  // from BrainOutput.steps of window 0
   bool write_spikes_;
+  std::string mf_name_, cf_name_;
   bool begun_{false};
   std::ofstream spikes_, cycles_, trials_;
   std::unique_ptr<TrialAccumulator> acc_;

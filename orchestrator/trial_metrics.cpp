@@ -60,12 +60,4 @@ bool TrialAccumulator::AddWindow(int64_t window, double v_head_rad_s, double v_e
   return true;
 }
 
-double MeanAbsoluteError(std::span<const double> v_head, std::span<const double> v_eye) {
-  if (v_head.size() != v_eye.size() || v_head.empty())
-    throw std::invalid_argument("MeanAbsoluteError: need equal, non-empty sequences");
-  double sum = 0;
-  for (std::size_t i = 0; i < v_head.size(); ++i) sum += std::abs(v_head[i] + v_eye[i]);
-  return sum / static_cast<double>(v_head.size());
-}
-
 }  // namespace vorloop::orchestrator

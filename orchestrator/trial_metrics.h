@@ -58,7 +58,4 @@ class TrialAccumulator {
   std::vector<TrialMetrics> trials_;
 };
 
-/// The MAE of a sequence of (v_h, v_e) samples: mean |v_h + v_e| (spec 8.2).
-double MeanAbsoluteError(std::span<const double> v_head, std::span<const double> v_eye);
-
 }  // namespace vorloop::orchestrator

@@ -13,8 +13,11 @@ printf "%-4s %-10s %-8s %-10s %-14s %-14s\n" run wall_s rtf status barrier_med_u
 for i in $(seq 1 "$runs"); do
   "$build/bin/orchestrator" run "$here/configs/experiments/rvor.yaml" --out "$tmp/run$i" \
       --no-figures --quiet "$@" 2>"$tmp/log$i" || true
-  /usr/bin/python3 - "$tmp/run$i/summary.json" "$i" <<'PY'
-import json, sys
+  /usr/bin/python3 - "$tmp/run$i/summary.json" "$i" "$tmp/log$i" <<'PY'
+import json, os, sys
+if not os.path.exists(sys.argv[1]):
+    print(f"{sys.argv[2]:<4} no summary.json: " + open(sys.argv[3]).read().strip().splitlines()[-1])
+    sys.exit(0)
 s = json.load(open(sys.argv[1]))
 b = s.get("barrier_us", {})
 print(f"{sys.argv[2]:<4} {s['wall_seconds']:<10.3f} {s['real_time_factor']:<8.1f} {s['status']:<10} "

@@ -2,7 +2,7 @@
 # The r-VOR experiment end to end on a fresh Debian 12 machine: installs the Debian packages,
 # builds, runs the 60-trial closed loop (brain_server + body_server + orchestrator over Fast DDS)
 # and draws the figures.
-# Usage: scripts/run_rvor.sh [--seed N] [--trials N] [--out DIR] [--in-process]
+# Usage: scripts/run_rvor.sh [--seed N] [--trials N] [--out DIR] [--in-process] [--no-figures]
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 build=${VL_BUILD_DIR:-$here/build}
@@ -15,7 +15,7 @@ while [ $# -gt 0 ]; do
     --out) out=$2; shift 2 ;;
     --trials|--in-process|--no-figures)
       if [ "$1" = "--trials" ]; then extra+=("$1" "$2"); shift 2; else extra+=("$1"); shift; fi ;;
-    *) echo "usage: scripts/run_rvor.sh [--seed N] [--trials N] [--out DIR] [--in-process]" >&2; exit 2 ;;
+    *) echo "usage: scripts/run_rvor.sh [--seed N] [--trials N] [--out DIR] [--in-process] [--no-figures]" >&2; exit 2 ;;
   esac
 done
 out=${out:-$here/runs/rvor-seed$seed}

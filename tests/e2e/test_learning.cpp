@@ -54,6 +54,12 @@ TEST_P(RvorLearning, SixtyTrialsReduceTheRetinalSlip) {
     EXPECT_LE(gain[t], 1.2) << "trial " << t + 1;
   }
   EXPECT_LE(cf[59], 0.6 * cf[0]);
+  // Spec 8.3's suggested pass criteria, on this one seed: MAE_60 <= 0.2 MAE_1, CF in trial 60
+  // <= 8 Hz, and a 5-trial moving average of the MAE that never rises by 10 % of MAE_1 or more.
+  EXPECT_LE(mae[59], 0.2 * mae1);
+  EXPECT_LE(cf[59], 8.0);
+  for (std::size_t t = 5; t + 5 <= mae.size(); ++t)
+    EXPECT_LT(Mean(mae, t, t + 5) - Mean(mae, t - 1, t + 4), 0.1 * mae1) << "trial " << t + 1;
   for (const char* pop : {"MF", "GoC", "GrC"}) {
     const auto v = rates[pop].get<std::vector<double>>();
     EXPECT_LT(CoefficientOfVariation(v), 0.05) << pop << " rates are not stationary";
