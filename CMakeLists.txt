@@ -32,9 +32,6 @@ if(VL_SANITIZE)
   target_compile_options(vorloop_build_flags INTERFACE -fsanitize=address,undefined
                                                        -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   target_link_options(vorloop_build_flags INTERFACE -fsanitize=address,undefined)
-  # g++ 12 reports false positives of these two under -fsanitize (in libstdc++'s <regex> and in
-  # Simbody's headers); they stay errors in the normal build.
-  target_compile_options(vorloop_build_flags INTERFACE -Wno-maybe-uninitialized -Wno-array-bounds)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
