@@ -4,18 +4,14 @@
 #include <exception>
 
 #include "body_server/body_service.h"
-#include "common/transport/step_server.h"
+#include "common/transport/server_process.h"
 
 namespace vorloop::body {
 
 int RunBodyServe(const ServerArgs& args, std::ostream& err) {
   try {
     BodyService service(args.config, args.urdf);
-    transport::TransportConfig tc;
-    tc.domain_id = args.domain_id;
-    tc.profiles_xml = args.profiles_xml;
-    tc.participant_profile = args.participant_profile;
-    transport::Participant participant(tc, "vorloop " + args.name);
+    transport::Participant participant(transport::TransportConfigFor(args), "vorloop " + args.name);
 
     // ROS 2 view of the same samples (topic /icub/joints), stamped with simulated time.
     auto ros_joints =
@@ -24,12 +20,8 @@ int RunBodyServe(const ServerArgs& args, std::ostream& err) {
     ros.header().frame_id("");
     ros.name(service.plant().joint_names());
 
-    transport::StepServerOptions opts;
-    opts.server = args.name;
-    opts.role = "body";
-    opts.run_id = args.run_id;
-    opts.config_sha256 = service.config_sha256();
-    opts.idle_timeout = std::chrono::seconds(args.idle_timeout_s);
+    const transport::StepServerOptions opts =
+        transport::StepServerOptionsFor(args, "body", service.config_sha256());
     transport::StepServer<msg::JointCommands, msg::JointState> server(
         participant, opts,
         [&](const msg::StepRequest& req, const msg::JointCommands& in, msg::JointState* out,
@@ -46,9 +38,7 @@ int RunBodyServe(const ServerArgs& args, std::ostream& err) {
           return s;
         });
     const transport::ServeResult r = server.Serve();
-    err << "body server '" << args.name << "': " << transport::ToString(r.end) << " after "
-        << r.windows_done << " windows" << (r.detail.empty() ? "" : ": " + r.detail) << "\n";
-    return r.end == transport::ServeEnd::kShutdown ? 0 : 1;
+    return transport::ReportServeEnd(r, args, "body", err);
   } catch (const std::exception& e) {
     err << "body server '" << args.name << "': " << e.what() << "\n";
     return 2;

@@ -6,6 +6,7 @@ add_library(vorloop_transport STATIC
   dds.cpp
   histogram.cpp
   step_server.cpp
+  server_process.cpp
   transport_config.cpp)
 add_library(vorloop::transport ALIAS vorloop_transport)
 target_include_directories(vorloop_transport PUBLIC ${PROJECT_SOURCE_DIR})
