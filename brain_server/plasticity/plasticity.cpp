@@ -11,6 +11,30 @@
 #include <utility>
 
 namespace vorloop::brain {
+
+void OpenWindowList::Unlink(int32_t pre) {
+  const int32_t a = prev[static_cast<size_t>(pre)];
+  const int32_t b = next[static_cast<size_t>(pre)];
+  if (a >= 0)
+    next[static_cast<size_t>(a)] = b;
+  else
+    head = b;
+  if (b >= 0)
+    prev[static_cast<size_t>(b)] = a;
+  else
+    tail = a;
+  prev[static_cast<size_t>(pre)] = next[static_cast<size_t>(pre)] = -1;
+}
+
+void OpenWindowList::AppendToTail(int32_t pre) {
+  prev[static_cast<size_t>(pre)] = tail;
+  next[static_cast<size_t>(pre)] = -1;
+  if (tail >= 0)
+    next[static_cast<size_t>(tail)] = pre;
+  else
+    head = pre;
+  tail = pre;
+}
 namespace {
 
 // ---- parameter validation
@@ -441,8 +465,7 @@ PfPcPlasticity::PfPcPlasticity(const PfPcParams& p, CsrTopology topo, int n_post
   t_last_.assign(n_pre, 0);
   ltp_pending_.assign(n_pre, 0);
   window_open_.assign(n_pre, 0);
-  prev_.assign(n_pre, -1);
-  next_.assign(n_pre, -1);
+  open_.Reset(n_pre);
   w_nS_.assign(topo_.post.size(), w_init_nS);
   newest_tick_.assign(static_cast<size_t>(n_post), kNoStamp);
   dense_ = BuildPairMap(topo_, n_pre_, n_post, &pair_syn_);
@@ -584,30 +607,6 @@ double PfPcPlasticity::Kernel(int64_t lag_ticks) const {
   return a;
 }
 
-void PfPcPlasticity::Unlink(int32_t pre) {
-  const int32_t a = prev_[static_cast<size_t>(pre)];
-  const int32_t b = next_[static_cast<size_t>(pre)];
-  if (a >= 0)
-    next_[static_cast<size_t>(a)] = b;
-  else
-    head_ = b;
-  if (b >= 0)
-    prev_[static_cast<size_t>(b)] = a;
-  else
-    tail_ = a;
-  prev_[static_cast<size_t>(pre)] = next_[static_cast<size_t>(pre)] = -1;
-}
-
-void PfPcPlasticity::AppendToTail(int32_t pre) {
-  prev_[static_cast<size_t>(pre)] = tail_;
-  next_[static_cast<size_t>(pre)] = -1;
-  if (tail_ >= 0)
-    next_[static_cast<size_t>(tail_)] = pre;
-  else
-    head_ = pre;
-  tail_ = pre;
-}
-
 // Applies, in chronological order, the LTD of every stamp τ of `post` with lo < τ ≤ hi (hi ≤ lo +
 // cut-off):
 //   w ← clip(w − A_minus·a(τ)),  a(τ) = readout(τ − lo) · x,  x = the presynaptic trace at lo.
@@ -637,8 +636,9 @@ double PfPcPlasticity::ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_
 // this order, at that neuron's next spike, and later stamps fall beyond the cut-off (their trace is
 // 0); the weight is not read in between.
 void PfPcPlasticity::CloseWindowsBefore(int64_t tick) {
-  while (head_ >= 0 && t_last_[static_cast<size_t>(head_)] + tables_.cutoff_ticks < tick) {
-    const int32_t pre = head_;
+  while (open_.head >= 0 &&
+         t_last_[static_cast<size_t>(open_.head)] + tables_.cutoff_ticks < tick) {
+    const int32_t pre = open_.head;
     const size_t g = static_cast<size_t>(pre);
     const int64_t lo = t_last_[g];
     if (ltp_pending_[g]) {
@@ -648,7 +648,7 @@ void PfPcPlasticity::CloseWindowsBefore(int64_t tick) {
     LtdOfWindow(pre, lo, lo + tables_.cutoff_ticks);
     ltp_pending_[g] = 0;
     window_open_[g] = 0;
-    Unlink(pre);
+    open_.Unlink(pre);
   }
 }
 
@@ -728,9 +728,9 @@ std::span<const double> PfPcPlasticity::OnPreSpike(int32_t pre, int64_t t_tick, 
   for (int k = 0; k <= m; ++k) x[k] += static_cast<double>(spikes);
   t_last_[g] = t_tick;
   ltp_pending_[g] = 1;
-  if (window_open_[g]) Unlink(pre);
+  if (window_open_[g]) open_.Unlink(pre);
   window_open_[g] = 1;
-  AppendToTail(pre);
+  open_.AppendToTail(pre);
   return row;
 }
 
@@ -754,8 +754,7 @@ MfVnPlasticity::MfVnPlasticity(const MfVnParams& p, CsrTopology topo, int n_post
   x_.assign(n_pre * 3, 0.0);
   t_last_.assign(n_pre, 0);
   window_open_.assign(n_pre, 0);
-  prev_.assign(n_pre, -1);
-  next_.assign(n_pre, -1);
+  open_.Reset(n_pre);
   w_nS_.assign(topo_.post.size(), w_init_nS);
   dw_pending_nS_.assign(topo_.post.size(), 0.0);
   k_post_tick_.assign(static_cast<size_t>(n_post), -1);
@@ -780,30 +779,6 @@ double MfVnPlasticity::KernelPre(int64_t lag_ticks) const {
 double MfVnPlasticity::KernelPost(int64_t lag_ticks) const {
   if (lag_ticks < 0 || lag_ticks > post_.cutoff_ticks) return 0.0;
   return post_.readout[static_cast<size_t>(lag_ticks) * 3];
-}
-
-void MfVnPlasticity::Unlink(int32_t pre) {
-  const int32_t a = prev_[static_cast<size_t>(pre)];
-  const int32_t b = next_[static_cast<size_t>(pre)];
-  if (a >= 0)
-    next_[static_cast<size_t>(a)] = b;
-  else
-    head_ = b;
-  if (b >= 0)
-    prev_[static_cast<size_t>(b)] = a;
-  else
-    tail_ = a;
-  prev_[static_cast<size_t>(pre)] = next_[static_cast<size_t>(pre)] = -1;
-}
-
-void MfVnPlasticity::AppendToTail(int32_t pre) {
-  prev_[static_cast<size_t>(pre)] = tail_;
-  next_[static_cast<size_t>(pre)] = -1;
-  if (tail_ >= 0)
-    next_[static_cast<size_t>(tail_)] = pre;
-  else
-    head_ = pre;
-  tail_ = pre;
 }
 
 double MfVnPlasticity::TeachingTrace(int32_t post, int64_t t_tick) const {
@@ -901,8 +876,8 @@ void MfVnPlasticity::LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
 // are applied now (in the literal order) instead of at the next MF spike; Δw_p is then 0 so the
 // next spike adds nothing.
 void MfVnPlasticity::CloseWindowsBefore(int64_t tick) {
-  while (head_ >= 0 && t_last_[static_cast<size_t>(head_)] + pre_.cutoff_ticks < tick) {
-    const int32_t pre = head_;
+  while (open_.head >= 0 && t_last_[static_cast<size_t>(open_.head)] + pre_.cutoff_ticks < tick) {
+    const int32_t pre = open_.head;
     const size_t g = static_cast<size_t>(pre);
     const int64_t lo = t_last_[g];
     for (int32_t j = topo_.row_begin[g]; j < topo_.row_begin[g + 1]; ++j) {
@@ -912,7 +887,7 @@ void MfVnPlasticity::CloseWindowsBefore(int64_t tick) {
     }
     LtdOfWindow(pre, lo, lo + pre_.cutoff_ticks);
     window_open_[g] = 0;
-    Unlink(pre);
+    open_.Unlink(pre);
   }
 }
 
@@ -997,9 +972,9 @@ std::span<const double> MfVnPlasticity::OnPreSpike(int32_t pre, int64_t t_tick, 
   // 5.
   t_last_[g] = t_tick;
   if (p_.mfvn_pre_side_ltd) {
-    if (window_open_[g]) Unlink(pre);
+    if (window_open_[g]) open_.Unlink(pre);
     window_open_[g] = 1;
-    AppendToTail(pre);
+    open_.AppendToTail(pre);
   }
   return row;
 }

@@ -33,6 +33,21 @@
 
 namespace vorloop::brain {
 
+/// The presynaptic neurons whose LTD window is still open, oldest t_last first: a doubly linked
+/// list threaded through two index arrays (sized once; no allocation afterwards). Shared by both
+/// rules.
+struct OpenWindowList {
+  std::vector<int32_t> prev, next;  // -1: none
+  int32_t head{-1}, tail{-1};
+  void Reset(size_t n_pre) {
+    prev.assign(n_pre, -1);
+    next.assign(n_pre, -1);
+    head = tail = -1;
+  }
+  void Unlink(int32_t pre);
+  void AppendToTail(int32_t pre);
+};
+
 /// Parameters of `stdp_sin_synapse` (spec 5.1 table; defaults are the script values).
 struct PfPcParams {
   int exponent{10};        ///< n, even integer in [2, 20] (paper: 20).
@@ -146,8 +161,6 @@ class PfPcPlasticity {
   void KernelActivities(const double* x, int64_t first_lag, int64_t last_lag);
   void LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick);
   void CloseWindowsBefore(int64_t tick);
-  void Unlink(int32_t pre);
-  void AppendToTail(int32_t pre);
 
   PfPcParams p_;
   CsrTopology topo_;
@@ -162,8 +175,7 @@ class PfPcPlasticity {
   std::vector<int64_t> t_last_;
   std::vector<uint8_t> ltp_pending_;  // an LTP quantum of the last spike is not yet applied
   std::vector<uint8_t> window_open_;  // stamps in (t_last, t_last + cut-off] not yet applied
-  std::vector<int32_t> prev_, next_;  // doubly linked list of open windows, oldest t_last first
-  int32_t head_{-1}, tail_{-1};
+  OpenWindowList open_;
   // Per synapse.
   std::vector<double> w_nS_;
   // Dense path: synapse index of each (pre, post) pair (−1: none) and one chronological log of all
@@ -214,8 +226,6 @@ class MfVnPlasticity {
                         double w) const;
   void LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick);
   void CloseWindowsBefore(int64_t tick);
-  void Unlink(int32_t pre);
-  void AppendToTail(int32_t pre);
 
   MfVnParams p_;
   CsrTopology topo_;
@@ -227,8 +237,7 @@ class MfVnPlasticity {
   std::vector<double> x_;  // P_s, Q_s, R_s at t_last
   std::vector<int64_t> t_last_;
   std::vector<uint8_t> window_open_;
-  std::vector<int32_t> prev_, next_;
-  int32_t head_{-1}, tail_{-1};
+  OpenWindowList open_;
   // Per synapse.
   std::vector<double> w_nS_;
   std::vector<double> dw_pending_nS_;
