@@ -1,5 +1,6 @@
 #include "brain_server/brain_service.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <span>
@@ -110,7 +111,42 @@ msg::StepStatus BrainService::Step(uint64_t window, uint64_t duration_ns, const 
   const auto values = net.readouts();
   out->readout_values().assign(values.begin(), values.end());
   out->steps(static_cast<uint32_t>(steps));
+  out->stat_names().clear();
+  out->stat_values().clear();
+  if (in.weight_stats()) AppendWeightStats(out);
   return msg::STEP_OK;
+}
+
+void BrainService::AppendWeightStats(msg::BrainOutput* out) const {
+  const Network& net = *network_;
+  for (int j = 0; j < net.num_projections(); ++j) {
+    const Projection& proj = net.projection(j);
+    if (proj.spec.plasticity == PlasticityKind::kNone) continue;
+    std::string base = "w_";
+    for (char c : proj.spec.name)
+      if (c != '_') base += c;
+    const int half = net.population(proj.spec.post).size() / 2;
+    const std::span<const double> w = net.weights(j);
+    double sum[2] = {0, 0}, lo[2] = {1e300, 1e300}, hi[2] = {-1e300, -1e300};
+    int64_t n[2] = {0, 0};
+    for (std::size_t e = 0; e < w.size(); ++e) {
+      const int g = proj.post[e] < half ? 0 : 1;
+      sum[g] += w[e];
+      lo[g] = std::min(lo[g], w[e]);
+      hi[g] = std::max(hi[g], w[e]);
+      ++n[g];
+    }
+    for (int g = 0; g < 2; ++g) {
+      if (n[g] == 0) continue;
+      const std::string prefix = base + (g == 0 ? "_ag_" : "_an_");
+      out->stat_names().push_back(prefix + "mean");
+      out->stat_values().push_back(sum[g] / static_cast<double>(n[g]));
+      out->stat_names().push_back(prefix + "min");
+      out->stat_values().push_back(lo[g]);
+      out->stat_names().push_back(prefix + "max");
+      out->stat_values().push_back(hi[g]);
+    }
+  }
 }
 
 void BrainService::WriteWeights(const std::filesystem::path& dir) const {

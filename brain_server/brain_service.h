@@ -9,7 +9,8 @@
 //                          index}: a parrot spike emitted in that step.
 //   BrainOutput{window k}: per population, the spikes emitted in window k as parallel sequences
 //                          (tick = step within the window, 0..steps-1, the spike time being
-//                          (k·steps + tick + 1)·h); the read-outs sampled at the end of window k.
+//                          (k·steps + tick + 1)·h); the read-outs sampled at the end of window k;
+//                          plastic-weight statistics if BrainInput.weight_stats asked for them.
 //
 // Threads: one thread. Step() does not throw and, once the output's sequences have grown to
 // their largest size, does not allocate (failures build a message, which allocates).
@@ -51,6 +52,10 @@ class BrainService {
   const Network& network() const { return *network_; }
 
  private:
+  /// Mean/min/max of every plastic projection's weights per half of its post population.
+  /// Allocates (names); called once per trial at most.
+  void AppendWeightStats(msg::BrainOutput* out) const;
+
   std::string config_sha256_;
   uint64_t spec_seed_{0};
   std::unique_ptr<Network> network_;

@@ -103,6 +103,9 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     const tf::CfParams gaze_error_params;  // spec 6.3 defaults, for the recorded error e only
     const auto loop_start = Clock::now();
     for (k = 0; k < n_windows; ++k) {
+      // Weight statistics (spec 8.2) at the end of window 0 (names for the trials.csv header) and
+      // of every trial's last window.
+      engines->brain_input().weight_stats(k == 0 || (k + 1) % config.windows_per_trial == 0);
       const EngineStepResult step = engines->Step(static_cast<uint64_t>(k));  // 1 + 2
       if (!step.ok) throw std::runtime_error(step.detail);
       round_trip_hist.Record(step.round_trip);
@@ -227,6 +230,14 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     summary["vor_phase_deg_per_trial"] = phase;
     summary["rates_hz_per_trial"] = rates;
     summary["spike_raster_sha256"] = recorder->RasterSha256();
+    nlohmann::json weights = nlohmann::json::object();
+    for (std::size_t i = 0; i < recorder->weight_stat_names().size(); ++i) {
+      nlohmann::json v = nlohmann::json::array();
+      for (const auto& t : recorder->weight_stats())
+        v.push_back(i < t.size() ? nlohmann::json(t[i]) : nlohmann::json());
+      weights[recorder->weight_stat_names()[i]] = v;
+    }
+    summary["weights_nS_per_trial"] = weights;
   }
   {
     std::ofstream os(options.out_dir / "summary.json");

@@ -80,6 +80,10 @@ void RunRecorder::Begin(const msg::BrainOutput& first, const msg::BrainInput& ra
   cycles_ << "\n";
   trials_ << "trial,mae,vor_gain,vor_phase_deg";
   for (const RateGroup& g : groups) trials_ << ",rate_" << Lower(g.name);
+  // Weight statistics (if the brain reports them; the orchestrator asks in window 0 and at every
+  // trial end), e.g. w_pfpc_ag_mean.
+  stat_names_.assign(first.stat_names().begin(), first.stat_names().end());
+  for (const std::string& n : stat_names_) trials_ << "," << n;
   trials_ << "\n";
 
   if (write_spikes_) {
@@ -137,6 +141,20 @@ bool RunRecorder::AddWindow(uint64_t window, const CycleSignals& s, const msg::B
   const TrialMetrics& m = acc_->last();
   trials_ << m.trial << ',' << m.mae_rad_s << ',' << m.vor_gain << ',' << m.vor_phase_deg;
   for (double r : m.rates_hz) trials_ << ',' << r;
+  // The brain reports the statistics of the trial's last window iff it was asked to; a missing
+  // report leaves the columns empty rather than misaligned.
+  const bool have_stats =
+      brain.stat_names().size() == stat_names_.size() &&
+      std::equal(stat_names_.begin(), stat_names_.end(), brain.stat_names().begin());
+  std::vector<double> stats;
+  for (std::size_t i = 0; i < stat_names_.size(); ++i) {
+    trials_ << ',';
+    if (have_stats) {
+      trials_ << brain.stat_values()[i];
+      stats.push_back(brain.stat_values()[i]);
+    }
+  }
+  weight_stats_.push_back(std::move(stats));
   trials_ << '\n';
   Flush();
   return true;

@@ -45,6 +45,10 @@ class RunRecorder {
 
   const std::vector<TrialMetrics>& trials() const;
   const std::vector<RateGroup>& groups() const;
+  /// Names of the brain's weight statistics (trials.csv columns) and their values per trial
+  /// (empty for a trial whose last window had no report).
+  const std::vector<std::string>& weight_stat_names() const { return stat_names_; }
+  const std::vector<std::vector<double>>& weight_stats() const { return weight_stats_; }
   /// SHA-256 over every spike record (absolute tick, index, pop, multiplicity) in window order.
   std::string RasterSha256();
   void Flush();
@@ -58,6 +62,8 @@ class RunRecorder {
   int steps_per_window_{0};  // from BrainOutput.steps of window 0
   bool write_spikes_;
   std::string mf_name_, cf_name_;
+  std::vector<std::string> stat_names_;
+  std::vector<std::vector<double>> weight_stats_;
   bool begun_{false};
   std::ofstream spikes_, cycles_, trials_;
   std::unique_ptr<TrialAccumulator> acc_;

@@ -165,7 +165,9 @@ TEST(MsgsCdr, ReadsReadoutsBehindPopulationSpikes) {
       EXPECT_EQ(v[1], 2.5) << n;
     }
   }
-  EXPECT_GE(shortest_ok + 8, bytes.size());  // nothing before the read-outs may be cut
+  // Nothing before the read-outs may be cut: after readout_values come only the trailing
+  // members steps (4 bytes) and the empty stat_names / stat_values (4 bytes each).
+  EXPECT_GE(shortest_ok + 12, bytes.size());
 }
 
 }  // namespace

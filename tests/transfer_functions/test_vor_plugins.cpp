@@ -195,7 +195,9 @@ TEST(VorPlugins, MissingJointOrReadoutIsAnErrorNamingIt) {
   EXPECT_FALSE(eye->Step(11, 5, 0, in2));
   EXPECT_NE(eye->last_error().find("no read-out 'vn_ag'"), std::string::npos) << eye->last_error();
   // Truncated bytes: an error, never a crash or an out-of-bounds read.
-  const std::span<const uint8_t> cut[] = {std::span<const uint8_t>(out).first(out.size() - 5)};
+  // Cut into the last read-out value (it is followed by 12 bytes of trailing members: steps and
+  // the empty weight-statistics sequences).
+  const std::span<const uint8_t> cut[] = {std::span<const uint8_t>(out).first(out.size() - 17)};
   EXPECT_FALSE(eye->Step(11, 5, 0, cut));
   EXPECT_NE(eye->last_error().find("brain_output:"), std::string::npos) << eye->last_error();
 }
