@@ -1,7 +1,7 @@
 cmake_minimum_required(VERSION 3.25)
-project(vorloop VERSION 0.1.0 LANGUAGES C CXX)
+project(vorloop VERSION 0.3.0 LANGUAGES C CXX)
 
-# One room = one library target with a thin main (see DEVELOPERS.md and docs/architecture.md).
+# One room = one library target with a thin main (docs/architecture.md, "Rooms").
 option(VL_WERROR "Treat warnings as errors (CI turns this on)" OFF)
 option(VL_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(VL_BUILD_TESTS "Build the GoogleTest suites" ${PROJECT_IS_TOP_LEVEL})
@@ -39,12 +39,14 @@ find_package(yaml-cpp REQUIRED)
 find_package(fastcdr REQUIRED)
 find_package(fastrtps 2.9 REQUIRED)
 find_package(Simbody REQUIRED)
-find_package(urdfdom REQUIRED)  # no version file in Debian's urdfdom 3.0 (toolchain note §0 #13)
+# Debian's urdfdom 3.0 installs no CMake version file: a versioned find_package fails (docs/build.md).
+find_package(urdfdom REQUIRED)
 find_package(Threads REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)  # summary.json and other small JSON outputs
 
 # Debian's libsimbody is built without NDEBUG and some Simbody classes change layout under NDEBUG:
-# every TU that includes Simbody must be compiled with -UNDEBUG (toolchain note §0 #1).
+# every TU that includes Simbody must be compiled with -UNDEBUG (docs/build.md,
+# "Simbody and NDEBUG").
 add_library(vorloop_simbody INTERFACE)
 add_library(vorloop::simbody ALIAS vorloop_simbody)
 target_link_libraries(vorloop_simbody INTERFACE SimTKsimbody SimTKmath SimTKcommon)
@@ -61,9 +63,7 @@ endif()
 
 add_subdirectory(common)
 add_subdirectory(idl)
-if(EXISTS ${PROJECT_SOURCE_DIR}/common/transport/CMakeLists.txt)
-  add_subdirectory(common/transport)  # vorloop::transport (needs vorloop::msgs from idl/)
-endif()
+add_subdirectory(common/transport)  # vorloop::transport (needs vorloop::msgs from idl/)
 add_subdirectory(transfer_functions)
 add_subdirectory(brain_server)
 add_subdirectory(body_server)

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
 #include <map>
 #include <stdexcept>
 
@@ -80,7 +83,7 @@ struct BodyState::Impl {
   // Per movable joint (index = joint index):
   std::vector<Mode> mode_;
   std::vector<double> target_;     // rad, rad/s or N·m depending on mode_
-  std::vector<Pid> position_pid_;  // separate PID memories per mode, never reset (spec 7.5)
+  std::vector<Pid> position_pid_;  // separate PID memories per mode, never reset (docs/model.md §7.5)
   std::vector<Pid> velocity_pid_;
   std::vector<double> tau_N_m_;  // torque applied during the current/last step
   // Working copies of q and u during a window (the SimTK::State is updated at the window end).
@@ -407,7 +410,7 @@ bool BodyPlant::Impl::ApplyCommands(const JointCommand* commands, size_t count,
       const double x_r = velocity ? u[r.u] : q[r.q];
       double target_l = 0.0, target_r = 0.0;
       if (c.joint == version_index_) {
-        // Spec 7.4: both pans get ω (default), or ω ± current vergence/2 (preserve_vergence).
+        // docs/model.md §7.4: both pans get ω (default), or ω ± current vergence/2 (preserve_vergence).
         const double half_vergence =
             (velocity && !config_.eye_version.preserve_vergence) ? 0.0 : (x_l - x_r) / 2;
         target_l = c.value + half_vergence;
@@ -436,7 +439,7 @@ bool BodyPlant::Impl::ApplyCommands(const JointCommand* commands, size_t count,
   return ok;
 }
 
-// Spec 7.5: e = measured − target; I ← I + h·e; i_term = K_i·I clamped to [i_min, i_max] (and I
+// docs/model.md §7.5: e = measured − target; I ← I + h·e; i_term = K_i·I clamped to [i_min, i_max] (and I
 // set back to i_limit/K_i); d_term = K_d·(e − e_prev)/h; τ = −(K_p·e + i_term + d_term), clipped.
 // Reads q, u from the state's buffers q_/u_ (start of the step); writes tau_N_m_.
 void BodyPlant::Impl::ComputeTorques(State* state) const {
@@ -529,7 +532,7 @@ void BodyPlant::Impl::StepExact(State* state, JointState* sample) const {
   HoldTorques(state);
   const bool euler = config_.integrator == IntegratorKind::kSemiImplicitEuler;
   system_.realize(s, euler ? Stage::Acceleration : Stage::Velocity);
-  if (sample != nullptr) Sample(*state, CalcGyro(s), sample);  // spec 7.5: before the step
+  if (sample != nullptr) Sample(*state, CalcGyro(s), sample);  // docs/model.md §7.5: before the step
   if (euler) {
     const SimTK::Vector& udot = s.getUDot();
     for (int i = 0; i < udot.size(); ++i) state->u_[i] += h_s_ * udot[i];
@@ -540,7 +543,8 @@ void BodyPlant::Impl::StepExact(State* state, JointState* sample) const {
     SimTK::Integrator& rk = *state->rk_;
     const double t_end = static_cast<double>(state->step_ + 1) * h_s_;
     rk.initialize(s);
-    // The first stepTo after initialize() only reports the start (toolchain note §0 #3).
+    // The first stepTo after initialize() only reports the start (Simbody 3.7: a stepTo right after initialize() does
+    // not advance; docs/build.md).
     while (rk.getTime() < t_end - 1e-9 * h_s_) rk.stepTo(t_end, t_end);
     const SimTK::Vector& q = rk.getState().getQ();
     const SimTK::Vector& u = rk.getState().getU();
@@ -614,7 +618,7 @@ void BodyPlant::Impl::FreezeDynamics(State* state) const {
 // Fast path, one physics step: u ← u + h·M⁻¹(τ − b·u − bias), q ← q + h·u, with M and bias frozen.
 void BodyPlant::Impl::StepFrozen(State* state, JointState* sample) const {
   ComputeTorques(state);
-  if (sample != nullptr) {  // spec 7.5: the state before the step; the gyro from exact kinematics
+  if (sample != nullptr) {  // docs/model.md §7.5: the state before the step; the gyro from exact kinematics
     StoreBuffers(state);
     system_.realize(state->state_, Stage::Velocity);
     Sample(*state, CalcGyro(state->state_), sample);
@@ -650,7 +654,7 @@ void BodyPlant::Impl::Sample(const State& state, const SimTK::Vec3& w_WG_G, Join
     out->velocity[i] = j.locked ? 0.0 : state.u_[j.u];
     out->effort[i] = j.locked ? 0.0 : state.tau_N_m_[i];
   }
-  if (version_index_ >= 0) {  // spec 7.4: version = mean, vergence = difference of the pans
+  if (version_index_ >= 0) {  // docs/model.md §7.4: version = mean, vergence = difference of the pans
     for (std::vector<double>* x : {&out->position, &out->velocity, &out->effort}) {
       const double l = (*x)[left_eye_], r = (*x)[right_eye_];
       (*x)[version_index_] = (l + r) / 2;
@@ -768,6 +772,175 @@ bool BodyPlant::ApplyCommands(const JointCommand* commands, size_t count, BodySt
 
 void BodyPlant::AdvanceWindow(BodyState* state, JointState* sample) const {
   impl_->AdvanceWindow(state->impl_.get(), sample);
+}
+
+int BodyPlant::num_movable_joints() const { return static_cast<int>(impl_->joints_.size()); }
+int BodyPlant::num_q() const { return impl_->default_state_.getNQ(); }
+int BodyPlant::num_u() const { return impl_->default_state_.getNU(); }
+int BodyPlant::num_z() const { return impl_->default_state_.getNZ(); }
+
+BodyStateImage BodyPlant::MakeStateImage() const {
+  BodyStateImage image;
+  image.q.assign(static_cast<size_t>(num_q()), 0.0);
+  image.u.assign(static_cast<size_t>(num_u()), 0.0);
+  image.z.assign(static_cast<size_t>(num_z()), 0.0);
+  const size_t n = impl_->joints_.size();
+  image.mode.assign(n, 0);
+  for (std::vector<double>* v : {&image.target, &image.position_i_acc, &image.position_e_prev,
+                                 &image.velocity_i_acc, &image.velocity_e_prev, &image.tau_N_m}) {
+    v->assign(n, 0.0);
+  }
+  return image;
+}
+
+namespace {
+
+// BodyState::Impl::Mode and CommandMode list the modes in the same order, but the image stores
+// CommandMode so that its meaning does not depend on the private enum.
+uint8_t ToImageMode(BodyState::Impl::Mode m) {
+  using Mode = BodyState::Impl::Mode;
+  const CommandMode c = m == Mode::kPosition   ? CommandMode::kPosition
+                        : m == Mode::kVelocity ? CommandMode::kVelocity
+                                               : CommandMode::kEffort;
+  return static_cast<uint8_t>(c);
+}
+
+BodyState::Impl::Mode FromImageMode(uint8_t m) {
+  using Mode = BodyState::Impl::Mode;
+  switch (static_cast<CommandMode>(m)) {
+    case CommandMode::kPosition:
+      return Mode::kPosition;
+    case CommandMode::kVelocity:
+      return Mode::kVelocity;
+    case CommandMode::kEffort:
+      break;
+  }
+  return Mode::kEffort;
+}
+
+template <class T>
+void CopyInto(const T& from, std::vector<double>* to) {
+  to->resize(static_cast<size_t>(from.size()));
+  for (size_t i = 0; i < to->size(); ++i) (*to)[i] = from[static_cast<int>(i)];
+}
+
+}  // namespace
+
+void BodyPlant::ExportState(const BodyState& state, BodyStateImage* image) const {
+  const BodyState::Impl& s = *state.impl_;
+  image->step = s.step_;
+  image->window = s.window_;
+  image->time_s = s.state_.getTime();
+  CopyInto(s.state_.getQ(), &image->q);
+  CopyInto(s.state_.getU(), &image->u);
+  CopyInto(s.state_.getZ(), &image->z);
+  const size_t n = impl_->joints_.size();
+  image->mode.resize(n);
+  for (std::vector<double>* v :
+       {&image->target, &image->position_i_acc, &image->position_e_prev, &image->velocity_i_acc,
+        &image->velocity_e_prev, &image->tau_N_m}) {
+    v->resize(n);
+  }
+  for (size_t i = 0; i < n; ++i) {
+    image->mode[i] = ToImageMode(s.mode_[i]);
+    image->target[i] = s.target_[i];
+    image->position_i_acc[i] = s.position_pid_[i].i_acc;
+    image->position_e_prev[i] = s.position_pid_[i].e_prev;
+    image->velocity_i_acc[i] = s.velocity_pid_[i].i_acc;
+    image->velocity_e_prev[i] = s.velocity_pid_[i].e_prev;
+    image->tau_N_m[i] = s.tau_N_m_[i];
+  }
+}
+
+std::optional<StateImageProblem> BodyPlant::CheckStateImage(const BodyStateImage& image) const {
+  auto count = [](size_t n) { return std::to_string(n) + " elements"; };
+  const size_t n = impl_->joints_.size();
+  struct Size {
+    const char* field;
+    size_t found, expected;
+  };
+  const Size sizes[] = {
+      {"q", image.q.size(), static_cast<size_t>(num_q())},
+      {"u", image.u.size(), static_cast<size_t>(num_u())},
+      {"z", image.z.size(), static_cast<size_t>(num_z())},
+      {"mode", image.mode.size(), n},
+      {"target", image.target.size(), n},
+      {"position_i_acc", image.position_i_acc.size(), n},
+      {"position_e_prev", image.position_e_prev.size(), n},
+      {"velocity_i_acc", image.velocity_i_acc.size(), n},
+      {"velocity_e_prev", image.velocity_e_prev.size(), n},
+      {"tau_N_m", image.tau_N_m.size(), n},
+  };
+  for (const Size& z : sizes) {
+    if (z.found != z.expected) return StateImageProblem{z.field, count(z.expected), count(z.found)};
+  }
+  const int64_t steps = window_steps();
+  if (image.window < 0 || image.window > std::numeric_limits<int64_t>::max() / steps) {
+    return StateImageProblem{"window", "a window index >= 0", std::to_string(image.window)};
+  }
+  if (image.step != image.window * steps) {
+    return StateImageProblem{"step",
+                             std::to_string(image.window * steps) +
+                                 " (window x window_steps, a state between two windows)",
+                             std::to_string(image.step)};
+  }
+  // The same expression as StoreBuffers, so a saved time compares bit for bit.
+  const double time_s = static_cast<double>(image.step) * impl_->h_s_;
+  if (std::memcmp(&time_s, &image.time_s, sizeof time_s) != 0) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%.17g", image.time_s);
+    char want[64];
+    std::snprintf(want, sizeof want, "%.17g s (step x physics step)", time_s);
+    return StateImageProblem{"time_s", want, buf};
+  }
+  for (size_t i = 0; i < n; ++i) {
+    const Impl::Joint& j = impl_->joints_[i];
+    const uint8_t m = image.mode[i];
+    const std::string where = "mode[" + std::to_string(i) + "] (joint '" + j.name + "')";
+    if (m > static_cast<uint8_t>(CommandMode::kEffort)) {
+      return StateImageProblem{where, "0 (position), 1 (velocity) or 2 (effort)",
+                               std::to_string(m)};
+    }
+    if ((j.locked || j.servo < 0) && m != static_cast<uint8_t>(CommandMode::kEffort)) {
+      return StateImageProblem{
+          where, std::string("2 (effort): the joint is ") + (j.locked ? "locked" : "not servoed"),
+          std::to_string(m)};
+    }
+  }
+  return std::nullopt;
+}
+
+BodyState BodyPlant::ImportState(const BodyStateImage& image) const {
+  if (const std::optional<StateImageProblem> p = CheckStateImage(image)) {
+    throw std::invalid_argument("body state, field '" + p->field + "': expected " + p->expected +
+                                ", found " + p->found);
+  }
+  BodyState state = MakeInitialState();
+  BodyState::Impl& s = *state.impl_;
+  s.step_ = image.step;
+  s.window_ = image.window;
+  SimTK::State& ss = s.state_;
+  ss.setTime(image.time_s);
+  SimTK::Vector& q = ss.updQ();
+  for (int i = 0; i < q.size(); ++i) q[i] = image.q[static_cast<size_t>(i)];
+  SimTK::Vector& u = ss.updU();
+  for (int i = 0; i < u.size(); ++i) u[i] = image.u[static_cast<size_t>(i)];
+  SimTK::Vector& z = ss.updZ();
+  for (int i = 0; i < z.size(); ++i) z[i] = image.z[static_cast<size_t>(i)];
+  s.q_ = image.q;  // the working copies equal the Simbody state between windows
+  s.u_ = image.u;
+  for (size_t i = 0; i < impl_->joints_.size(); ++i) {
+    s.mode_[i] = FromImageMode(image.mode[i]);
+    s.target_[i] = image.target[i];
+    s.position_pid_[i] = {image.position_i_acc[i], image.position_e_prev[i]};
+    s.velocity_pid_[i] = {image.velocity_i_acc[i], image.velocity_e_prev[i]};
+    s.tau_N_m_[i] = image.tau_N_m[i];
+  }
+  // The per-step paths leave the last step's torques in Force::DiscreteForces (overwritten before
+  // they are read again); putting them back makes the Simbody state equal to the saved one. The
+  // window path never sets them (they stay 0, as in MakeInitialState).
+  if (impl_->config_.integrator != IntegratorKind::kSemiImplicitEulerWindow) impl_->HoldTorques(&s);
+  return state;
 }
 
 void BodyPlant::SetPosition(int joint, double q, BodyState* state) const {

@@ -9,10 +9,10 @@
 // are hard stops.
 //
 // Time is integer: one physics step h = config.physics_step_ns (1 ms), one window = window_steps
-// steps (10 ms). Per physics step k (spec 7.5), with the state at the start of the step:
+// steps (10 ms). Per physics step k (docs/model.md §7.5), with the state at the start of the step:
 //   1. each servo computes τ from (q, q̇) (position or velocity PID, clipped to ±torque limit);
 //   2. q̈ = M(q)⁻¹ (τ + τ_gravity − b·q̇ − c(q, q̇));
-//   3. q̇ ← q̇ + h·q̈,  q ← q + h·q̇   (semi-implicit Euler, spec 7.6), or (option) Simbody's
+//   3. q̇ ← q̇ + h·q̈,  q ← q + h·q̇   (semi-implicit Euler, docs/model.md §7.6), or (option) Simbody's
 //      error-controlled RK-Merson over [t_k, t_k + h] with τ held;
 //   4. hard stops: q outside [lower, upper] is put back on the limit, and an outward q̇ is zeroed.
 // Step 2 is Simbody's forward dynamics at every step (integrator semi_implicit_euler, the
@@ -27,6 +27,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #if __cplusplus >= 202002L
 #include <span>
 #endif
@@ -39,7 +40,7 @@
 
 namespace vorloop::body {
 
-/// What a command sets. Position/velocity go through the joint's PID servo (spec 7.5); the first
+/// What a command sets. Position/velocity go through the joint's PID servo (docs/model.md §7.5); the first
 /// velocity command switches a joint to velocity mode, a position command back to position mode;
 /// every command is held until the next one. Effort applies the torque (N·m) directly, bypassing
 /// the servo, and is also held.
@@ -52,7 +53,7 @@ struct JointCommand {
   double value{0.0};  ///< rad, rad/s or N·m (m, m/s, N for prismatic joints)
 };
 
-/// One sensor sample (spec 7.5). Indexed like BodyPlant::joint_names(): the movable URDF joints in
+/// One sensor sample (docs/model.md §7.5). Indexed like BodyPlant::joint_names(): the movable URDF joints in
 /// file order (locked ones included, at 0), then eye_version and eye_vergence if configured.
 struct JointState {
   int64_t window{-1};            ///< index of the window this sample ends
@@ -65,10 +66,11 @@ struct JointState {
   std::array<double, 3> w_WG_G_rad_s{0.0, 0.0, 0.0};
 };
 
-/// All mutable state of one body run: the Simbody State (q, q̇, time, the held servo torques)
-/// plus the servo memory (modes, targets, PID integrators). A value type: copy = checkpoint,
-/// assignment = restore (both allocate; not for the loop). Opaque so that this header compiles
-/// without Simbody (Simbody 3.7's headers do not compile as C++20, see docs/body.md).
+/// All mutable state of one body run (the State half of the Model/State split; BodyPlant is the
+/// Model): the Simbody State (q, q̇, time, the held servo torques) plus the servo memory (modes,
+/// targets, PID integrators). A value type: copy = checkpoint, assignment = restore (both
+/// allocate; not for the loop). Opaque so that this header compiles without Simbody (Simbody
+/// 3.7's headers do not compile as C++20, see docs/body.md); BodyStateImage is its plain-data form.
 class BodyState {
  public:
   BodyState();
@@ -87,6 +89,36 @@ class BodyState {
  private:
   friend class BodyPlant;
   std::unique_ptr<Impl> impl_;
+};
+
+/// A BodyState as plain data, for checkpoint files (body_server/body_state_io.h). Sized for one
+/// plant by BodyPlant::MakeStateImage. "Movable joints" are the URDF joints that are not fixed
+/// (locked ones included), in file order: the first num_movable_joints() of joint_names().
+/// Everything else in a BodyState is per-window scratch (the frozen mass matrix and bias forces of
+/// the fast path, the RK integrator, which is re-initialised every physics step) or is derived from
+/// these fields (the Simbody cache; the held torques of Force::DiscreteForces, = tau_N_m).
+struct BodyStateImage {
+  int64_t step{0};        ///< physics steps since t = 0 (= window · window_steps between windows)
+  int64_t window{0};      ///< windows completed = the next window to simulate
+  double time_s{0.0};     ///< Simbody time, s (= step · h, checked)
+  std::vector<double> q;  ///< Simbody generalized coordinates, rad (m), in Simbody's q order
+  std::vector<double> u;  ///< Simbody generalized speeds, rad/s (m/s), in Simbody's u order
+  std::vector<double> z;  ///< Simbody auxiliary states (none for the current force elements)
+  // Per movable joint:
+  std::vector<uint8_t> mode;            ///< held CommandMode: 0 position, 1 velocity, 2 effort
+  std::vector<double> target;           ///< held set point: rad, rad/s or N·m (m, m/s, N) by mode
+  std::vector<double> position_i_acc;   ///< position PID ∫e dt, rad·s
+  std::vector<double> position_e_prev;  ///< position PID error of the last step, rad
+  std::vector<double> velocity_i_acc;   ///< velocity PID ∫e dt, rad
+  std::vector<double> velocity_e_prev;  ///< velocity PID error of the last step, rad/s
+  std::vector<double> tau_N_m;          ///< servo/effort torque of the last physics step, N·m (N)
+};
+
+/// Why a BodyStateImage does not fit a plant: the field, what the plant expects, what was found.
+struct StateImageProblem {
+  std::string field;
+  std::string expected;
+  std::string found;
 };
 
 class BodyPlant {
@@ -145,6 +177,25 @@ class BodyPlant {
     return StepWindow(commands.data(), commands.size(), state, sample);
   }
 #endif
+
+  /// Number of movable URDF joints (locked ones included): the per-joint size of BodyStateImage.
+  int num_movable_joints() const;
+  /// Number of Simbody generalized coordinates, speeds and auxiliary states of the system.
+  int num_q() const;
+  int num_u() const;
+  int num_z() const;
+
+  /// A BodyStateImage with its vectors sized for this plant (allocates; call once).
+  BodyStateImage MakeStateImage() const;
+  /// Copies `state` into `image` (no allocation if `image` comes from MakeStateImage).
+  void ExportState(const BodyState& state, BodyStateImage* image) const;
+  /// Checks that `image` is a state of this plant between two windows: vector sizes, step =
+  /// window · window_steps, time = step · h, and modes that the joint can hold (position/velocity
+  /// only on a servoed joint, effort on locked ones). Returns the first problem, or nothing.
+  std::optional<StateImageProblem> CheckStateImage(const BodyStateImage& image) const;
+  /// A new state equal to `image`: the run continues bit for bit as from the exported state.
+  /// Throws std::invalid_argument (with the CheckStateImage problem) for an image it rejects.
+  BodyState ImportState(const BodyStateImage& image) const;
 
   /// Test/setup helpers (not for the loop): set one movable joint's coordinate or speed.
   void SetPosition(int joint, double q, BodyState* state) const;

@@ -2,7 +2,9 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
+#include "body_server/body_state_io.h"
 #include "common/sha256.h"
 
 namespace vorloop::body {
@@ -18,6 +20,19 @@ BodyService::BodyService(const std::filesystem::path& config,
   state_ = plant_->MakeInitialState();
   sample_ = plant_->MakeJointState();
   commands_.reserve(64);
+}
+
+void BodyService::SaveState(state::StateWriter& w) const {
+  SaveBodyState(*plant_, state_, w);
+  SaveJointState(sample_, w);
+}
+
+void BodyService::LoadState(state::StateReader& r) {
+  BodyState state = LoadBodyState(*plant_, r);
+  JointState sample = LoadJointState(*plant_, state.window(), r);
+  // Both reads succeeded; the moves cannot throw, so the state is replaced whole or not at all.
+  state_ = std::move(state);
+  sample_ = std::move(sample);
 }
 
 msg::StepStatus BodyService::Step(uint64_t window, uint64_t duration_ns,

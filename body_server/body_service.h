@@ -4,13 +4,19 @@
 // mode alike, so both run exactly the same code between the wire messages and the engine.
 //
 //   JointCommands{window k}: set points (by joint name, virtual joints included) applied at the
-//                            start of window k and held (spec 7.5); no command keeps the last ones.
+//                            start of window k and held (docs/model.md §7.5); no command keeps the last ones.
 //   JointState{window k}:    every joint (movable URDF joints in file order, then eye_version and
 //                            eye_vergence) sampled after window_steps − lag physics steps of window
-//                            k (spec 7.5: T_k + 9 ms by default); sim_time_ns is that sample time.
+//                            k (docs/model.md §7.5: T_k + 9 ms by default); sim_time_ns is that sample time.
+//
+// Model and State: the BodyPlant (built from the config and the URDF, immutable) is the model;
+// the BodyState (Simbody q, u, z and time, held commands and their modes, PID memories, last
+// torques), the last JointState sample and the next window are the state, which SaveState /
+// LoadState write and read between two windows (checkpoints, body_server/body_state_io.h). There
+// is no sensor-lag buffer to save: the lagged sample is taken inside the window it belongs to.
 //
 // Threads: one thread. Step() does not throw and, after the first window, does not allocate on
-// success (failures build a message, which allocates).
+// success (failures build a message, which allocates). SaveState and LoadState allocate.
 #pragma once
 
 #include <cstdint>
@@ -20,6 +26,7 @@
 #include <vector>
 
 #include "body_server/body_plant.h"
+#include "common/state/state_io.h"
 #include "vorloop/vorloop_msgs.h"
 
 namespace vorloop::body {
@@ -35,6 +42,18 @@ class BodyService {
   /// window. Returns STEP_OK, or STEP_HANDLER_FAILED with *detail naming the bad command.
   msg::StepStatus Step(uint64_t window, uint64_t duration_ns, const msg::JointCommands& in,
                        msg::JointState* out, std::string* detail);
+
+  /// Appends the complete mutable state (sections "body.state" and "body.sample") to `w`. Call it
+  /// between two windows; the run continues bit for bit after LoadState in a new service.
+  void SaveState(state::StateWriter& w) const;
+  /// Replaces the state by one written by SaveState of a service of the same body. Throws
+  /// state::StateError naming the field (truncated bytes, another URDF or config structure,
+  /// inconsistent values); everything is checked before anything is replaced, so after a refusal
+  /// the service continues as before. Does not check that `r` is at its end (the caller's
+  /// StateReader::ExpectEnd does, if the state was alone in its bytes).
+  void LoadState(state::StateReader& r);
+  /// The window that Step() expects next (= windows simulated so far).
+  uint64_t next_window() const { return static_cast<uint64_t>(state_.window()); }
 
   /// The body's window: window_steps physics steps, in ns.
   int64_t window_ns() const { return plant_->physics_step_ns() * plant_->window_steps(); }

@@ -20,7 +20,7 @@ constexpr char kUsage[] =
     "                   [--windows N] --out DIR\n"
     "  --commands  rows 'window,joint,mode,value' (mode: position|velocity|effort), held until\n"
     "              the next command for that joint\n"
-    "  --drive head-sine  neck_yaw follows the head twist of spec 6.1 (closed loop on the\n"
+    "  --drive head-sine  neck_yaw follows the head twist of docs/model.md §6.1 (closed loop on the\n"
     "              sampled neck_yaw angle); other joints from --commands or held\n"
     "  --windows   number of 10 ms windows (default 6000 = 60 s)\n"
     "  --urdf      overrides the config's 'urdf:'\n";
@@ -189,7 +189,7 @@ int RunBodyServerMain(int argc, char** argv) {
     const std::vector<TimedCommand> commands =
         o.commands.empty() ? std::vector<TimedCommand>{} : ReadCommandCsv(o.commands, *plant);
     const int head = o.drive.empty() ? -1 : plant->joint_index("neck_yaw");
-    const tf::HeadTwistParams head_twist;  // spec 6.1 defaults
+    const tf::HeadTwistParams head_twist;  // docs/model.md §6.1 defaults
 
     std::filesystem::create_directories(o.out);
     const std::filesystem::path csv_path = o.out / "joint_states.csv";
@@ -216,7 +216,7 @@ int RunBodyServerMain(int argc, char** argv) {
       while (next < commands.size() && commands[next].window == k) {
         batch.push_back(commands[next++].command);
       }
-      // Spec 1.2: the head command of window k comes from the state sampled in window k−1,
+      // docs/model.md §1.2: the head command of window k comes from the state sampled in window k−1,
       // evaluated with the TF time argument T_{k−1}; window 0 holds the initial position.
       if (head >= 0 && k > 0) {
         const double t_tf_s = static_cast<double>(k - 1) * h_s * plant->window_steps();

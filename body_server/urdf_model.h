@@ -1,4 +1,6 @@
-// URDF in plain structs: phase 1 of loading a body (Simbody's URDFReader split, style guide §2).
+// URDF in plain structs: phase 1 of loading a body (the two-phase load of Simbody's URDFReader:
+// parse into plain URDF structs with file:line diagnostics, no Simbody; body_plant.cpp then builds
+// the plant).
 //
 // ParseUrdfFile() checks the XML itself first (tinyxml2, with line numbers: missing or duplicate
 // names, unknown joint types, unknown parent/child links, bad numbers, several parents, cycles,

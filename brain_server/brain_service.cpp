@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/sha256.h"
+#include "common/state/state_io.h"
 
 namespace vorloop::brain {
 
@@ -26,6 +27,40 @@ BrainService::BrainService(const std::filesystem::path& config, std::optional<ui
 
 int64_t BrainService::window_ns() const {
   return std::llround(network_->spec().h_ms * 1e6) * network_->spec().steps_per_window;
+}
+
+uint64_t BrainService::next_window() const {
+  return static_cast<uint64_t>(network_->window_index());
+}
+
+namespace {
+constexpr uint32_t kServiceStateVersion = 1;
+}  // namespace
+
+void BrainService::SaveState(state::StateWriter& w) const {
+  w.Begin("brain.service", kServiceStateVersion);
+  w.PutString("config_sha256", config_sha256_);
+  w.Put("next_window", next_window());
+  network_->SaveState(w);
+}
+
+void BrainService::LoadState(state::StateReader& r) {
+  r.Begin("brain.service", kServiceStateVersion);
+  const std::string sha = r.GetString("config_sha256");
+  if (sha != config_sha256_) {
+    r.Fail("config_sha256", config_sha256_ + " (this service's config and seed)",
+           sha.empty() ? std::string("an empty hash") : sha);
+  }
+  const uint64_t window = r.Get<uint64_t>("next_window");
+  NetworkState s = network_->ReadState(r);
+  const int64_t steps = network_->spec().steps_per_window;
+  if (static_cast<uint64_t>(s.step / steps) != window) {  // ReadState: step is a multiple
+    r.Fail("next_window",
+           "window " + std::to_string(s.step / steps) + " (the network's step " +
+               std::to_string(s.step) + ")",
+           std::to_string(window));
+  }
+  network_->CommitState(std::move(s));
 }
 
 msg::StepStatus BrainService::Step(uint64_t window, uint64_t duration_ns, const msg::BrainInput& in,

@@ -4,13 +4,19 @@
 // mode alike, so both run exactly the same code between the wire messages and the engine.
 //
 //   BrainInput{window k}:  devices[i] = {device name, one rate (Hz) per source}: the rates held
-//                          during window k (spec 6.5; devices not listed keep their last rates,
+//                          during window k (docs/model.md §6.5; devices not listed keep their last rates,
 //                          0 Hz initially); spikes[j] = {tick within the window 0..steps-1, pop,
 //                          index}: a parrot spike emitted in that step.
 //   BrainOutput{window k}: per population, the spikes emitted in window k as parallel sequences
 //                          (tick = step within the window, 0..steps-1, the spike time being
 //                          (k·steps + tick + 1)·h); the read-outs sampled at the end of window k;
 //                          plastic-weight statistics if BrainInput.weight_stats asked for them.
+//
+// State (checkpoint/resume): between two windows SaveState writes everything the service and its
+// network carry to the next window; LoadState on a service built from the same config (and seed)
+// installs it, after which the service expects the saved next window and continues
+// bit-identically. The device rates live in the network, so a resumed run keeps the saved rates
+// for devices a BrainInput does not list.
 //
 // Threads: one thread. Step() does not throw and, once the output's sequences have grown to
 // their largest size, does not allocate (failures build a message, which allocates).
@@ -42,6 +48,18 @@ class BrainService {
 
   /// The brain's window: steps_per_window steps of h, in ns.
   int64_t window_ns() const;
+  /// The window the next Step must simulate (0 initially).
+  uint64_t next_window() const;
+
+  /// Appends the complete state (section "brain.service": the config hash, the next window, then
+  /// the network's section). Allocates; call between windows.
+  void SaveState(state::StateWriter& w) const;
+  /// Reads a state written by SaveState of a service of the same config and seed. The whole state
+  /// is parsed and checked before anything changes: a state of another config (config_sha256,
+  /// sizes, layout), a truncated or corrupt one throws state::StateError naming the field and
+  /// leaves the service as it was. Reads exactly this section; the caller checks that nothing
+  /// follows (StateReader::ExpectEnd) if the state is a whole file.
+  void LoadState(state::StateReader& r);
 
   /// Writes the final plastic weights (weights_<projection>.bin: float64 in CSR order, with a
   /// JSON side file giving pre/post sizes) into `dir`.

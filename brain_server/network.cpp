@@ -2,23 +2,16 @@
 
 #include <algorithm>
 #include <atomic>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
 #include <thread>
 
-#ifdef VL_HAVE_PLASTICITY
 #include "brain_server/plasticity/plasticity.h"
-#endif
+#include "common/state/state_io.h"
 
 namespace vorloop::brain {
-
-#ifndef VL_HAVE_PLASTICITY
-// Without the plasticity component the rule classes are never instantiated (the constructor
-// rejects plastic projections), but unique_ptr<T> needs complete types for its deleter.
-class PfPcPlasticity {};
-class MfVnPlasticity {};
-#endif
 
 namespace {
 
@@ -101,7 +94,7 @@ Network::Network(const NetworkSpec& spec) : spec_(spec) {
   // Per post population: incoming port-3 projections, then the others, each in config order. Every
   // ring and every plasticity rule is fed by the projections into one population only, so
   // delivering population by population gives each of them the same sequence of operations as
-  // the spec order "all port-3 projections, then all others".
+  // the order of docs/model.md §5 "all port-3 projections, then all others".
   incoming_.assign(static_cast<size_t>(n_pop), {});
   for (int j : teaching_projections_) {
     incoming_[static_cast<size_t>(projections_[static_cast<size_t>(j)].spec.post)].push_back(j);
@@ -259,7 +252,7 @@ void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
         break;
       case ConnectRule::kMfWindow:
       case ConnectRule::kGocWindow: {
-        // c_i = round(n_post i / n_pre) with Python 2 rounding (half away from zero, spec 4.2).
+        // c_i = round(n_post i / n_pre) with Python 2 rounding (half away from zero, docs/model.md §4.2).
         const int c = static_cast<int>(std::round(static_cast<double>(n_post) * i / n_pre));
         const int lower_from = std::max(0, c - s.window.flank);
         const bool lower_nonempty = lower_from < c;
@@ -320,7 +313,6 @@ void Network::Reset() {
     pr.pfpc = nullptr;
     pr.mfvn = nullptr;
     if (pr.spec.plasticity == PlasticityKind::kNone) continue;
-#ifdef VL_HAVE_PLASTICITY
     const int n_post = spec_.populations[static_cast<size_t>(pr.spec.post)].size;
     CsrTopology topo{pr.row_begin, pr.post};
     if (pr.spec.plasticity == PlasticityKind::kPfPc) {
@@ -332,10 +324,6 @@ void Network::Reset() {
                                                        pr.spec.weight_lo_nS));
       pr.mfvn = mfvn_.back().get();
     }
-#else
-    Invalid("projection '" + pr.spec.name +
-            "' is plastic, but this build has no plasticity component (brain_server/plasticity/)");
-#endif
   }
   stamp_receivers_.assign(projections_.size(), {});
   for (size_t j = 0; j < projections_.size(); ++j) {
@@ -382,10 +370,8 @@ int64_t Network::num_synapses() const {
 
 std::span<const double> Network::weights(int j) const {
   const Projection& pr = projections_[static_cast<size_t>(j)];
-#ifdef VL_HAVE_PLASTICITY
   if (pr.pfpc) return pr.pfpc->weights();
   if (pr.mfvn) return pr.mfvn->weights();
-#endif
   return pr.weight_nS;
 }
 
@@ -403,6 +389,12 @@ int Network::FindReadout(const std::string& name) const {
   return -1;
 }
 
+inline void Network::SetRate(PoissonDevice& dev, size_t i, double rate_Hz) const {
+  dev.rate_Hz[i] = rate_Hz;
+  dev.mu[i] = rate_Hz * spec_.h_ms * 1e-3;
+  dev.p0[i] = std::exp(-dev.mu[i]);
+}
+
 void Network::SetPoissonRates(int device, std::span<const double> rates_Hz) {
   if (device < 0 || device >= num_poisson()) {
     Invalid("SetPoissonRates: no device " + std::to_string(device));
@@ -418,11 +410,263 @@ void Network::SetPoissonRates(int device, std::span<const double> rates_Hz) {
       Invalid("SetPoissonRates('" + dev.spec.name + "'): rate[" + std::to_string(i) +
               "] = " + std::to_string(r) + " Hz is not in [0, 1e6]");
     }
-    dev.rate_Hz[i] = r;
-    dev.mu[i] = r * spec_.h_ms * 1e-3;
-    dev.p0[i] = std::exp(-dev.mu[i]);
+    SetRate(dev, i, r);
   }
 }
+
+// ---- state
+// ---------------------------------------------------------------------------------------
+
+namespace {
+
+constexpr uint32_t kNetworkStateVersion = 1;
+
+// FNV-1a over 64-bit words (a layout check, not a cryptographic hash).
+struct Fnv64 {
+  uint64_t h{1469598103934665603ULL};
+  void Add(uint64_t x) { h = (h ^ x) * 1099511628211ULL; }
+  template <class T>
+  void AddAll(const std::vector<T>& v) {
+    Add(v.size());
+    for (const T& x : v) Add(static_cast<uint64_t>(x));
+  }
+};
+
+}  // namespace
+
+uint64_t Network::LayoutFingerprint() const {
+  Fnv64 f;
+  f.Add(std::bit_cast<uint64_t>(spec_.h_ms));
+  f.Add(static_cast<uint64_t>(spec_.steps_per_window));
+  f.Add(static_cast<uint64_t>(spec_.substeps));
+  for (const auto& p : populations_) {
+    f.Add(static_cast<uint64_t>(p->model()));
+    f.Add(static_cast<uint64_t>(p->size()));
+    f.Add(static_cast<uint64_t>(p->input().slots));
+    f.Add(static_cast<uint64_t>(p->input().channels));
+  }
+  for (const Projection& pr : projections_) {
+    f.Add(static_cast<uint64_t>(pr.spec.pre));
+    f.Add(static_cast<uint64_t>(pr.spec.post));
+    f.Add(static_cast<uint64_t>(pr.spec.channel));
+    f.Add(static_cast<uint64_t>(pr.spec.plasticity));
+    f.AddAll(pr.row_begin);
+    f.AddAll(pr.post);
+    f.AddAll(pr.delay_steps);
+    if (pr.pfpc) {
+      f.Add(static_cast<uint64_t>(pr.pfpc->cutoff_ticks()));
+      f.Add(pr.pfpc->uses_stamp_log() ? 1 : 0);
+    }
+    if (pr.mfvn) {
+      f.Add(static_cast<uint64_t>(pr.mfvn->cutoff_pre_ticks()));
+      f.Add(static_cast<uint64_t>(pr.mfvn->cutoff_post_ticks()));
+      f.Add(pr.mfvn->uses_stamp_log() ? 1 : 0);
+    }
+  }
+  for (const PoissonDevice& dev : poisson_) {
+    f.Add(static_cast<uint64_t>(dev.spec.target));
+    f.Add(dev.rate_Hz.size());
+    f.Add(static_cast<uint64_t>(dev.total_delay_steps));
+  }
+  for (const Readout& ro : readouts_) {
+    f.Add(static_cast<uint64_t>(ro.spec.source));
+    f.Add(static_cast<uint64_t>(ro.spec.from));
+    f.Add(static_cast<uint64_t>(ro.spec.to));
+    f.Add(static_cast<uint64_t>(ro.delay_steps));
+    f.Add(ro.ring_pA.size());
+  }
+  return f.h;
+}
+
+void Network::SaveState(state::StateWriter& w) const {
+  w.Begin("brain.network", kNetworkStateVersion);
+  std::vector<int32_t> sizes;
+  for (const auto& p : populations_) sizes.push_back(p->size());
+  w.PutVec("model.population_sizes", sizes);
+  w.Put("model.layout_fingerprint", LayoutFingerprint());
+  w.Put("step", step_);
+  int64_t events = synaptic_events_;
+  for (const auto& e : thread_events_) events += e.n;  // 0 between windows
+  w.Put("synaptic_events", events);
+  w.PutVec("spike_count", spike_count_);
+  for (const auto& p : populations_) p->SaveState(w);
+  for (const Projection& pr : projections_) {
+    if (pr.pfpc) pr.pfpc->SaveState(w, "proj." + pr.spec.name);
+    if (pr.mfvn) pr.mfvn->SaveState(w, "proj." + pr.spec.name);
+  }
+  constexpr int kWords = Xoshiro256pp::kStateWords;
+  for (const PoissonDevice& dev : poisson_) {
+    const std::string f = "poisson." + dev.spec.name + ".";
+    w.PutVec(f + "rate_Hz", dev.rate_Hz);
+    std::vector<uint64_t> words(dev.stream.size() * kWords);
+    for (size_t i = 0; i < dev.stream.size(); ++i)
+      std::copy_n(dev.stream[i].state(), kWords, &words[i * kWords]);
+    w.PutVec(f + "stream", words);
+  }
+  for (const Readout& ro : readouts_) {
+    const std::string f = "readout." + ro.spec.name + ".";
+    w.Put(f + "i_pA", ro.i_pA);
+    w.Put(f + "v_mV", ro.v_mV);
+    w.PutVec(f + "ring_pA", ro.ring_pA);
+  }
+  w.PutVec("readout_values", readout_values_);
+  w.PutSpan<SpikeRecord>("window_spikes", window_spikes());
+  w.PutSpan<SpikeInjection>(
+      "injections",
+      std::span<const SpikeInjection>(injections_.data(), static_cast<size_t>(n_injections_)));
+}
+
+NetworkState Network::ReadState(state::StateReader& r) const {
+  r.Begin("brain.network", kNetworkStateVersion);
+  NetworkState s;
+  const int n_pop = num_populations();
+  const int64_t spw = spec_.steps_per_window;
+  {
+    std::vector<int32_t> model, saved(static_cast<size_t>(n_pop));
+    for (const auto& p : populations_) model.push_back(p->size());
+    r.GetVec("model.population_sizes", &saved);
+    if (saved != model) {
+      auto list = [](const std::vector<int32_t>& v) {
+        std::string t;
+        for (int32_t x : v) {
+          if (!t.empty()) t += ',';
+          t += std::to_string(x);
+        }
+        return t;
+      };
+      r.Fail("model.population_sizes", "sizes " + list(model), list(saved));
+    }
+  }
+  s.layout_fingerprint = r.Get<uint64_t>("model.layout_fingerprint");
+  if (s.layout_fingerprint != LayoutFingerprint()) {
+    r.Fail("model.layout_fingerprint", std::to_string(LayoutFingerprint()) + " (this network)",
+           std::to_string(s.layout_fingerprint) + " (a network of another connectivity or layout)");
+  }
+  // Ticks are 32-bit in the spike records: the next window must still fit.
+  s.step = r.Get<int64_t>("step");
+  const int64_t max_step = int64_t{UINT32_MAX} - spw;
+  if (s.step < 0 || s.step % spw != 0 || s.step > max_step) {
+    r.Fail("step",
+           "a multiple of " + std::to_string(spw) + " in [0, " + std::to_string(max_step) +
+               "] (a state between two windows)",
+           std::to_string(s.step));
+  }
+  s.synaptic_events = r.Get<int64_t>("synaptic_events");
+  if (s.synaptic_events < 0) r.Fail("synaptic_events", "a count >= 0", "a negative count");
+  s.spike_count.resize(static_cast<size_t>(n_pop));
+  r.GetVec("spike_count", &s.spike_count);
+  for (int64_t c : s.spike_count) {
+    if (c < 0) r.Fail("spike_count", "counts >= 0", std::to_string(c));
+  }
+  for (const auto& p : populations_) s.populations.push_back(p->ReadState(r));
+  for (const Projection& pr : projections_) {
+    if (pr.pfpc) s.pfpc.push_back(pr.pfpc->ReadState(r, "proj." + pr.spec.name));
+    if (pr.mfvn) s.mfvn.push_back(pr.mfvn->ReadState(r, "proj." + pr.spec.name));
+  }
+  constexpr int kWords = Xoshiro256pp::kStateWords;
+  for (const PoissonDevice& dev : poisson_) {
+    const std::string f = "poisson." + dev.spec.name + ".";
+    NetworkState::Device d;
+    d.rate_Hz.resize(dev.rate_Hz.size());
+    r.GetVec(f + "rate_Hz", &d.rate_Hz);
+    for (size_t i = 0; i < d.rate_Hz.size(); ++i) {
+      if (!(d.rate_Hz[i] >= 0.0 && d.rate_Hz[i] <= 1e6))
+        r.Fail(f + "rate_Hz", "rates in [0, 1e6] Hz", "source " + std::to_string(i));
+    }
+    d.stream.resize(dev.stream.size() * kWords);
+    r.GetVec(f + "stream", &d.stream);
+    for (size_t i = 0; i < dev.stream.size(); ++i) {
+      const uint64_t* x = &d.stream[i * kWords];
+      if (std::all_of(x, x + kWords, [](uint64_t v) { return v == 0; }))
+        r.Fail(f + "stream", "xoshiro256++ states (not all zero)", "source " + std::to_string(i));
+    }
+    s.poisson.push_back(std::move(d));
+  }
+  for (const Readout& ro : readouts_) {
+    const std::string f = "readout." + ro.spec.name + ".";
+    NetworkState::Filter filter;
+    filter.i_pA = r.Get<double>(f + "i_pA");
+    filter.v_mV = r.Get<double>(f + "v_mV");
+    filter.ring_pA.resize(ro.ring_pA.size());
+    r.GetVec(f + "ring_pA", &filter.ring_pA);
+    s.readouts.push_back(std::move(filter));
+  }
+  s.readout_values.resize(readout_values_.size());
+  r.GetVec("readout_values", &s.readout_values);
+  // The last window's spikes: ticks of that window, populations and indices in range.
+  r.GetVecResize("window_spikes", &s.window_spikes, window_spikes_.size());
+  for (const SpikeRecord& sp : s.window_spikes) {
+    if (static_cast<int64_t>(sp.tick) <= s.step - spw || static_cast<int64_t>(sp.tick) > s.step ||
+        sp.pop >= n_pop || sp.index >= static_cast<uint32_t>(population(sp.pop).size()) ||
+        sp.multiplicity < 1) {
+      r.Fail("window_spikes", "spikes of the window before step " + std::to_string(s.step),
+             "tick " + std::to_string(sp.tick) + ", pop " + std::to_string(sp.pop) + ", index " +
+                 std::to_string(sp.index));
+    }
+  }
+  // Injections queued for the next window, as InjectSpike accepts them.
+  r.GetVecResize("injections", &s.injections, injections_.size());
+  for (const SpikeInjection& inj : s.injections) {
+    if (inj.tick <= s.step || inj.tick > s.step + spw || inj.pop < 0 || inj.pop >= n_pop ||
+        population(inj.pop).model() != NeuronModel::kParrot || inj.index < 0 ||
+        inj.index >= population(inj.pop).size()) {
+      r.Fail("injections", "parrot spikes of the next window",
+             "tick " + std::to_string(inj.tick) + ", pop " + std::to_string(inj.pop) + ", index " +
+                 std::to_string(inj.index));
+    }
+  }
+  return s;
+}
+
+void Network::CommitState(NetworkState&& s) {
+  // Everything is checked before anything changes (ReadState checked the rest against this layout).
+  bool fits =
+      s.layout_fingerprint == LayoutFingerprint() && s.spike_count.size() == populations_.size() &&
+      s.populations.size() == populations_.size() && s.pfpc.size() == pfpc_.size() &&
+      s.mfvn.size() == mfvn_.size() && s.poisson.size() == poisson_.size() &&
+      s.readouts.size() == readouts_.size() && s.readout_values.size() == readout_values_.size() &&
+      s.window_spikes.size() <= window_spikes_.size() && s.injections.size() <= injections_.size();
+  for (size_t d = 0; fits && d < poisson_.size(); ++d) {
+    fits = s.poisson[d].rate_Hz.size() == poisson_[d].rate_Hz.size() &&
+           s.poisson[d].stream.size() == poisson_[d].stream.size() * Xoshiro256pp::kStateWords;
+  }
+  for (size_t q = 0; fits && q < readouts_.size(); ++q)
+    fits = s.readouts[q].ring_pA.size() == readouts_[q].ring_pA.size();
+  if (!fits) Invalid("CommitState: the state was read for a network of another layout");
+
+  for (size_t p = 0; p < populations_.size(); ++p)
+    populations_[p]->CommitState(std::move(s.populations[p]));
+  size_t next_pfpc = 0, next_mfvn = 0;
+  for (Projection& pr : projections_) {
+    if (pr.pfpc) pr.pfpc->CommitState(std::move(s.pfpc[next_pfpc++]));
+    if (pr.mfvn) pr.mfvn->CommitState(std::move(s.mfvn[next_mfvn++]));
+  }
+  constexpr int kWords = Xoshiro256pp::kStateWords;
+  for (size_t d = 0; d < poisson_.size(); ++d) {
+    PoissonDevice& dev = poisson_[d];
+    for (size_t i = 0; i < dev.rate_Hz.size(); ++i) {
+      SetRate(dev, i, s.poisson[d].rate_Hz[i]);
+      dev.stream[i].SetState(
+          std::span<const uint64_t, kWords>(&s.poisson[d].stream[i * kWords], kWords));
+    }
+  }
+  for (size_t q = 0; q < readouts_.size(); ++q) {
+    readouts_[q].i_pA = s.readouts[q].i_pA;
+    readouts_[q].v_mV = s.readouts[q].v_mV;
+    readouts_[q].ring_pA.swap(s.readouts[q].ring_pA);
+  }
+  std::copy(s.readout_values.begin(), s.readout_values.end(), readout_values_.begin());
+  std::copy(s.window_spikes.begin(), s.window_spikes.end(), window_spikes_.begin());
+  n_window_spikes_ = static_cast<int>(s.window_spikes.size());
+  std::copy(s.injections.begin(), s.injections.end(), injections_.begin());
+  n_injections_ = static_cast<int>(s.injections.size());
+  step_ = s.step;
+  std::copy(s.spike_count.begin(), s.spike_count.end(), spike_count_.begin());
+  synaptic_events_ = s.synaptic_events;
+  for (auto& e : thread_events_) e.n = 0;
+}
+
+void Network::LoadState(state::StateReader& r) { CommitState(ReadState(r)); }
 
 bool Network::InjectSpike(int pop, int index, int64_t tick) {
   if (pop < 0 || pop >= num_populations()) return false;
@@ -430,14 +674,14 @@ bool Network::InjectSpike(int pop, int index, int64_t tick) {
   if (p.model() != NeuronModel::kParrot || index < 0 || index >= p.size()) return false;
   if (tick <= step_ || tick > step_ + spec_.steps_per_window) return false;
   if (n_injections_ >= static_cast<int>(injections_.size())) return false;
-  injections_[static_cast<size_t>(n_injections_++)] = Injection{tick, pop, index};
+  injections_[static_cast<size_t>(n_injections_++)] = SpikeInjection{tick, pop, index};
   return true;
 }
 
 void Network::AdvanceWindow(StepObserver* observer) {
   n_window_spikes_ = 0;
   std::sort(injections_.begin(), injections_.begin() + n_injections_,
-            [](const Injection& a, const Injection& b) { return a.tick < b.tick; });
+            [](const SpikeInjection& a, const SpikeInjection& b) { return a.tick < b.tick; });
   // With a pool, each window runs either on the pool or serially, whichever was faster lately
   // (wall time; the results are the same). Every 64 windows one of each is measured, so a loaded
   // machine, where a descheduled partner makes every step barrier slow, falls back to one thread.
@@ -454,7 +698,7 @@ void Network::AdvanceWindow(StepObserver* observer) {
     RunWindowPart(0);
     step_ += spec_.steps_per_window;
   } else {
-    // One thread (or an observer, which sees each step complete): the spec order step by step.
+    // One thread (or an observer, which sees each step complete): the order of docs/model.md §1.2, step by step.
     for (int s = 0; s < spec_.steps_per_window; ++s) {
       const int n_threads = static_cast<int>(thread_events_.size());
       for (int t = 0; t < n_threads; ++t) EvolvePart(t, step_);
@@ -490,7 +734,7 @@ int64_t Network::DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, i
   const int n = e1 - e0;
   const double mult = m;
   if (post.model() == NeuronModel::kParrot) {
-    // Parrots ignore weights and count events (spec 3.1).
+    // Parrots ignore weights and count events (docs/model.md §3.1).
     if (proj.constant_delay) {
       double* slot = ring.Slot(0, k + proj.delay_steps[static_cast<size_t>(e0)]);
       for (int e = 0; e < n; ++e) slot[target[e]] += mult;
@@ -532,7 +776,7 @@ void Network::EvolvePart(int thread, int64_t k) {
   }
   // Injected parrot spikes of tick k+1 are parrot input of step k.
   for (int q = 0; q < n_injections_; ++q) {
-    const Injection& inj = injections_[static_cast<size_t>(q)];
+    const SpikeInjection& inj = injections_[static_cast<size_t>(q)];
     if (inj.tick == k + 1 && owner_[static_cast<size_t>(inj.pop)] == thread)
       populations_[static_cast<size_t>(inj.pop)]->input().Slot(0, k)[inj.index] += 1.0;
   }
@@ -551,10 +795,9 @@ void Network::DeliverInto(int post, int64_t k, int64_t* events) {
     Projection& pr = projections_[static_cast<size_t>(j)];
     const StepSpikes& sp = Spikes(pr.spec.pre, k);
     if (pr.spec.channel == Channel::kThird) {
-      // c. Teaching events of step k: stamp = emission tick + D - 1 (spec 3.3, 3.4, 5).
+      // c. Teaching events of step k: stamp = emission tick + D - 1 (docs/model.md §3.3, 3.4, 5).
       for (int s = 0; s < sp.count; ++s) {
         const int32_t pre = sp.index[static_cast<size_t>(s)];
-#ifdef VL_HAVE_PLASTICITY
         for (int32_t e = pr.row_begin[static_cast<size_t>(pre)];
              e < pr.row_begin[static_cast<size_t>(pre) + 1]; ++e) {
           const int64_t stamp =
@@ -566,7 +809,6 @@ void Network::DeliverInto(int post, int64_t k, int64_t* events) {
             if (target.mfvn) target.mfvn->RecordTeaching(target_post, stamp);
           }
         }
-#endif
         *events += DeliverSpike(pr, pre, sp.multiplicity[static_cast<size_t>(s)], k,
                                 pr.weight_nS.data() + pr.row_begin[static_cast<size_t>(pre)]);
       }
@@ -577,10 +819,8 @@ void Network::DeliverInto(int post, int64_t k, int64_t* events) {
       const int32_t pre = sp.index[static_cast<size_t>(s)];
       const uint16_t m = sp.multiplicity[static_cast<size_t>(s)];
       const double* w = pr.weight_nS.data() + pr.row_begin[static_cast<size_t>(pre)];
-#ifdef VL_HAVE_PLASTICITY
       if (pr.pfpc) w = pr.pfpc->OnPreSpike(pre, tick, m).data();
       if (pr.mfvn) w = pr.mfvn->OnPreSpike(pre, tick, m).data();
-#endif
       *events += DeliverSpike(pr, pre, m, k, w);
     }
   }

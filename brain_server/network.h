@@ -2,7 +2,7 @@
 // Poisson devices and population-rate read-outs, advanced in windows of steps_per_window steps.
 //
 // Per-window API (what the brain server / orchestrator calls, once per 10 ms cycle, one thread):
-//   1. SetPoissonRates(device, rates_Hz)   rates held for the whole window (spec 6.5); 0 Hz
+//   1. SetPoissonRates(device, rates_Hz)   rates held for the whole window (docs/model.md §6.5); 0 Hz
 //   initially
 //      InjectSpike(pop, index, tick)       optional extra parrot spikes at tick in this window
 //   2. AdvanceWindow()                     steps_per_window steps of h (20 x 0.5 ms by default)
@@ -11,14 +11,27 @@
 //      readouts()                          read-out values (mV) sampled at the end of the window
 // Per-step schedule (step k, interval (k h, (k+1) h]):
 //   a. Poisson sources draw N ~ Poisson(rate h) and inject into their relay chain
-//   b. every population integrates step k and tests its threshold (spec 3.5) -> spikes of tick k+1
+//   b. every population integrates step k and tests its threshold (docs/model.md §3.5) -> spikes of tick k+1
 //   c. port-3 projections (IO->PC complex spike, PC->VN teaching) record their stamps
 //      (spike tick + D - 1) into the plasticity of the post population and deliver (g_3 += n w)
 //   d. all other projections: plastic rows are updated by the rule (OnPreSpike) and every spike
 //      is delivered into the post ring at step k + D
 //   e. read-outs integrate step k, then take the input arriving at the end of step k
 // Thread safety: none; one thread owns a Network. AdvanceWindow allocates, locks and throws
-// nothing. State: every member is a plain vector/scalar (serialisable); Reset() returns to t = 0.
+// nothing. Reset() returns to t = 0.
+//
+// Model and state. The model is what the NetworkSpec fixes at construction: populations with
+// their parameters and derived propagators, the connectivity (CSR rows, static weights, delays),
+// the plasticity rules' parameters and tables, device and read-out constants, buffer sizes. The
+// state is everything a window changes, listed in NetworkState: the neurons' membrane and
+// conductance state with their input rings, the plastic weights and the rules' traces, stamp
+// logs and open windows, every Poisson stream with its device's current rates, the read-out
+// filters and values, the step counter, the spike and event counters, the last window's spikes
+// and the pending injections. SaveState writes it; a Network built from the same spec continues
+// bit-identically after LoadState, whatever either's thread count (threads are an execution
+// choice, not state). Not state: per-step scratch (step_spikes_, the populations' active lists;
+// each is written before it is read within one step), the thread split and the pool's timings
+// (they choose the faster path, never the result).
 #pragma once
 
 #include <cstdint>
@@ -29,12 +42,10 @@
 
 #include "brain_server/network_spec.h"
 #include "brain_server/neurons.h"
+#include "brain_server/plasticity/plasticity.h"
 #include "brain_server/random.h"
 
 namespace vorloop::brain {
-
-class PfPcPlasticity;
-class MfVnPlasticity;
 
 /// One spike event; the same 12-byte layout as the records of spikes.bin.
 struct SpikeRecord {
@@ -62,8 +73,10 @@ struct Projection {
 };
 
 struct PoissonDevice {
+  // Model.
   PoissonSpec spec;
-  int total_delay_steps{3};          ///< relay + target delay
+  int total_delay_steps{3};  ///< relay + target delay
+  // State: the rates and the streams (mu and p0 follow from the rates).
   std::vector<double> rate_Hz;       ///< per source, held for the window
   std::vector<double> mu;            ///< rate * h
   std::vector<double> p0;            ///< exp(-mu)
@@ -71,13 +84,50 @@ struct PoissonDevice {
 };
 
 struct Readout {
+  // Model.
   ReadoutSpec spec;
   int delay_steps{1};
   double weight_pA{1000.0};
   double p11_{0.0}, p22_{0.0}, p21_{0.0};  ///< exact propagators of (I, V) over h
+  // State: the filter.
   double i_pA{0.0};
   double v_mV{0.0};
   std::vector<double> ring_pA;  ///< power-of-two ring of input per step
+};
+
+/// A parrot spike queued by InjectSpike for the next window.
+struct SpikeInjection {
+  int64_t tick;
+  int32_t pop;
+  int32_t index;
+};
+static_assert(sizeof(SpikeInjection) == 16);
+
+/// The complete mutable state of a Network between two windows, as Network::ReadState parses and
+/// checks it (the Network itself keeps these values inside its components, laid out for the step
+/// loop). Only for the network it was read for, or one built from the same spec.
+struct NetworkState {
+  uint64_t layout_fingerprint{0};  ///< Network::LayoutFingerprint of the model it fits
+  int64_t step{0};                 ///< steps done, a multiple of steps_per_window
+  int64_t synaptic_events{0};
+  std::vector<int64_t> spike_count;            ///< per population
+  std::vector<Population::State> populations;  ///< config order
+  std::vector<PfPcPlasticity::State> pfpc;     ///< the pf_pc projections in config order
+  std::vector<MfVnPlasticity::State> mfvn;     ///< the mf_vn projections in config order
+  struct Device {
+    std::vector<double> rate_Hz;   ///< per source
+    std::vector<uint64_t> stream;  ///< Xoshiro256pp::kStateWords words per source
+  };
+  std::vector<Device> poisson;  ///< config order
+  struct Filter {
+    double i_pA{0.0};
+    double v_mV{0.0};
+    std::vector<double> ring_pA;
+  };
+  std::vector<Filter> readouts;            ///< config order
+  std::vector<double> readout_values;      ///< mV, sampled at the end of the last window
+  std::vector<SpikeRecord> window_spikes;  ///< the last window's spikes
+  std::vector<SpikeInjection> injections;  ///< queued for the next window
 };
 
 /// Called after every step (e.g. to record membrane potentials). Not on the default path.
@@ -90,8 +140,7 @@ class StepObserver {
 class Network {
  public:
   /// Builds all populations, draws connectivity from the spec's seed and allocates every buffer.
-  /// Throws std::invalid_argument (with the projection/population name) for inconsistent specs and
-  /// ConfigError-derived messages when plasticity is requested but not built.
+  /// Throws std::invalid_argument (with the projection/population name) for inconsistent specs.
   explicit Network(const NetworkSpec& spec);
   ~Network();
   Network(const Network&) = delete;
@@ -123,6 +172,25 @@ class Network {
   /// Returns to t = 0: initial state, initial plastic weights, reseeded Poisson streams.
   void Reset();
 
+  // --- state (between windows; see the file comment) -------------------------------------------
+  /// Appends the complete state (section "brain.network"). Allocates; not for the step loop.
+  void SaveState(state::StateWriter& w) const;
+  /// Reads and checks a state written by SaveState of a network built from the same spec: sizes,
+  /// layout and every index are verified, so a state of another config or a corrupt one throws
+  /// state::StateError naming the field (and the byte offset). Changes nothing.
+  NetworkState ReadState(state::StateReader& r) const;
+  /// Installs a state returned by ReadState. Throws std::invalid_argument, changing nothing, if it
+  /// was read for a network of another layout.
+  void CommitState(NetworkState&& s);
+  /// ReadState, then CommitState: on a StateError the network is unchanged. Works on a fresh
+  /// network and on one that has run; the thread count does not matter.
+  void LoadState(state::StateReader& r);
+  /// FNV-1a hash of everything that fixes the state's layout and meaning: step and window sizes,
+  /// populations (model, size, ring), connectivity and delays, plastic rules (cut-offs, paths),
+  /// devices and read-outs. Parameter values (weights, time constants, learning rates) are not
+  /// in it; the service compares the config's hash for those.
+  uint64_t LayoutFingerprint() const;
+
   // --- outputs ---------------------------------------------------------------------------------
   std::span<const SpikeRecord> window_spikes() const {
     return {window_spikes_.data(), static_cast<size_t>(n_window_spikes_)};
@@ -152,11 +220,6 @@ class Network {
   const PoissonDevice& poisson(int d) const { return poisson_[d]; }
 
  private:
-  struct Injection {
-    int64_t tick;
-    int pop;
-    int index;
-  };
   void BuildProjection(Projection& proj, uint64_t stream_id);
   struct Pool;
   /// Per-thread counter on its own cache line.
@@ -176,30 +239,40 @@ class Network {
   /// number of synapses.
   int64_t DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int64_t k, const double* w);
 
+  /// rate_Hz, mu and p0 of source i: the one place that derives mu and p0 from a rate, so that a
+  /// restored device draws exactly as the saved one.
+  void SetRate(PoissonDevice& dev, size_t i, double rate_Hz) const;
+
+  // Model (fixed at construction; the components' own model parts are inside them).
   NetworkSpec spec_;
-  std::vector<std::unique_ptr<Population>> populations_;
+  std::vector<std::unique_ptr<Population>> populations_;  ///< model and state (Population::State)
   std::vector<Projection> projections_;
-  std::vector<std::unique_ptr<PfPcPlasticity>> pfpc_;
-  std::vector<std::unique_ptr<MfVnPlasticity>> mfvn_;
+  std::vector<std::unique_ptr<PfPcPlasticity>> pfpc_;  ///< model and state (State)
+  std::vector<std::unique_ptr<MfVnPlasticity>> mfvn_;  ///< model and state (State)
   std::vector<int> teaching_projections_;  ///< port-3 projections, processed first (step c)
   std::vector<int> other_projections_;     ///< step d
   /// Per projection: the plastic projections onto the same post population (config order), the
   /// receivers of its teaching stamps in step c. Rebuilt by Reset().
   std::vector<std::vector<int>> stamp_receivers_;
-  std::vector<PoissonDevice> poisson_;
-  std::vector<Readout> readouts_;
-  std::vector<double> readout_values_;
-
+  std::vector<PoissonDevice> poisson_;      ///< model and state (rates, streams)
+  std::vector<Readout> readouts_;           ///< model and state (filter)
   std::vector<std::vector<int>> incoming_;  ///< per post population: port-3, then other projections
+
+  // Execution (not state): per-step scratch, thread split, worker pool.
   /// Spikes of steps k (index (k & 1) * n_pop + pop): the last two steps, so that one thread can
-  /// deliver step k - 1 while another writes step k.
+  /// deliver step k - 1 while another writes step k. Every step's spikes are delivered within the
+  /// window, so nothing here outlives a window.
   std::vector<StepSpikes> step_spikes_;
   std::vector<int> owner_;                   ///< per population: its thread
-  std::vector<EventCounter> thread_events_;  ///< per thread: events of the running window
+  std::vector<EventCounter> thread_events_;  ///< per thread: events of the running window (0
+                                             ///< between windows)
   std::unique_ptr<Pool> pool_;               ///< worker threads 1.. (null for one thread)
-  std::vector<SpikeRecord> window_spikes_;
+
+  // State (besides that inside the populations, rules, devices and read-outs above).
+  std::vector<double> readout_values_;
+  std::vector<SpikeRecord> window_spikes_;  ///< preallocated; the first n_window_spikes_ are valid
   int n_window_spikes_{0};
-  std::vector<Injection> injections_;  ///< preallocated queue, sorted at AdvanceWindow
+  std::vector<SpikeInjection> injections_;  ///< preallocated queue, sorted at AdvanceWindow
   int n_injections_{0};
   int64_t step_{0};
   std::vector<int64_t> spike_count_;

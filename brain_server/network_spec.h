@@ -27,11 +27,11 @@ struct PopulationSpec {
 enum class ConnectRule {
   kOneToOne,   ///< pre i -> post i (sizes must match)
   kAllToAll,   ///< every pre -> every post
-  kMfWindow,   ///< MF i -> GrC block B_i = [c_i, c_i + block) (spec 4.2)
-  kGocWindow,  ///< GoC i -> GrC flanks L_i and U_i (spec 4.2)
+  kMfWindow,   ///< MF i -> GrC block B_i = [c_i, c_i + block) (docs/model.md §4.2)
+  kGocWindow,  ///< GoC i -> GrC flanks L_i and U_i (docs/model.md §4.2)
 };
 
-/// Geometry of the MF->GrC / GoC->GrC windows (spec 4.2): c_i = round(n_post i / n_pre),
+/// Geometry of the MF->GrC / GoC->GrC windows (docs/model.md §4.2): c_i = round(n_post i / n_pre),
 /// L_i = [max(0, c_i - flank), c_i), B_i = [c_i, c_i + block), U_i = [c_i + block, c_i + block +
 /// flank) clipped to [0, n_post). B_i exists only if L_i is non-empty unless connect_mf0_to_grc.
 struct WindowSpec {
@@ -57,7 +57,7 @@ struct ProjectionSpec {
 };
 
 /// A bank of independent Poisson sources, one per neuron of `target` (a parrot population), each
-/// feeding a relay parrot (relay_delay_ms) that projects to its target neuron (delay_ms) (spec 4.1
+/// feeding a relay parrot (relay_delay_ms) that projects to its target neuron (delay_ms) (docs/model.md §4.1
 /// E1/E2, 6.5). Rate CSV columns are named "<name>_<index>".
 struct PoissonSpec {
   std::string name;
@@ -66,7 +66,7 @@ struct PoissonSpec {
   double delay_ms{1.0};
 };
 
-/// Population-rate read-out (spec 6.4): a current-based LIF (exponential current tau_rise, membrane
+/// Population-rate read-out (docs/model.md §6.4): a current-based LIF (exponential current tau_rise, membrane
 /// tau_fall, capacitance C_m, never spikes) fed by neurons [from, to) of `source` with weight
 /// k_rate * unit_weight_pA and delay delay_ms. Its V (mV) is sampled at the end of each window.
 struct ReadoutSpec {

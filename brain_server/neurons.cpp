@@ -1,6 +1,7 @@
 #include "brain_server/neurons.h"
 
 #include "brain_server/fast_exp.h"
+#include "common/state/state_io.h"
 
 #include <algorithm>
 #include <bit>
@@ -138,6 +139,54 @@ void Population::Reset() {
   std::fill(input_.value.begin(), input_.value.end(), 0.0);
 }
 
+namespace {
+const char* const kChannelName[kNumChannels] = {"ex", "in", "3"};
+}  // namespace
+
+void Population::SaveState(state::StateWriter& w) const {
+  const std::string f = "pop." + name_ + ".";
+  w.PutVec(f + "v_mV", v_mV_);
+  for (int c = 0; c < kNumChannels; ++c) w.PutVec(f + "g_" + kChannelName[c] + "_nS", g_nS_[c]);
+  for (int c = 0; c < 2; ++c)
+    w.PutVec(f + "gamma_" + kChannelName[c] + "_nS_per_ms", gamma_nS_per_ms_[c]);
+  w.PutVec(f + "ref_steps_left", ref_steps_left_);
+  w.PutVec(f + "input", input_.value);
+}
+
+Population::State Population::ReadState(state::StateReader& r) const {
+  const std::string f = "pop." + name_ + ".";
+  State s;
+  // Every size is the model's: GetVec refuses another count.
+  auto read = [&r](const std::string& field, const auto& model, auto* out) {
+    out->resize(model.size());
+    r.GetVec(field, out);
+  };
+  read(f + "v_mV", v_mV_, &s.v_mV);
+  for (int c = 0; c < kNumChannels; ++c)
+    read(f + "g_" + kChannelName[c] + "_nS", g_nS_[c], &s.g_nS[c]);
+  for (int c = 0; c < 2; ++c)
+    read(f + "gamma_" + kChannelName[c] + "_nS_per_ms", gamma_nS_per_ms_[c], &s.gamma_nS_per_ms[c]);
+  read(f + "ref_steps_left", ref_steps_left_, &s.ref_steps_left);
+  // A counter is set to n_ref on a spike and only counts down.
+  for (size_t i = 0; i < s.ref_steps_left.size(); ++i) {
+    const int32_t v = s.ref_steps_left[i];
+    if (v < 0 || v > n_ref_steps_) {
+      r.Fail(f + "ref_steps_left", "values in [0, " + std::to_string(n_ref_steps_) + "]",
+             std::to_string(v) + " at neuron " + std::to_string(i));
+    }
+  }
+  read(f + "input", input_.value, &s.input);
+  return s;
+}
+
+void Population::CommitState(State&& s) noexcept {
+  v_mV_.swap(s.v_mV);
+  for (int c = 0; c < kNumChannels; ++c) g_nS_[c].swap(s.g_nS[c]);
+  for (int c = 0; c < 2; ++c) gamma_nS_per_ms_[c].swap(s.gamma_nS_per_ms[c]);
+  ref_steps_left_.swap(s.ref_steps_left);
+  input_.value.swap(s.input);
+}
+
 void Population::Evolve(int64_t step, StepSpikes& out) {
   out.count = 0;
   if (model_ == NeuronModel::kParrot) {
@@ -233,7 +282,7 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
   }
 }
 
-// Classification of one step (spec 3.5 step 1, quiet-cell rule of quiet_bound_): marks the active
+// Classification of one step (docs/model.md §3.5 step 1, quiet-cell rule of quiet_bound_): marks the active
 // neurons in `active` (1/0) and gives the quiet ones the exact leak propagator with conductances
 // set to 0. Element-wise and branch-free, so it vectorises; identical results in every clone.
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
@@ -288,7 +337,7 @@ int Compact(int n, const uint8_t* flag, int32_t* out) {
   return count;
 }
 
-// Steps 2-4 of spec 3.5 in one element-wise pass: input jumps of the exponential models, the
+// Steps 2-4 of docs/model.md §3.5 in one element-wise pass: input jumps of the exponential models, the
 // refractory clamp or the threshold test (fired[i] = 1 for a spike), the alpha jumps, and the
 // clearing of the input slots. Per neuron the operations and their order are those of the spec.
 struct ThresholdConsts {
@@ -374,7 +423,7 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   double* const in2 = alpha ? nullptr : input_.Slot(2, step);
   uint8_t* const flag = flag_.data();
 
-  // 1. Integrate (k h, (k+1) h] with no input inside the step (spec 3.5, 3.6). Quiet neurons
+  // 1. Integrate (k h, (k+1) h] with no input inside the step (docs/model.md §3.5, 3.6). Quiet neurons
   // (see quiet_bound_) take the exact leak propagator; the others are integrated with the sub-step
   // exponential scheme, in place if all are active, else gathered into scratch arrays.
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;

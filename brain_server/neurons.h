@@ -1,8 +1,9 @@
-// Neuron models of the cerebellum (spec section 3): parrots and three conductance-based LIF models.
+// Neuron models of the cerebellum (docs/model.md §3): parrots and three conductance-based LIF models.
 //
 // Time is integer steps of h (ms). Step k is the interval (k h, (k+1) h]; a spike emitted in step k
 // has tick k+1 (time (k+1) h). State is SoA per population; every member is a plain vector or
-// scalar so that the full state can be serialised.
+// scalar so that the full state can be serialised (Population::SaveState / ReadState /
+// CommitState).
 //
 // Threads: a population is used by one thread at a time. Evolve() is the hot path: it allocates,
 // locks and throws nothing.
@@ -12,6 +13,11 @@
 #include <span>
 #include <string>
 #include <vector>
+
+namespace vorloop::state {
+class StateWriter;
+class StateReader;
+}  // namespace vorloop::state
 
 namespace vorloop::brain {
 
@@ -34,7 +40,7 @@ inline bool IsAlpha(NeuronModel m) { return m == NeuronModel::kIafCondAlpha; }
 enum class Channel : int { kEx = 0, kIn = 1, kThird = 2 };
 inline constexpr int kNumChannels = 3;
 
-/// Parameters of the three LIF models in NEST units (spec 3.2-3.4, Appendix A).
+/// Parameters of the three LIF models in NEST units (docs/model.md §3.2-3.4, Appendix A).
 /// | name        | unit | meaning                                        |
 /// | C_m_pF      | pF   | membrane capacitance                           |
 /// | g_L_nS      | nS   | leak conductance                               |
@@ -65,7 +71,7 @@ struct LifParams {
   std::string Validate() const;
 };
 
-/// Spec defaults of a model (3.2-3.4): GrC/GoC values (V(0) = -65 mV) for iaf_cond_alpha, the
+/// Defaults of a model (docs/model.md §3.2–§3.4): GrC/GoC values (V(0) = -65 mV) for iaf_cond_alpha, the
 /// PC values for iaf_cond_exp_cs, the VN values for iaf_cond_exp_cos.
 LifParams DefaultLifParams(NeuronModel model);
 
@@ -105,22 +111,41 @@ struct InputRing {
 /// One population of any model. For parrots only the input ring (channel 0 = event count) is used.
 class Population {
  public:
-  /// `h_ms` grid step, `substeps` membrane sub-steps per grid step (spec 3.6: 10),
+  /// `h_ms` grid step, `substeps` membrane sub-steps per grid step (docs/model.md §3.6: 10),
   /// `ring_slots` >= largest incoming delay + 1 (rounded up to a power of two inside).
   Population(std::string name, NeuronModel model, int size, const LifParams& params, double h_ms,
              int substeps, int ring_slots);
 
-  /// Advances step k (spec 3.5) and appends the spikes of this step to `out` (cleared first).
+  /// Advances step k (docs/model.md §3.5) and appends the spikes of this step to `out` (cleared first).
   void Evolve(int64_t step, StepSpikes& out);
 
-  /// Resets the state to the initial conditions (spec 3.2-3.4) and clears the input ring.
+  /// Resets the state to the initial conditions (docs/model.md §3.2-3.4) and clears the input ring.
   void Reset();
+
+  /// The mutable state between two steps: membrane potentials, conductances (and the alpha
+  /// model's gamma terms), refractory counters and the input ring's values. Everything else of a
+  /// Population is model (name, parameters, sizes, derived propagators) or per-step scratch.
+  struct State {
+    std::vector<double> v_mV;
+    std::vector<double> g_nS[kNumChannels];
+    std::vector<double> gamma_nS_per_ms[2];
+    std::vector<int32_t> ref_steps_left;
+    std::vector<double> input;  ///< InputRing::value, [channel][slot][neuron]
+  };
+  /// Writes the state under the fields "pop.<name>.*".
+  void SaveState(state::StateWriter& w) const;
+  /// Reads and checks a state written by SaveState of a population of the same name, model and
+  /// size (throws state::StateError naming the field otherwise); changes nothing.
+  State ReadState(state::StateReader& r) const;
+  /// Installs a state returned by ReadState of this population (sizes as checked there).
+  void CommitState(State&& s) noexcept;
 
   const std::string& name() const { return name_; }
   NeuronModel model() const { return model_; }
   int size() const { return size_; }
   const LifParams& params() const { return params_; }
   InputRing& input() { return input_; }
+  const InputRing& input() const { return input_; }
   std::span<const double> v_mV() const { return v_mV_; }
   std::span<const double> g_nS(Channel c) const { return g_nS_[static_cast<int>(c)]; }
 
@@ -133,7 +158,7 @@ class Population {
   int size_;
   LifParams params_;
 
-  // Derived values (recomputed only in the constructor).
+  // Model: the values above and the derived values below (set only in the constructor).
   double h_ms_;
   int substeps_;
   double dt_sub_ms_;
@@ -145,12 +170,12 @@ class Population {
   double leak_decay_step_;           // exp(-h g_L / C_m)
   double quiet_bound_;               // see EvolveLif
 
-  // State (SoA).
+  // State (SoA; see State): what SaveState writes.
   std::vector<double> v_mV_;
   std::vector<double> g_nS_[kNumChannels];
   std::vector<double> gamma_nS_per_ms_[2];  // alpha model only: d g / dt driving terms
   std::vector<int32_t> ref_steps_left_;
-  InputRing input_;
+  InputRing input_;  // slots, size, channels: model; value: state
   // Per-step scratch (no state between steps): indices and gathered state of active neurons.
   std::vector<int32_t> active_;
   std::vector<uint8_t> flag_;  // per neuron: active (step 1), then fired (steps 2-4)

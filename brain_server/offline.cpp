@@ -16,9 +16,7 @@
 #include "brain_server/network_spec.h"
 #include "common/config.h"
 
-#ifdef VL_HAVE_TF
 #include "transfer_functions/vor_tfs.h"
-#endif
 
 namespace vorloop::brain {
 
@@ -272,7 +270,6 @@ void WriteWeights(const std::filesystem::path& file, const Network& net, int j) 
 
 bool OpenLoopVorRates(int64_t w, double window_ms, std::span<double> mf_hz,
                       std::span<double> cf_hz) {
-#ifdef VL_HAVE_TF
   if (mf_hz.size() != tf::kNumMf || cf_hz.size() != tf::kNumCf) return false;
   std::fill(mf_hz.begin(), mf_hz.end(), 0.0);
   std::fill(cf_hz.begin(), cf_hz.end(), 0.0);
@@ -284,13 +281,6 @@ bool OpenLoopVorRates(int64_t w, double window_ms, std::span<double> mf_hz,
   tf::CfRates(p_h, 0.0, v_h, 0.0, tf::CfParams{},
               std::span<double, tf::kNumCf>(cf_hz.data(), tf::kNumCf));
   return true;
-#else
-  (void)w;
-  (void)window_ms;
-  (void)mf_hz;
-  (void)cf_hz;
-  return false;
-#endif
 }
 
 const char* OfflineUsage() {
@@ -356,23 +346,6 @@ std::string ParseOfflineArgs(const std::vector<std::string>& args, OfflineOption
   return "";
 }
 
-void PrintNetworkSummary(const Network& net, std::ostream& out) {
-  // Start-up report: populations and synapse counts (spec 2.1, 4.1).
-  const NetworkSpec& spec = net.spec();
-  out << "brain: " << net.num_neurons() << " neurons, " << net.num_synapses()
-      << " synapses, h = " << spec.h_ms << " ms, " << spec.steps_per_window
-      << " steps/window, seed " << spec.seed << "\n";
-  for (int p = 0; p < net.num_populations(); ++p) {
-    out << "  population " << net.population(p).name() << ": " << net.population(p).size() << " "
-        << NeuronModelName(net.population(p).model()) << "\n";
-  }
-  for (int j = 0; j < net.num_projections(); ++j) {
-    const Projection& pr = net.projection(j);
-    out << "  projection " << pr.spec.name << " (" << spec.populations[pr.spec.pre].name << " -> "
-        << spec.populations[pr.spec.post].name << "): " << pr.Count() << " synapses\n";
-  }
-}
-
 int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) {
   try {
     NetworkSpec spec = LoadNetworkSpec(opt.config);
@@ -390,9 +363,6 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
     int mf_dev = -1;
     int cf_dev = -1;
     if (!opt.drive.empty()) {
-#ifndef VL_HAVE_TF
-      throw InputError("--drive open-loop-vor needs the transfer-function library (vorloop_tf)");
-#else
       mf_dev = net.FindPoisson("mf");
       cf_dev = net.FindPoisson("cf");
       if (mf_dev < 0 || cf_dev < 0 || net.poisson(mf_dev).rate_Hz.size() != tf::kNumMf ||
@@ -401,7 +371,6 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
                          ": --drive open-loop-vor needs Poisson devices 'mf' (100 sources) and "
                          "'cf' (200 sources)");
       }
-#endif
     }
 
     int64_t n_windows = 0;

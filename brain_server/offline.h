@@ -21,9 +21,9 @@
 #include <string>
 #include <vector>
 
-namespace vorloop::brain {
+#include "brain_server/network.h"
 
-class Network;
+namespace vorloop::brain {
 
 struct OfflineOptions {
   std::filesystem::path config;
@@ -41,18 +41,33 @@ struct OfflineOptions {
 /// Parses the command line (after the program name). Returns "" on success, else the error.
 std::string ParseOfflineArgs(const std::vector<std::string>& args, OfflineOptions* options);
 
-/// Writes the start-up report: neuron and synapse counts per population and projection.
-void PrintNetworkSummary(const Network& net, std::ostream& out);
+/// Writes the start-up report: neuron and synapse counts per population and projection
+/// (docs/model.md §2.1, §4.1). Inline, so that the serve mode (vorloop::brain_service) prints it
+/// too without linking this offline driver and, through it, the transfer-function library.
+inline void PrintNetworkSummary(const Network& net, std::ostream& out) {
+  const NetworkSpec& spec = net.spec();
+  out << "brain: " << net.num_neurons() << " neurons, " << net.num_synapses()
+      << " synapses, h = " << spec.h_ms << " ms, " << spec.steps_per_window
+      << " steps/window, seed " << spec.seed << "\n";
+  for (int p = 0; p < net.num_populations(); ++p) {
+    out << "  population " << net.population(p).name() << ": " << net.population(p).size() << " "
+        << NeuronModelName(net.population(p).model()) << "\n";
+  }
+  for (int j = 0; j < net.num_projections(); ++j) {
+    const Projection& pr = net.projection(j);
+    out << "  projection " << pr.spec.name << " (" << spec.populations[pr.spec.pre].name << " -> "
+        << spec.populations[pr.spec.post].name << "): " << pr.Count() << " synapses\n";
+  }
+}
 
 /// Runs the offline simulation. All user errors (config, CSV, options) are reported on `err` with
 /// file/line/field and give exit code 2; I/O failures give 3; success 0.
 int RunOffline(const OfflineOptions& options, std::ostream& out, std::ostream& err);
 
 /// MF (100) and CF (200) Poisson rates of the open-loop VOR drive for window w (window_ms long):
-/// 0 Hz in window 0 (spec 1.2), else the transfer functions of cycle w-1 evaluated on the head
-/// state p_h = -0.8 sin 2 pi t, v_h = dp_h/dt at t = T_{w-1} + 9 ms (spec 7.5) with the eye at
-/// rest. Returns false (and leaves the spans untouched) if this build has no transfer-function
-/// library.
+/// 0 Hz in window 0 (docs/model.md §1.2), else the transfer functions of cycle w-1 evaluated on the head
+/// state p_h = -0.8 sin 2 pi t, v_h = dp_h/dt at t = T_{w-1} + 9 ms (docs/model.md §7.5) with the eye at
+/// rest. Returns false (and leaves the spans untouched) unless the spans hold 100 and 200 rates.
 bool OpenLoopVorRates(int64_t w, double window_ms, std::span<double> mf_hz,
                       std::span<double> cf_hz);
 

@@ -2,32 +2,23 @@
 
 #include <stdexcept>
 
-#ifdef VL_HAVE_PLASTICITY
 #include "brain_server/plasticity/plasticity.h"
-#endif
 
 namespace vorloop::brain {
 
 namespace {
 /// ConfigNode::Fail for `key` if present, else for the mapping itself (an absent key has no line).
-[[noreturn, maybe_unused]] void FailAt(const ConfigNode& n, const char* key,
-                                       const std::string& message) {
+[[noreturn]] void FailAt(const ConfigNode& n, const char* key, const std::string& message) {
   n.Fail(n.Has(key) ? std::string_view(key) : std::string_view(),
          std::string(key) + ": " + message);
 }
 }  // namespace
 
-bool PlasticityAvailable() {
-#ifdef VL_HAVE_PLASTICITY
-  return true;
-#else
-  return false;
-#endif
-}
+// The plasticity component is always built; kept for callers of network_spec.h.
+bool PlasticityAvailable() { return true; }
 
 void ReadPlasticityParams(const ConfigNode& node, bool present, NetworkSpec* spec) {
-#ifdef VL_HAVE_PLASTICITY
-  // Both sets are always read and validated (absent = spec defaults), used or not.
+  // Both sets are always read and validated (absent = the defaults of docs/model.md §5.1/§5.2), used or not.
   {
     auto p = std::make_shared<PfPcParams>();
     if (present && node.Has("pf_pc")) {
@@ -81,12 +72,6 @@ void ReadPlasticityParams(const ConfigNode& node, bool present, NetworkSpec* spe
     spec->mfvn = std::move(p);
   }
   if (present) node.RequireAllKeysUsed({"pf_pc", "mf_vn"});
-#else
-  (void)spec;
-  if (present) {
-    node.Fail({}, "this build has no plasticity component (brain_server/plasticity/)");
-  }
-#endif
 }
 
 }  // namespace vorloop::brain

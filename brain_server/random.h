@@ -1,4 +1,4 @@
-// Seeded random streams of the brain (spec 1.4, 6.5).
+// Seeded random streams of the brain (docs/model.md §1.4, 6.5).
 //
 // Every purpose gets its own documented stream derived from the master seed:
 //   StreamSeed(master, purpose, id) = SplitMix64 finaliser applied to master, purpose and id in
@@ -6,11 +6,13 @@
 // Purposes: kConnectivity (one stream per projection, id = projection index: weights then delays
 // drawn per synapse in CSR order) and kPoisson (one stream per Poisson source, id = device index
 // * 2^32 + channel). Each stream is a xoshiro256++ engine seeded from SplitMix64 as its authors
-// recommend. Streams never depend on thread count or evaluation order.
+// recommend. Streams never depend on thread count or evaluation order. A stream's whole state is
+// its four 64-bit words (state() / SetState()), which is what a checkpoint saves.
 #pragma once
 
 #include <cmath>
 #include <cstdint>
+#include <span>
 
 namespace vorloop::brain {
 
@@ -57,7 +59,14 @@ class Xoshiro256pp {
   double Uniform() { return static_cast<double>(Next() >> 11) * 0x1.0p-53; }
   /// Uniform on [lo, hi).
   double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
+  static constexpr int kStateWords = 4;
+  /// The engine state s_0..s_3 (kStateWords words): a stream continues exactly from it.
   const uint64_t* state() const { return s_; }
+  /// Continues from a state returned by state(). The all-zero state is not a valid xoshiro state
+  /// (it stays zero forever); callers restoring saved words refuse it first.
+  void SetState(std::span<const uint64_t, kStateWords> words) {
+    for (int i = 0; i < kStateWords; ++i) s_[i] = words[static_cast<size_t>(i)];
+  }
 
  private:
   static uint64_t Rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }

@@ -1,7 +1,12 @@
 #include "common/sha256.h"
 
-#include <openssl/evp.h>
+// The low-level SHA256_CTX API (deprecated in OpenSSL 3 in favour of EVP) is used because its
+// context is a plain struct: a checkpoint can save and restore a hash in progress (the spike
+// raster's), which an opaque EVP context cannot do.
+#define OPENSSL_SUPPRESS_DEPRECATED
+#include <openssl/sha.h>
 
+#include <cstring>
 #include <fstream>
 #include <stdexcept>
 #include <vector>
@@ -9,25 +14,36 @@
 namespace vorloop {
 
 struct Sha256::Ctx {
-  EVP_MD_CTX* md{nullptr};
+  SHA256_CTX sha;
 };
 
 Sha256::Sha256() : ctx_(std::make_unique<Ctx>()) {
-  ctx_->md = EVP_MD_CTX_new();
-  if (!ctx_->md || EVP_DigestInit_ex(ctx_->md, EVP_sha256(), nullptr) != 1)
+  if (SHA256_Init(&ctx_->sha) != 1)
     throw std::runtime_error("SHA-256: OpenSSL digest initialisation failed");
 }
 
-Sha256::~Sha256() { EVP_MD_CTX_free(ctx_->md); }
+Sha256::~Sha256() = default;
 
 void Sha256::Update(const void* data, std::size_t size) {
-  if (size > 0) EVP_DigestUpdate(ctx_->md, data, size);
+  if (size > 0) SHA256_Update(&ctx_->sha, data, size);
+}
+
+std::vector<uint8_t> Sha256::SaveState() const {
+  std::vector<uint8_t> b(sizeof(SHA256_CTX));
+  std::memcpy(b.data(), &ctx_->sha, sizeof(SHA256_CTX));
+  return b;
+}
+
+bool Sha256::LoadState(std::span<const uint8_t> bytes) {
+  if (bytes.size() != sizeof(SHA256_CTX)) return false;
+  std::memcpy(&ctx_->sha, bytes.data(), sizeof(SHA256_CTX));
+  return true;
 }
 
 std::string Sha256::HexDigest() {
-  unsigned char digest[EVP_MAX_MD_SIZE];
-  unsigned int n = 0;
-  EVP_DigestFinal_ex(ctx_->md, digest, &n);
+  unsigned char digest[SHA256_DIGEST_LENGTH];
+  const unsigned int n = SHA256_DIGEST_LENGTH;
+  SHA256_Final(digest, &ctx_->sha);
   static constexpr char kHex[] = "0123456789abcdef";
   std::string out;
   out.reserve(2 * n);

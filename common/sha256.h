@@ -7,6 +7,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace vorloop {
 
@@ -19,6 +20,10 @@ class Sha256 {
   Sha256& operator=(const Sha256&) = delete;
   void Update(const void* data, std::size_t size);
   void Update(std::string_view s) { Update(s.data(), s.size()); }
+  /// The hash in progress as bytes (for checkpoints; same OpenSSL build only) and back. LoadState
+  /// returns false for bytes of the wrong size.
+  std::vector<uint8_t> SaveState() const;
+  bool LoadState(std::span<const uint8_t> bytes);
   /// Lower-case hex digest; the object must not be updated afterwards.
   std::string HexDigest();
 

@@ -1,18 +1,23 @@
-# vorloop::orchestrator: the barrier loop (closed_loop.cpp: brain and body advance, then the TFs), the TF
-# plugin chain, the engines (server processes over DDS, or in-process), and the run recorder.
+# vorloop::orchestrator: the barrier loop (closed_loop.cpp: participants advance, then the TFs,
+# then the observers), the participants (launchers and links), the TF plugin chain, checkpoints,
+# and the experiments' observers (experiments/).
 add_library(vorloop_orchestrator STATIC
   trial_metrics.cpp
   experiment_config.cpp
+  participants.cpp
   tf_chain.cpp
-  engines.cpp
+  checkpoint.cpp
   run_recorder.cpp
+  experiments/experiments.cpp
+  experiments/rvor.cpp
+  experiments/tracking.cpp
   closed_loop.cpp)
 add_library(vorloop::orchestrator ALIAS vorloop_orchestrator)
 target_include_directories(vorloop_orchestrator PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(vorloop_orchestrator
   PUBLIC vorloop::common vorloop::msgs vorloop::transport vorloop::tf vorloop::tf_host
-         vorloop::brain_service vorloop::body_service
-  PRIVATE nlohmann_json::nlohmann_json vorloop::build_flags)
+         vorloop::brain_service vorloop::body_service nlohmann_json::nlohmann_json
+  PRIVATE vorloop::build_flags)
 
 add_executable(orchestrator main.cpp)
 target_link_libraries(orchestrator PRIVATE vorloop::orchestrator vorloop::build_flags)

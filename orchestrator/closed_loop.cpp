@@ -1,55 +1,40 @@
-// The closed loop of one experiment, in one place. Per window k (spec 1.2):
+// The closed loop, in one place. Per window k (docs/model.md §1.2):
 //
-//   1. body  advances [T_k, T_k + 10 ms) under the joint commands the TFs produced in window k-1
-//   2. brain advances 20 steps with the Poisson rates the TFs produced in window k-1
-//      (1 and 2 run in parallel, in two server processes; window 0: position hold, 0 Hz)
-//   3. TFs at t = T_k read window k's joint state and brain output and produce window k+1's
-//      joint commands and rates: a one-window latency that is part of the model
-//   4. the recorder appends window k (cycles.csv, spikes.bin; trials.csv at trial ends)
+//   0. observers may add requests to window k's inputs (e.g. weight statistics at trial ends)
+//   1. every participant advances [T_k, T_k + 10 ms) with the inputs the TFs produced in window
+//      k-1 (the DDS servers in parallel, in-process engines meanwhile; window 0: empty inputs,
+//      i.e. position hold and 0 Hz)
+//   2. TFs at t = T_k read window k's outputs and produce window k+1's inputs: a one-window
+//      latency that is part of the model
+//   3. observers record window k; at a trial end they report it, and a checkpoint may be taken
 //
-// Time is the integer window index k; T_k = k · window_ns.
+// Time is the integer window index k; T_k = k · window_ns. The loop knows no experiment: what is
+// recorded comes from the observers of the experiment's kind (orchestrator/experiments/).
 #include "orchestrator/closed_loop.h"
 
 #include <unistd.h>
+
+#include <algorithm>
 #include <chrono>
-#include <cstdio>
 #include <fstream>
 #include <random>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 
 #include "common/sha256.h"
-#include "common/transport/child_process.h"
+#include "common/state/state_io.h"
 #include "common/transport/histogram.h"
-#include "orchestrator/engines.h"
-#include "orchestrator/run_recorder.h"
+#include "orchestrator/checkpoint.h"
+#include "orchestrator/experiments/experiments.h"
+#include "orchestrator/participants.h"
 #include "orchestrator/tf_chain.h"
-#include "transfer_functions/vor_tfs.h"
+#include "vorloop/version.h"
 
 namespace vorloop::orchestrator {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-int FindJoint(const msg::JointState& s, const std::string& name) {
-  for (std::size_t j = 0; j < s.joints().size(); ++j)
-    if (s.joints()[j].joint() == name) return static_cast<int>(j);
-  return -1;
-}
-
-int FindReadout(const msg::BrainOutput& b, const std::string& name) {
-  for (std::size_t i = 0; i < b.readout_names().size(); ++i)
-    if (b.readout_names()[i] == name) return static_cast<int>(i);
-  return -1;
-}
-
-double CommandFor(const msg::JointCommands& c, const std::string& joint) {
-  for (const msg::JointCommand& j : c.commands())
-    if (j.joint() == joint) return j.value();
-  return 0.0;
-}
 
 // A run id that differs between runs (so stale samples of another run are never taken for ours)
 // but never enters the simulation: results depend only on the config and the seed.
@@ -62,7 +47,114 @@ nlohmann::json HistogramJson(const transport::LogHistogram& h) {
   return nlohmann::json::parse(h.ToJson());
 }
 
+/// The orchestrator's own state: the inputs the TFs produced for the next window (they are
+/// part of the loop's state: the participants have not seen them yet) and the observers'.
+std::vector<uint8_t> SaveOrchestratorState(const LinkSet& links,
+                                           const std::vector<std::unique_ptr<RunObserver>>& obs) {
+  state::StateWriter w;
+  w.Begin("orchestrator", 1);
+  std::vector<uint8_t> cdr;
+  for (Link* l : links.links()) {
+    std::string why;
+    if (!l->EncodeInput(&cdr, &why))
+      throw std::runtime_error("cannot encode the next input of '" + l->name() + "': " + why);
+    w.PutString("participant", l->name());
+    w.PutBytes("next_input_cdr", cdr);
+  }
+  for (const auto& o : obs) {
+    w.PutString("observer", o->name());
+    w.PutBytes("observer_state", o->SaveState());
+  }
+  return w.Take();
+}
+
+void LoadOrchestratorState(std::span<const uint8_t> bytes, const LinkSet& links,
+                           const std::vector<std::unique_ptr<RunObserver>>& obs) {
+  state::StateReader r(bytes, "orchestrator.state");
+  r.Begin("orchestrator", 1);
+  for (Link* l : links.links()) {
+    const std::string name = r.GetString("participant");
+    if (name != l->name()) r.Fail("participant", "'" + l->name() + "'", "'" + name + "'");
+    const std::vector<uint8_t> cdr = r.GetBytes("next_input_cdr", 1u << 30);
+    std::string why;
+    if (!l->DecodeInput(cdr, &why))
+      throw state::StateError("orchestrator.state: the next input of '" + name +
+                              "' does not decode: " + why);
+  }
+  for (const auto& o : obs) {
+    const std::string name = r.GetString("observer");
+    if (name != o->name()) r.Fail("observer", std::string("'") + o->name() + "'", "'" + name + "'");
+    o->LoadState(r.GetBytes("observer_state", 1u << 30));
+  }
+  r.ExpectEnd();
+}
+
+std::vector<uint8_t> SaveTfStates(const TfChain& tfs) {
+  state::StateWriter w;
+  w.Begin("transfer_functions", 1);
+  const auto states = tfs.SaveStates();
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    w.PutString("plugin", tfs.names()[i]);
+    w.PutBytes("state", states[i]);
+  }
+  return w.Take();
+}
+
+void LoadTfStates(std::span<const uint8_t> bytes, TfChain& tfs) {
+  state::StateReader r(bytes, "transfer_functions.state");
+  r.Begin("transfer_functions", 1);
+  std::vector<std::vector<uint8_t>> states;
+  for (const std::string& n : tfs.names()) {
+    const std::string name = r.GetString("plugin");
+    if (name != n) r.Fail("plugin", "'" + n + "'", "'" + name + "'");
+    states.push_back(r.GetBytes("state", 1u << 30));
+  }
+  r.ExpectEnd();
+  tfs.LoadStates(states);
+}
+
+std::string TfConfigHash(const ExperimentConfig& c) {
+  Sha256 h;
+  for (const PluginSpec& p : c.plugins) {
+    h.Update(p.name);
+    h.Update(Sha256OfFile(p.library));
+    h.Update(p.params_yaml);
+  }
+  return h.HexDigest();
+}
+
 }  // namespace
+
+void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
+                uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
+                int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
+                LoopTimings* timings, int64_t* next_window) {
+  for (uint64_t k = first; k < last; ++k) {
+    *next_window = static_cast<int64_t>(k);
+    for (const auto& o : obs) o->BeforeWindow(k);  // 0
+    const LinkStepResult step = links.Step(k);     // 1
+    if (!step.ok) throw std::runtime_error(step.detail);
+    timings->round_trip.Record(step.round_trip);
+    timings->overhead.Record(step.round_trip - step.max_compute);
+
+    const auto tf_start = Clock::now();
+    if (!tfs.Run(run_id, k, static_cast<int64_t>(k) * window_ns))  // 2
+      throw std::runtime_error("transfer functions: " + tfs.error());
+    timings->tf.Record(Clock::now() - tf_start);
+
+    for (const auto& o : obs) o->AfterWindow(k);  // 3
+    if ((k + 1) % static_cast<uint64_t>(windows_per_trial) != 0) continue;
+    const int trial = static_cast<int>((k + 1) / static_cast<uint64_t>(windows_per_trial));
+    for (const auto& o : obs) o->AfterTrial(trial);
+    if (at_trial_end) at_trial_end(trial, k + 1);
+  }
+  *next_window = static_cast<int64_t>(last);
+}
+
+std::string RunSha256(const ExperimentConfig& config) {
+  return Sha256OfString(Sha256OfFile(config.file) + "\nseed=" + std::to_string(config.seed) +
+                        "\ntrials=" + std::to_string(config.trials));
+}
 
 RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& options,
                          std::ostream& progress) {
@@ -70,98 +162,110 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   const uint64_t run_id = NewRunId();
   const int64_t n_windows = config.total_windows();
   const double window_s = static_cast<double>(config.window_ns) * 1e-9;
+  const bool resume = !options.resume_from.empty();
+  const std::string run_sha = RunSha256(config);
+  const std::filesystem::path checkpoints = options.out_dir / "checkpoints";
 
   RunOutcome outcome;
   nlohmann::json summary;
   summary["experiment"] = config.name;
+  summary["kind"] = config.kind;
   summary["seed"] = config.seed;
-  summary["transport"] = config.transport;
-  if (config.transport == "dds") summary["participant_profile"] = config.dds_profile;
   summary["trials_requested"] = config.trials;
   summary["config_file"] = config.file.string();
+  summary["run_sha256"] = run_sha;
+  if (std::any_of(config.participants.begin(), config.participants.end(),
+                  [](const ParticipantSpec& p) { return p.link == "dds"; }))
+    summary["participant_profile"] = config.dds_profile;
+  nlohmann::json participants = nlohmann::json::array();
+  for (const ParticipantSpec& p : config.participants)
+    participants.push_back({{"name", p.name},
+                            {"role", p.role},
+                            {"launcher", p.launcher},
+                            {"link", p.link},
+                            {"config", p.config.string()}});
+  summary["participants"] = participants;
+  if (resume) summary["resumed_from"] = options.resume_from;
 
-  transport::LogHistogram tf_hist, overhead_hist, round_trip_hist;
-  std::unique_ptr<Engines> engines;
-  std::unique_ptr<RunRecorder> recorder;
+  std::filesystem::create_directories(options.out_dir);
+  LoopTimings timings;
+  transport::LogHistogram checkpoint_hist;
+  std::unique_ptr<LinkSet> links;
+  std::unique_ptr<RunContext> ctx;
+  std::vector<std::unique_ptr<RunObserver>> observers;
+  uint64_t first = 0;
   int64_t k = 0;
   try {
-    recorder = std::make_unique<RunRecorder>(options.out_dir, config.windows_per_trial, window_s,
-                                             config.stimulus_hz, config.write_spikes,
-                                             config.mf_device, config.cf_device);
-    TfChain tfs(config.plugins);
-    summary["plugins"] = tfs.Describe();
-    engines = StartEngines(config, {run_id, config.seed, options.bin_dir, options.out_dir});
-    summary["brain_config_sha256"] = engines->BrainConfigHash();
-    summary["body_config_sha256"] = engines->BodyConfigHash();
-
-    // Window 0 runs with no commands (all joints hold position 0) and no rates (0 Hz).
-    engines->brain_input().devices().clear();
-    engines->brain_input().spikes().clear();
-    engines->body_input().commands().clear();
-
-    int head = -1, eye = -1, r_ag = -1, r_an = -1;
-    const tf::CfParams gaze_error_params;  // spec 6.3 defaults, for the recorded error e only
-    const auto loop_start = Clock::now();
-    for (k = 0; k < n_windows; ++k) {
-      // Weight statistics (spec 8.2) at the end of window 0 (names for the trials.csv header) and
-      // of every trial's last window.
-      engines->brain_input().weight_stats(k == 0 || (k + 1) % config.windows_per_trial == 0);
-      const EngineStepResult step = engines->Step(static_cast<uint64_t>(k));  // 1 + 2
-      if (!step.ok) throw std::runtime_error(step.detail);
-      round_trip_hist.Record(step.round_trip);
-      overhead_hist.Record(step.round_trip - step.max_compute);
-
-      const msg::JointState& joints = engines->body_output();
-      const msg::BrainOutput& brain = engines->brain_output();
-      const int64_t t_ns = k * config.window_ns;  // TF time argument T_k (spec 1.2)
-      const auto tf_start = Clock::now();
-      if (!tfs.Run(run_id, static_cast<uint64_t>(k), t_ns, joints, brain,  // 3
-                   &engines->body_input(), &engines->brain_input()))
-        throw std::runtime_error("transfer functions: " + tfs.error());
-      tf_hist.Record(Clock::now() - tf_start);
-
-      if (k == 0) {
-        head = FindJoint(joints, config.head_joint);
-        eye = FindJoint(joints, config.eye_joint);
-        r_ag = FindReadout(brain, config.agonist_readout);
-        r_an = FindReadout(brain, config.antagonist_readout);
-        if (head < 0 || eye < 0)
-          throw std::runtime_error("the body's joint state has no joint '" +
-                                   (head < 0 ? config.head_joint : config.eye_joint) +
-                                   "' (signals.head_joint / signals.eye_joint)");
-        if (r_ag < 0 || r_an < 0)
-          throw std::runtime_error("the brain's output has no read-out '" +
-                                   (r_ag < 0 ? config.agonist_readout : config.antagonist_readout) +
-                                   "' (signals.agonist_readout / signals.antagonist_readout)");
-      }
-      CycleSignals s;
-      s.t_s = static_cast<double>(t_ns) * 1e-9;
-      s.p_h = joints.joints()[head].position();
-      s.v_h = joints.joints()[head].velocity();
-      s.p_e = joints.joints()[eye].position();
-      s.v_e = joints.joints()[eye].velocity();
-      s.cmd_head = CommandFor(engines->body_input(), config.head_joint);
-      s.cmd_eye = CommandFor(engines->body_input(), config.eye_joint);
-      s.r_ag = brain.readout_values()[r_ag];
-      s.r_an = brain.readout_values()[r_an];
-      s.e = tf::GazeError(s.p_h, s.p_e, s.v_h, s.v_e, gaze_error_params);
-      if (recorder->AddWindow(static_cast<uint64_t>(k), s, brain, engines->brain_input()) &&  // 4
-          options.progress) {
-        const TrialMetrics& m = recorder->trials().back();
-        const double wall = std::chrono::duration<double>(Clock::now() - loop_start).count();
-        const double sim = static_cast<double>(k + 1) * window_s;
-        double cf = 0;
-        for (std::size_t g = 0; g < recorder->groups().size(); ++g)
-          if (recorder->groups()[g].name == "CF") cf = m.rates_hz[g];
-        char line[200];
-        std::snprintf(line, sizeof line,
-                      "trial %3d/%d  MAE %.3f rad/s  gain %.2f  CF %5.2f Hz  %.0fx real time  "
-                      "ETA %.1f s\n",
-                      m.trial, config.trials, m.mae_rad_s, m.vor_gain, cf, sim / wall,
-                      wall / sim * (static_cast<double>(n_windows) * window_s - sim));
-        progress << line << std::flush;
-      }
+    // A checkpoint is read (and refused if unusable) before anything is launched.
+    Checkpoint cp;
+    if (resume) {
+      std::vector<std::string> expected{"transfer_functions", "orchestrator"};
+      for (const ParticipantSpec& p : config.participants) expected.push_back(p.name);
+      cp = ReadCheckpoint(checkpoints, options.resume_from, run_sha, expected);
+      first = cp.window;
+      k = static_cast<int64_t>(first);
     }
+    links = std::make_unique<LinkSet>(
+        config, LaunchOptions{run_id, config.seed, options.bin_dir, options.out_dir, resume});
+    for (std::size_t i = 0; i < links->links().size(); ++i) {
+      summary["participants"][i]["config_sha256"] = links->links()[i]->config_sha256();
+      summary["participants"][i]["where"] = links->links()[i]->where();
+    }
+    TfChain tfs(config.plugins, links->links());
+    summary["plugins"] = tfs.Describe();
+    summary["tf_bindings"] = tfs.DescribeBindings();
+    if (options.checkpoint_every > 0 && !tfs.UncheckpointablePlugins().empty())
+      throw std::runtime_error(
+          "--checkpoint-every: the state of transfer function(s) " + tfs.UncheckpointablePlugins() +
+          " cannot be saved (no state extension and not declared stateless; TF ABI 1.1, "
+          "docs/writing_a_tf_plugin.md)");
+    ctx = std::make_unique<RunContext>(RunContext{config, *links, options.out_dir, progress,
+                                                  options.progress, options.plot_tool, Clock::now(),
+                                                  first});
+    observers = MakeObservers(*ctx, resume);
+    const std::string tf_hash = TfConfigHash(config);
+
+    const auto checkpoint = [&](int trial, uint64_t next) {
+      if (options.checkpoint_every <= 0 || trial % options.checkpoint_every != 0) return;
+      const auto c0 = Clock::now();
+      Checkpoint out;
+      out.trial = trial;
+      out.window = next;
+      out.run_sha256 = run_sha;
+      for (Link* l : links->links())
+        out.parts.push_back({l->name(), l->role(), l->config_sha256(), l->SaveState(next)});
+      out.parts.push_back({"transfer_functions", "tf", tf_hash, SaveTfStates(tfs)});
+      out.parts.push_back(
+          {"orchestrator", "orchestrator", run_sha, SaveOrchestratorState(*links, observers)});
+      WriteCheckpoint(checkpoints, out);
+      checkpoint_hist.Record(Clock::now() - c0);
+    };
+
+    if (resume) {
+      for (Link* l : links->links()) {
+        const CheckpointPart* part = cp.Find(l->name());
+        if (part->config_sha256 != l->config_sha256())
+          throw std::runtime_error(
+              (checkpoints / options.resume_from / (l->name() + ".state")).string() +
+              ": saved with config_sha256 " + part->config_sha256 + ", participant '" + l->name() +
+              "' loaded " + l->config_sha256());
+        l->LoadState(first, part->bytes);
+      }
+      if (cp.Find("transfer_functions")->config_sha256 != tf_hash)
+        throw std::runtime_error(
+            (checkpoints / options.resume_from / "transfer_functions.state").string() +
+            ": the TF plugins or their parameters changed since the "
+            "checkpoint");
+      LoadTfStates(cp.Find("transfer_functions")->bytes, tfs);
+      LoadOrchestratorState(cp.Find("orchestrator")->bytes, *links, observers);
+      links->ResumeAt(first);
+      progress << "resumed from " << (checkpoints / options.resume_from).string() << " at window "
+               << first << "\n";
+    }
+
+    ctx->loop_start = Clock::now();
+    RunWindows(*links, tfs, observers, run_id, first, static_cast<uint64_t>(n_windows),
+               config.windows_per_trial, config.window_ns, checkpoint, &timings, &k);
     outcome.completed = true;
     outcome.windows_done = n_windows;
     summary["status"] = "completed";
@@ -176,26 +280,29 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   }
 
   // Clean-up never loses the summary: each step that can fail records why instead of throwing.
-  if (engines) {
+  if (links) {
     try {
       const std::string stop_report =
-          engines->Stop(outcome.completed ? "run completed" : "run aborted: " + outcome.error);
+          links->Stop(outcome.completed ? "run completed" : "run aborted: " + outcome.error);
       if (!stop_report.empty()) summary["shutdown"] = stop_report;
-      summary["stage_us"] = nlohmann::json::parse(engines->TimingsJson());
+      summary["stage_us"] = nlohmann::json::parse(links->TimingsJson());
     } catch (const std::exception& e) {
-      summary["shutdown"] = std::string("stopping the engines failed: ") + e.what();
+      summary["shutdown"] = std::string("stopping the participants failed: ") + e.what();
     }
   }
-  summary["stage_us"]["transfer_functions"] = HistogramJson(tf_hist);
-  summary["stage_us"]["step_round_trip"] = HistogramJson(round_trip_hist);
-  summary["barrier_us"] = {{"median", overhead_hist.median().count() / 1e3},
-                           {"p99", overhead_hist.p99().count() / 1e3},
+  summary["stage_us"]["transfer_functions"] = HistogramJson(timings.tf);
+  summary["stage_us"]["step_round_trip"] = HistogramJson(timings.round_trip);
+  if (checkpoint_hist.count() > 0)
+    summary["stage_us"]["checkpoint"] = HistogramJson(checkpoint_hist);
+  summary["barrier_us"] = {{"median", timings.overhead.median().count() / 1e3},
+                           {"p99", timings.overhead.p99().count() / 1e3},
                            {"definition",
-                            "per window: step round trip minus the slower server's "
+                            "per window: step round trip minus the slowest participant's "
                             "compute time"}};
 
   const double wall = std::chrono::duration<double>(Clock::now() - wall_start).count();
-  const double sim = static_cast<double>(outcome.windows_done) * window_s;
+  const double sim =
+      static_cast<double>(outcome.windows_done - static_cast<int64_t>(first)) * window_s;
   summary["wall_seconds"] = wall;
   summary["sim_seconds"] = sim;
   summary["real_time_factor"] = wall > 0 ? sim / wall : 0.0;
@@ -205,65 +312,23 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   } catch (const std::exception& e) {
     summary["config_sha256"] = std::string("unavailable: ") + e.what();
   }
-  summary["versions"] = {{"vorloop", "0.1.0"},
+  summary["versions"] = {{"vorloop", VL_VERSION},
                          {"fast_dds", "2.9 (Debian)"},
                          {"simbody", "3.7 (Debian)"},
                          {"compiler", __VERSION__}};
-  if (recorder) {
-    recorder->Flush();
-    const auto& trials = recorder->trials();
-    summary["trials"] = trials.size();
-    nlohmann::json mae = nlohmann::json::array(), gain = nlohmann::json::array(),
-                   phase = nlohmann::json::array(), rates = nlohmann::json::object();
-    for (const TrialMetrics& m : trials) {
-      mae.push_back(m.mae_rad_s);
-      gain.push_back(m.vor_gain);
-      phase.push_back(m.vor_phase_deg);
+  const RunEnd end{outcome.completed, outcome.windows_done};
+  for (auto& o : observers) {
+    try {
+      o->AtRunEnd(end, &summary);
+    } catch (const std::exception& e) {
+      summary["observer_errors"][o->name()] = e.what();
     }
-    for (std::size_t g = 0; g < recorder->groups().size(); ++g) {
-      nlohmann::json r = nlohmann::json::array();
-      for (const TrialMetrics& m : trials) r.push_back(m.rates_hz[g]);
-      rates[recorder->groups()[g].name] = r;
-    }
-    summary["mae_per_trial"] = mae;
-    summary["vor_gain_per_trial"] = gain;
-    summary["vor_phase_deg_per_trial"] = phase;
-    summary["rates_hz_per_trial"] = rates;
-    summary["spike_raster_sha256"] = recorder->RasterSha256();
-    nlohmann::json weights = nlohmann::json::object();
-    for (std::size_t i = 0; i < recorder->weight_stat_names().size(); ++i) {
-      nlohmann::json v = nlohmann::json::array();
-      for (const auto& t : recorder->weight_stats())
-        v.push_back(i < t.size() ? nlohmann::json(t[i]) : nlohmann::json());
-      weights[recorder->weight_stat_names()[i]] = v;
-    }
-    summary["weights_nS_per_trial"] = weights;
   }
   {
     std::ofstream os(options.out_dir / "summary.json");
     os << summary.dump(2) << "\n";
   }
-
-  if (!options.plot_tool.empty() && config.draw_figures && recorder &&
-      !recorder->trials().empty()) {
-    transport::ChildSpec plot;
-    plot.executable = "/usr/bin/python3";
-    plot.args = {options.plot_tool.string(), options.out_dir.string()};
-    plot.stdout_file = options.out_dir / "plot.log";
-    plot.stderr_file = options.out_dir / "plot.err.log";
-    plot.kill_with_parent = true;
-    try {
-      transport::ChildProcess p(plot);
-      const auto st = p.WaitFor(std::chrono::minutes(5));
-      if (!st || !st->ok())
-        progress << "figures: plot tool failed (" << (st ? st->Describe() : "timed out")
-                 << "), see " << (options.out_dir / "plot.err.log").string() << "\n";
-      else
-        progress << "figures: " << (options.out_dir / "figures").string() << "\n";
-    } catch (const std::exception& e) {
-      progress << "figures: cannot run the plot tool: " << e.what() << "\n";
-    }
-  }
+  for (auto& o : observers) o->AfterSummary();
   return outcome;
 }
 

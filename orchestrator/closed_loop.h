@@ -1,11 +1,16 @@
-// Runs one experiment: the lockstep loop of spec 1.2 over windows k = 0 .. N-1.
+// Runs one experiment: the lockstep loop of docs/model.md §1.2 over windows k = 0 .. N-1, or from
+// a checkpoint on.
 #pragma once
 
 #include <cstdint>
 #include <filesystem>
-#include <optional>
+#include <functional>
+#include <memory>
 #include <ostream>
 #include <string>
+#include <vector>
+
+#include "common/transport/histogram.h"
 
 #include "orchestrator/experiment_config.h"
 
@@ -16,17 +21,43 @@ struct RunOptions {
   std::filesystem::path bin_dir;    // brain_server, body_server
   std::filesystem::path plot_tool;  // tools/plot_run.py ("" = no figures)
   bool progress{true};              // a line per trial on the progress stream
+  int checkpoint_every{0};          // trials between checkpoints (0 = none)
+  std::string resume_from;          // a checkpoint in out_dir/checkpoints ("" = a new run)
 };
 
 struct RunOutcome {
   bool completed{false};
-  int64_t windows_done{0};
-  std::string error;  // complete message if !completed
+  int64_t windows_done{0};  // the last window + 1 (counted from 0, also for a resumed run)
+  std::string error;        // complete message if !completed
 };
 
+class LinkSet;
+class TfChain;
+class RunObserver;
+
+/// The windows [first, last) of a run, top to bottom (see closed_loop.cpp): observers before,
+/// all links stepped, TFs, observers after, trial ends. `at_trial_end(trial, next_window)` runs
+/// after the observers' AfterTrial (the checkpoint). Throws std::runtime_error naming the
+/// participant or plugin and the window on the first failure; *next_window is then the window
+/// that failed.
+struct LoopTimings {
+  transport::LogHistogram tf, overhead, round_trip;
+};
+void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
+                uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
+                int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
+                LoopTimings* timings, int64_t* next_window);
+
+/// The hash a checkpoint must match to be resumed by `config`: the experiment config's text,
+/// the seed and the trial count (launchers may differ: results do not depend on them).
+std::string RunSha256(const ExperimentConfig& config);
+
 /// Runs `config` and writes the run directory (docs/run_outputs.md), including summary.json with
-/// "status": "aborted" and the failing window if a server or a plugin fails. Never hangs: every
-/// wait is bounded by the config's timeouts. Progress lines go to `progress`.
+/// "status": "aborted" and the failing window if a participant or a plugin fails. Never hangs:
+/// every wait is bounded by the config's timeouts. Progress lines go to `progress`. With
+/// options.resume_from, the participants' states come from that checkpoint and the run
+/// continues its files. Throws std::runtime_error (before any window) for an unusable
+/// checkpoint, naming the file and the mismatch.
 RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& options,
                          std::ostream& progress);
 

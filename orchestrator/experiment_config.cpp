@@ -1,5 +1,7 @@
 #include "orchestrator/experiment_config.h"
 
+#include <set>
+
 #include "common/config.h"
 
 namespace vorloop::orchestrator {
@@ -17,7 +19,32 @@ fs::path RequireFile(const ConfigNode& node, std::string_view key, const fs::pat
   if (!fs::is_regular_file(p)) node.Fail(key, "file '" + p.string() + "' does not exist");
   return p;
 }
+
+ParticipantSpec ReadParticipant(const ConfigNode& p, const fs::path& dir) {
+  ParticipantSpec s;
+  s.name = p.RequireString("name");
+  s.where = p.file() + ":" + std::to_string(p.line());
+  if (s.name.empty() || s.name.find_first_of("/ \t") != std::string::npos)
+    p.Fail("name", "'" + s.name + "' is not a valid participant name (non-empty, no '/' or blank)");
+  if (!p.Has("role")) p.Fail("role", "missing; expected brain or body");
+  p.ReadChoice("role", &s.role, {"brain", "body"});
+  s.config = RequireFile(p, "config", dir);
+  if (p.Has("urdf")) {
+    if (s.role != "body") p.Fail("urdf", "only a body participant has a URDF");
+    s.urdf = RequireFile(p, "urdf", dir);
+  }
+  p.ReadChoice("launcher", &s.launcher, {"local", "in-process"});
+  if (p.Has("link")) p.ReadChoice("link", &s.link, {"dds", "in-process"});
+  p.RequireAllKeysUsed();
+  return s;
+}
 }  // namespace
+
+const ParticipantSpec* ExperimentConfig::Find(const std::string& n) const {
+  for (const ParticipantSpec& p : participants)
+    if (p.name == n) return &p;
+  return nullptr;
+}
 
 ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plugin_dir) {
   const ConfigNode root = ConfigNode::LoadFile(file);
@@ -27,6 +54,7 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
 
   const ConfigNode exp = root.Child("experiment");
   exp.Read("name", &c.name);
+  exp.ReadChoice("kind", &c.kind, {"rvor", "tracking"});
   exp.Read("seed", &c.seed);
   exp.Read("trials", &c.trials, 1, 100000);
   exp.Read("windows_per_trial", &c.windows_per_trial, 1, 1000000);
@@ -36,18 +64,27 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
   exp.Read("stimulus_hz", &c.stimulus_hz, 1e-3, 1000.0);
   exp.RequireAllKeysUsed();
 
-  const ConfigNode brain = root.Child("brain");
-  c.brain_config = RequireFile(brain, "config", dir);
-  brain.RequireAllKeysUsed();
-
-  const ConfigNode body = root.Child("body");
-  c.body_config = RequireFile(body, "config", dir);
-  if (body.Has("urdf")) c.body_urdf = RequireFile(body, "urdf", dir);  // else the config's
-  body.RequireAllKeysUsed();
+  for (const char* old : {"brain", "body"})
+    if (root.Has(old))
+      root.Fail(old,
+                "the brain and body are listed under 'participants:' (name, role, config, "
+                "launcher), see configs/experiments/rvor.yaml");
+  std::set<std::string> names;
+  for (const ConfigNode& p : root.Sequence("participants")) {
+    ParticipantSpec s = ReadParticipant(p, dir);
+    if (!names.insert(s.name).second)
+      p.Fail("name", "participant '" + s.name + "' is listed twice");
+    c.participants.push_back(std::move(s));
+  }
+  if (c.participants.empty())
+    root.Fail("participants", "at least one participant (brain, body) must be listed");
 
   if (root.Has("transport")) {
     const ConfigNode t = root.Child("transport");
-    t.ReadChoice("mode", &c.transport, {"dds", "in-process"});
+    if (t.Has("mode"))
+      t.Fail("mode",
+             "was replaced by 'launcher: in-process' on each participant (or the "
+             "--in-process flag)");
     t.ReadChoice("participant_profile", &c.dds_profile, {"shm", "udp_loopback"});
     std::string xml = "../dds/vorloop_profiles.xml";
     t.Read("profiles_xml", &xml);
@@ -61,6 +98,14 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
   } else {
     c.dds_profiles_xml = Resolve(dir, "../dds/vorloop_profiles.xml");
   }
+  for (ParticipantSpec& p : c.participants) {
+    if (p.link.empty()) p.link = p.launcher == "in-process" ? "in-process" : "dds";
+    if ((p.launcher == "in-process") != (p.link == "in-process"))
+      throw ConfigError(p.where + ": participant '" + p.name + "': launcher '" + p.launcher +
+                        "' with link '" + p.link +
+                        "': an in-process participant has an in-process link, a process a DDS "
+                        "link");
+  }
 
   for (const ConfigNode& p : root.Sequence("transfer_functions")) {
     PluginSpec spec;
@@ -73,7 +118,19 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
     else
       spec.library = Resolve(dir, lib);
     spec.params_yaml = p.SubtreeYaml("params");
+    if (p.Has("bind")) {
+      const ConfigNode b = p.Child("bind");
+      for (const std::string& port : b.Keys()) {
+        const std::string to = b.RequireString(port);
+        spec.bind[port] = to;
+      }
+      b.RequireAllKeysUsed();
+    }
     p.RequireAllKeysUsed();
+    for (const auto& [port, to] : spec.bind)
+      if (c.Find(to) == nullptr)
+        throw ConfigError(spec.where + ": plugin '" + spec.name + "': bind." + port +
+                          " names participant '" + to + "', which is not listed");
     c.plugins.push_back(std::move(spec));
   }
   if (c.plugins.empty())
@@ -87,6 +144,7 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
     sig.Read("antagonist_readout", &c.antagonist_readout);
     sig.Read("mf_device", &c.mf_device);
     sig.Read("cf_device", &c.cf_device);
+    sig.Read("tracking_joint", &c.tracking_joint);
     sig.RequireAllKeysUsed();
   }
   if (root.Has("outputs")) {

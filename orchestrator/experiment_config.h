@@ -1,11 +1,12 @@
-// The experiment config (configs/experiments/*.yaml): which brain, which body, which
-// transfer-function plugins in which order, how the processes talk, how long to run, where to
-// write. Parsed once at the edge; every room then receives only its own file path / typed
-// sub-config.
+// The experiment config (configs/experiments/*.yaml): which participants (brain, body, ...) run
+// where, which transfer-function plugins in which order, how the processes talk, how long to run,
+// which experiment observers record what. Parsed once at the edge; every room then receives only
+// its own file path / typed sub-config.
 #pragma once
 
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -17,22 +18,37 @@ struct PluginSpec {
   std::filesystem::path library;  // resolved path of the .so
   std::string params_yaml;        // the plugin's `params` mapping, re-emitted as YAML text
   std::string where;              // "file:line" of the entry, for messages
+  /// Optional explicit wiring: port name -> participant name. Ports not listed bind to the one
+  /// participant that publishes (inputs) or reads (outputs) the port's IDL type.
+  std::map<std::string, std::string> bind;
+};
+
+/// One participant of the run: a named engine with a role, its config, how its process comes to
+/// exist (launcher) and how window k's messages reach it (link).
+struct ParticipantSpec {
+  std::string name;               // unique in the run, e.g. "brain"; selects the DDS topics
+  std::string role;               // "brain" or "body" (orchestrator/roles.h)
+  std::filesystem::path config;   // the role's own config file
+  std::filesystem::path urdf;     // body only: optional override of the body config's URDF
+  std::string launcher{"local"};  // "local": a child process; "in-process": inside the orchestrator
+  std::string link;               // "dds" or "in-process" (default: follows the launcher)
+  std::string where;              // "file:line" of the entry, for messages
 };
 
 struct ExperimentConfig {
   std::filesystem::path file;  // the config file itself (absolute)
   std::string name{"rvor"};
+  /// Which experiment observers record the run: "rvor" (VOR metrics, cycles.csv, figures) or
+  /// "tracking" (a joint following a sine velocity target). orchestrator/experiments/.
+  std::string kind{"rvor"};
   uint64_t seed{1};
   int trials{60};  // trials of `windows_per_trial` windows
   int windows_per_trial{100};
-  int64_t window_ns{10'000'000};  // the barrier period (spec 1.2: 10 ms)
-  double stimulus_hz{1.0};        // for the per-trial VOR gain/phase
+  int64_t window_ns{10'000'000};  // the barrier period (docs/model.md §1.2: 10 ms)
+  double stimulus_hz{1.0};        // for the per-trial VOR gain/phase, and the tracking target
 
-  std::filesystem::path brain_config;  // configs/brain/*.yaml
-  std::filesystem::path body_config;   // configs/body/*.yaml
-  std::filesystem::path body_urdf;     // optional override of the body config's URDF
+  std::vector<ParticipantSpec> participants;
 
-  std::string transport{"dds"};  // "dds": three processes over Fast DDS; "in-process": one process
   std::string dds_profile{"shm"};  // participant profile: shm | udp_loopback (docs/transport.md)
   std::filesystem::path dds_profiles_xml;
   int domain_id{-1};  // -1: derived from the orchestrator's pid (1..232)
@@ -41,7 +57,7 @@ struct ExperimentConfig {
 
   std::vector<PluginSpec> plugins;
 
-  // Names of the loop's signals recorded in cycles.csv (spec 8.4) and used for the metrics.
+  // r-VOR: names of the loop's signals recorded in cycles.csv (docs/model.md §8.4).
   std::string head_joint{"neck_yaw"};    // p_h, v_h and the head command
   std::string eye_joint{"eye_version"};  // p_e, v_e and the eye command
   std::string agonist_readout{"r_ag"};
@@ -49,10 +65,15 @@ struct ExperimentConfig {
   std::string mf_device{"mf"};  // rate devices whose rates go into cycles.csv
   std::string cf_device{"cf"};
 
+  // tracking: the joint whose velocity is compared with the velocity command of the window before.
+  std::string tracking_joint{"neck_yaw"};
+
   bool write_spikes{true};  // spikes.bin of all populations
   bool draw_figures{true};  // run tools/plot_run.py at the end
 
   int64_t total_windows() const { return static_cast<int64_t>(trials) * windows_per_trial; }
+  /// The participant called `name`, or nullptr.
+  const ParticipantSpec* Find(const std::string& name) const;
 };
 
 /// Reads and validates an experiment config; relative paths are resolved against the config's

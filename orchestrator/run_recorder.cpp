@@ -1,5 +1,6 @@
 #include "orchestrator/run_recorder.h"
 
+#include <array>
 #include <cstring>
 #include <limits>
 #include <stdexcept>
@@ -15,7 +16,8 @@ std::string Lower(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
 }
-// Populations that form the two micro-complexes (spec 2.1): first half agonist, second antagonist.
+// Populations that form the two micro-complexes (docs/model.md §2.1): first half agonist, second
+// antagonist.
 bool HasMicrocomplexes(const std::string& population) {
   return population == "PC" || population == "VN" || population == "IO";
 }
@@ -23,7 +25,7 @@ bool HasMicrocomplexes(const std::string& population) {
 
 RunRecorder::RunRecorder(const std::filesystem::path& dir, int windows_per_trial, double window_s,
                          double stimulus_hz, bool write_spikes, std::string mf_device,
-                         std::string cf_device)
+                         std::string cf_device, bool resume)
     : dir_(dir),
       windows_per_trial_(windows_per_trial),
       window_s_(window_s),
@@ -32,12 +34,110 @@ RunRecorder::RunRecorder(const std::filesystem::path& dir, int windows_per_trial
       mf_name_(std::move(mf_device)),
       cf_name_(std::move(cf_device)) {
   std::filesystem::create_directories(dir_);
-  cycles_.open(dir_ / "cycles.csv");
-  trials_.open(dir_ / "trials.csv");
-  if (write_spikes_) spikes_.open(dir_ / "spikes.bin", std::ios::binary);
-  if (!cycles_ || !trials_ || (write_spikes_ && !spikes_))
-    throw std::runtime_error(dir_.string() + ": cannot create the run files (cycles.csv, ...)");
+  if (!resume) OpenFiles(std::ios::out | std::ios::trunc);
   records_.reserve(1 << 16);
+}
+
+void RunRecorder::OpenFiles(std::ios::openmode mode) {
+  cycles_.open(dir_ / "cycles.csv", mode);
+  trials_.open(dir_ / "trials.csv", mode);
+  if (write_spikes_) spikes_.open(dir_ / "spikes.bin", mode | std::ios::binary);
+  if (!cycles_ || !trials_ || (write_spikes_ && !spikes_))
+    throw std::runtime_error(dir_.string() + ": cannot open the run files (cycles.csv, ...)");
+  cycles_.precision(std::numeric_limits<double>::max_digits10);
+  trials_.precision(std::numeric_limits<double>::max_digits10);
+}
+
+void RunRecorder::SaveState(state::StateWriter& w) {
+  Flush();
+  w.Begin("run_recorder", 1);
+  w.Put("begun", static_cast<uint8_t>(begun_));
+  w.Put("steps_per_window", steps_per_window_);
+  w.Put("devices", std::array<int, 2>{mf_device_, cf_device_});
+  // Sizes on disk after the flush (an append-mode stream's tellp is not its file size).
+  w.Put("cycles_bytes", static_cast<uint64_t>(std::filesystem::file_size(dir_ / "cycles.csv")));
+  w.Put("trials_bytes", static_cast<uint64_t>(std::filesystem::file_size(dir_ / "trials.csv")));
+  w.Put("spikes_bytes",
+        static_cast<uint64_t>(write_spikes_ ? std::filesystem::file_size(dir_ / "spikes.bin") : 0));
+  w.PutBytes("raster_sha256", raster_.SaveState());
+  w.Put("n_stat_names", static_cast<uint64_t>(stat_names_.size()));
+  for (const std::string& n : stat_names_) w.PutString("stat_name", n);
+  w.Put("n_weight_stats", static_cast<uint64_t>(weight_stats_.size()));
+  for (const auto& v : weight_stats_) w.PutVec("weight_stats", v);
+  w.Put("n_pops", static_cast<uint64_t>(groups_of_pop_.size()));
+  for (const auto& g : groups_of_pop_) w.PutVec("groups_of_pop", g);
+  const auto& gs = groups();
+  w.Put("n_groups", static_cast<uint64_t>(gs.size()));
+  for (const RateGroup& g : gs) {
+    w.PutString("group", g.name);
+    w.Put("group_range", std::array<int32_t, 3>{g.population, g.begin, g.end});
+  }
+  if (acc_) acc_->SaveState(w);
+}
+
+void RunRecorder::LoadState(state::StateReader& r) {
+  r.Begin("run_recorder", 1);
+  begun_ = r.Get<uint8_t>("begun") != 0;
+  r.Get("steps_per_window", &steps_per_window_);
+  const auto devices = r.Get<std::array<int, 2>>("devices");
+  mf_device_ = devices[0];
+  cf_device_ = devices[1];
+  const auto cycles_bytes = r.Get<uint64_t>("cycles_bytes");
+  const auto trials_bytes = r.Get<uint64_t>("trials_bytes");
+  const auto spikes_bytes = r.Get<uint64_t>("spikes_bytes");
+  if (!raster_.LoadState(r.GetBytes("raster_sha256", 4096)))
+    r.Fail("raster_sha256", "a SHA-256 state of this OpenSSL build", "another size");
+  const auto read_count = [&](const char* f) {
+    const auto n = r.Get<uint64_t>(f);
+    if (n > 1'000'000) r.Fail(f, "at most 1000000", std::to_string(n));
+    return n;
+  };
+  stat_names_.clear();
+  for (uint64_t i = 0, n = read_count("n_stat_names"); i < n; ++i)
+    stat_names_.push_back(r.GetString("stat_name"));
+  weight_stats_.clear();
+  for (uint64_t i = 0, n = read_count("n_weight_stats"); i < n; ++i) {
+    std::vector<double> v;
+    r.GetVecResize("weight_stats", &v, 1'000'000);
+    weight_stats_.push_back(std::move(v));
+  }
+  groups_of_pop_.clear();
+  for (uint64_t i = 0, n = read_count("n_pops"); i < n; ++i) {
+    std::vector<int> g;
+    r.GetVecResize("groups_of_pop", &g, 1'000'000);
+    groups_of_pop_.push_back(std::move(g));
+  }
+  std::vector<RateGroup> groups;
+  for (uint64_t i = 0, n = read_count("n_groups"); i < n; ++i) {
+    RateGroup g;
+    g.name = r.GetString("group");
+    const auto range = r.Get<std::array<int32_t, 3>>("group_range");
+    g.population = range[0];
+    g.begin = range[1];
+    g.end = range[2];
+    groups.push_back(std::move(g));
+  }
+  counts_.assign(groups.size(), 0);
+  if (begun_) {
+    acc_ = std::make_unique<TrialAccumulator>(groups, windows_per_trial_, window_s_, stimulus_hz_);
+    acc_->LoadState(r);
+  }
+  // Cut the files back to the checkpoint: windows after it are simulated again.
+  const auto cut = [&](const char* file, uint64_t size) {
+    const std::filesystem::path p = dir_ / file;
+    std::error_code ec;
+    const auto have = std::filesystem::file_size(p, ec);
+    if (ec || have < size)
+      throw std::runtime_error(
+          p.string() + ": " +
+          (ec ? "missing (" + ec.message() + ")" : "has " + std::to_string(have) + " bytes") +
+          ", the checkpoint needs its first " + std::to_string(size) + " bytes");
+    std::filesystem::resize_file(p, size);
+  };
+  cut("cycles.csv", cycles_bytes);
+  cut("trials.csv", trials_bytes);
+  if (write_spikes_) cut("spikes.bin", spikes_bytes);
+  OpenFiles(std::ios::out | std::ios::app);
 }
 
 void RunRecorder::Begin(const msg::BrainOutput& first, const msg::BrainInput& rates) {
@@ -64,9 +164,7 @@ void RunRecorder::Begin(const msg::BrainOutput& first, const msg::BrainInput& ra
     if (rates.devices()[d].device() == mf_name_) mf_device_ = static_cast<int>(d);
     if (rates.devices()[d].device() == cf_name_) cf_device_ = static_cast<int>(d);
   }
-  // Enough digits to read every double back exactly (the files are compared across runs).
-  cycles_.precision(std::numeric_limits<double>::max_digits10);
-  trials_.precision(std::numeric_limits<double>::max_digits10);
+  // (OpenFiles set enough digits to read every double back exactly: the files are compared.)
   if (first.steps() == 0)
     throw std::runtime_error("BrainOutput of window 0 reports 0 brain steps per window");
   steps_per_window_ = static_cast<int>(first.steps());

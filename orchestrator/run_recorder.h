@@ -1,7 +1,7 @@
 // Writes a run directory while the run goes on (format: docs/run_outputs.md):
 //   spikes.bin   every spike of every population, appended window by window
-//   cycles.csv   one row per window: the loop's signals as the TFs saw them (spec 8.4)
-//   trials.csv   one row per completed trial (spec 8.2 metrics)
+//   cycles.csv   one row per window: the loop's signals as the TFs saw them (docs/model.md §8.4)
+//   trials.csv   one row per completed trial (docs/model.md §8.2 metrics)
 // (summary.json is written by RunExperiment at the end, also for an aborted run.)
 // Everything written so far is flushed at every trial end and by Flush(), so an aborted run keeps
 // all windows before the failure.
@@ -18,25 +18,29 @@
 #include <vector>
 
 #include "common/sha256.h"
+#include "common/state/state_io.h"
 #include "orchestrator/trial_metrics.h"
 #include "vorloop/vorloop_msgs.h"
 
 namespace vorloop::orchestrator {
 
-/// The scalar signals of one window (spec 8.4), as the TFs of that window saw / produced them.
+/// The scalar signals of one window (docs/model.md §8.4), as the TFs of that window saw / produced
+/// them.
 struct CycleSignals {
   double t_s{0}, p_h{0}, v_h{0}, p_e{0}, v_e{0};
   double cmd_head{0}, cmd_eye{0};  // commands produced in this window (act in the next)
   double r_ag{0}, r_an{0};         // read-outs at the end of the window
-  double e{0};                     // gaze error (spec 6.3)
+  double e{0};                     // gaze error (docs/model.md §6.3)
 };
 
 class RunRecorder {
  public:
   /// Opens the files in `dir` (created if needed). The rates of the devices `mf_device` and
   /// `cf_device` go into cycles.csv (columns mf_i, cf_i).
+  /// With `resume`, the files are opened by LoadState (which cuts them back to the checkpoint).
   RunRecorder(const std::filesystem::path& dir, int windows_per_trial, double window_s,
-              double stimulus_hz, bool write_spikes, std::string mf_device, std::string cf_device);
+              double stimulus_hz, bool write_spikes, std::string mf_device, std::string cf_device,
+              bool resume = false);
 
   /// Window k's outputs. `rates` are the rates the TFs of window k produced (for window k+1).
   /// Returns true when the window completed a trial (metrics in trials().back()).
@@ -53,7 +57,15 @@ class RunRecorder {
   std::string RasterSha256();
   void Flush();
 
+  /// Everything needed to continue the files after a checkpoint (call after Flush, at a trial
+  /// end): file sizes, the raster hash in progress, groups, accumulators.
+  void SaveState(state::StateWriter& w);
+  /// Cuts cycles.csv, trials.csv and spikes.bin back to the saved sizes and continues them.
+  /// Throws state::StateError (bad state) or std::runtime_error (a file shorter than saved).
+  void LoadState(state::StateReader& r);
+
  private:
+  void OpenFiles(std::ios::openmode mode);
   void Begin(const msg::BrainOutput& first, const msg::BrainInput& rates);
 
   std::filesystem::path dir_;

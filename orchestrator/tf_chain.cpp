@@ -1,35 +1,28 @@
 #include "orchestrator/tf_chain.h"
 
-#include <array>
-#include <span>
-
-#include "transfer_functions/host/cdr_codec.h"
+#include <algorithm>
 
 namespace vorloop::orchestrator {
 
 namespace {
-struct StreamInfo {
-  const char* port;
-  const char* type;
-  tf::PortDirection direction;
-};
-constexpr std::array<StreamInfo, 4> kStreams{{
-    {"joint_state", "vorloop::msg::JointState", tf::PortDirection::kInput},
-    {"brain_output", "vorloop::msg::BrainOutput", tf::PortDirection::kInput},
-    {"commands", "vorloop::msg::JointCommands", tf::PortDirection::kOutput},
-    {"rates", "vorloop::msg::DeviceRates", tf::PortDirection::kOutput},
-}};
 
-std::string KnownPorts() {
-  std::string s;
-  for (const StreamInfo& k : kStreams)
-    s += std::string(s.empty() ? "" : ", ") + k.port + " (" +
-         (k.direction == tf::PortDirection::kInput ? "input " : "output ") + k.type + ")";
-  return s;
+std::size_t IndexOf(std::vector<Link*>* v, Link* l) {
+  const auto it = std::find(v->begin(), v->end(), l);
+  if (it != v->end()) return static_cast<std::size_t>(it - v->begin());
+  v->push_back(l);
+  return v->size() - 1;
 }
+
+std::string Candidates(const std::vector<Link*>& c) {
+  std::string s;
+  for (Link* l : c) s += (s.empty() ? "" : ", ") + l->name();
+  return s.empty() ? "none" : s;
+}
+
 }  // namespace
 
-TfChain::TfChain(const std::vector<PluginSpec>& plugins, tf::LogSink log) {
+TfChain::TfChain(const std::vector<PluginSpec>& plugins, const std::vector<Link*>& links,
+                 tf::LogSink log) {
   for (const PluginSpec& spec : plugins) {
     auto library = std::make_shared<const tf::PluginLibrary>(spec.library);
     Entry e;
@@ -37,72 +30,96 @@ TfChain::TfChain(const std::vector<PluginSpec>& plugins, tf::LogSink log) {
         library, spec.name, spec.params_yaml, spec.where + ": params of plugin '" + spec.name + "'",
         log);
     std::vector<tf::PortBinding> in, out;
-    for (const tf::PortInfo& port : e.instance->ports()) {
-      std::size_t s = 0;
-      while (s < kStreams.size() && port.name != kStreams[s].port) ++s;
-      if (s == kStreams.size())
-        throw tf::PluginError(
-            spec.where + ": plugin '" + spec.name + "' has port '" + port.name +
-            "', which the orchestrator does not provide; known ports: " + KnownPorts());
-      // Bind with the orchestrator's type for that port: PluginInstance::Bind refuses a
-      // different declared type or direction and names both.
-      const tf::PortBinding b{kStreams[s].port, kStreams[s].type};
-      if (kStreams[s].direction == tf::PortDirection::kInput) {
-        in.push_back(b);
-        e.inputs.push_back(static_cast<Stream>(s));
-      } else {
-        out.push_back(b);
-        e.outputs.push_back(static_cast<Stream>(s));
+    for (const auto& [bound, to] : spec.bind) {
+      bool found = false;
+      std::string ports;
+      for (const tf::PortInfo& port : e.instance->ports()) {
+        found = found || port.name == bound;
+        ports += (ports.empty() ? "" : ", ") + port.name;
       }
+      if (!found)
+        throw tf::PluginError(spec.where + ": plugin '" + spec.name + "': bind." + bound +
+                              " names a port the plugin does not have (its ports: " + ports + ")");
+    }
+    for (const tf::PortInfo& port : e.instance->ports()) {
+      const bool is_input = port.direction == tf::PortDirection::kInput;
+      std::vector<Link*> candidates;
+      for (Link* l : links)
+        if (is_input ? port.type_name == l->output_type() : l->Accepts(port.type_name))
+          candidates.push_back(l);
+      const std::string what = spec.where + ": plugin '" + spec.name + "', " +
+                               (is_input ? "input" : "output") + " port '" + port.name + "' (" +
+                               port.type_name + ")";
+      Link* target = nullptr;
+      if (const auto b = spec.bind.find(port.name); b != spec.bind.end()) {
+        for (Link* l : candidates)
+          if (l->name() == b->second) target = l;
+        if (target == nullptr)
+          throw tf::PluginError(what + ": bind names participant '" + b->second + "', which " +
+                                (is_input ? "does not publish" : "does not read") + " that type; " +
+                                "participants that do: " + Candidates(candidates));
+      } else if (candidates.size() == 1) {
+        target = candidates[0];
+      } else {
+        std::string types;
+        for (Link* l : links)
+          types += (types.empty() ? "" : ", ") + l->name() + " publishes " + l->output_type() +
+                   " and reads " + l->input_type();
+        throw tf::PluginError(
+            what + (candidates.empty()
+                        ? ": no participant " + std::string(is_input ? "publishes" : "reads") +
+                              " this type (" + types + ")"
+                        : ": several participants could bind (" + Candidates(candidates) +
+                              "); choose one with bind: {" + port.name + ": NAME}"));
+      }
+      const tf::PortBinding binding{port.name, port.type_name};
+      if (is_input) {
+        in.push_back(binding);
+        e.inputs.push_back(IndexOf(&sources_, target));
+      } else {
+        out.push_back(binding);
+        e.outputs.push_back(IndexOf(&sinks_, target));
+        e.output_types.push_back(port.type_name);
+      }
+      bindings_.push_back(spec.name + "." + port.name + (is_input ? " <- " : " -> ") +
+                          target->name() + " (" + port.type_name + ")");
     }
     e.instance->Bind(in, out);
+    names_.push_back(spec.name);
     entries_.push_back(std::move(e));
   }
+  source_cdr_.resize(sources_.size());
+  std::size_t max_inputs = 0;
+  for (const Entry& e : entries_) max_inputs = std::max(max_inputs, e.inputs.size());
+  inputs_scratch_.resize(max_inputs);
 }
 
-bool TfChain::Run(uint64_t run_id, uint64_t window, int64_t t_ns,
-                  const msg::JointState& joint_state, const msg::BrainOutput& brain_output,
-                  msg::JointCommands* next_commands, msg::BrainInput* next_brain_input) {
+bool TfChain::Run(uint64_t run_id, uint64_t window, int64_t t_ns) {
   std::string why;
-  if (!tf::EncodeCdr(joint_state, &joint_state_cdr_, &why) ||
-      !tf::EncodeCdr(brain_output, &brain_output_cdr_, &why)) {
-    error_ = "window " + std::to_string(window) + ": cannot encode the TF inputs: " + why;
-    return false;
-  }
-  next_commands->commands().clear();
-  std::size_t n_devices = 0;
-  std::array<std::span<const uint8_t>, 4> inputs;
+  for (std::size_t s = 0; s < sources_.size(); ++s)
+    if (!sources_[s]->EncodeOutput(&source_cdr_[s], &why)) {
+      error_ = "window " + std::to_string(window) + ": cannot encode the output of participant '" +
+               sources_[s]->name() + "' for the TFs: " + why;
+      return false;
+    }
+  for (Link* l : sinks_) l->ClearInput();
   for (Entry& e : entries_) {
-    for (std::size_t i = 0; i < e.inputs.size(); ++i)
-      inputs[i] = e.inputs[i] == Stream::kJointState ? std::span<const uint8_t>(joint_state_cdr_)
-                                                     : std::span<const uint8_t>(brain_output_cdr_);
-    if (!e.instance->Step(run_id, window, t_ns, {inputs.data(), e.inputs.size()})) {
+    for (std::size_t i = 0; i < e.inputs.size(); ++i) inputs_scratch_[i] = source_cdr_[e.inputs[i]];
+    if (!e.instance->Step(run_id, window, t_ns, {inputs_scratch_.data(), e.inputs.size()})) {
       error_ = e.instance->last_error();
       return false;
     }
     for (std::size_t j = 0; j < e.outputs.size(); ++j) {
-      const std::span<const uint8_t> bytes = e.instance->Output(j);
-      bool ok = false;
-      if (e.outputs[j] == Stream::kCommands) {
-        ok = tf::DecodeCdr(bytes, &commands_scratch_, &why);
-        if (ok)
-          for (const msg::JointCommand& c : commands_scratch_.commands())
-            next_commands->commands().push_back(c);
-      } else {
-        auto& devices = next_brain_input->devices();
-        if (devices.size() <= n_devices) devices.resize(n_devices + 1);
-        ok = tf::DecodeCdr(bytes, &devices[n_devices], &why);
-        ++n_devices;
-      }
-      if (!ok) {
+      Link* sink = sinks_[e.outputs[j]];
+      if (!sink->MergeInput(e.output_types[j], e.instance->Output(j), &why)) {
         error_ = "window " + std::to_string(window) + ": plugin '" + e.instance->name() +
-                 "' wrote a malformed '" + kStreams[static_cast<std::size_t>(e.outputs[j])].port +
-                 "' output: " + why;
+                 "' wrote a malformed " + e.output_types[j] + " for participant '" + sink->name() +
+                 "': " + why;
         return false;
       }
     }
   }
-  next_brain_input->devices().resize(n_devices);
+  for (Link* l : sinks_) l->FinishInput();
   return true;
 }
 
@@ -112,6 +129,59 @@ std::vector<std::string> TfChain::Describe() const {
     out.push_back(e.instance->name() + " (" + std::string(e.instance->library().id()) + " " +
                   std::string(e.instance->library().version()) + ")");
   return out;
+}
+
+std::vector<std::string> TfChain::DescribeBindings() const { return bindings_; }
+
+std::string TfChain::UncheckpointablePlugins() const {
+  std::string out;
+  for (const Entry& e : entries_)
+    if (!e.instance->can_save_state())
+      out += std::string(out.empty() ? "" : ", ") + "'" + e.instance->name() + "' (" +
+             std::string(e.instance->library().id()) + ")";
+  return out;
+}
+
+std::vector<std::vector<uint8_t>> TfChain::SaveStates() const {
+  std::vector<std::vector<uint8_t>> out;
+  std::string refused;
+  for (const Entry& e : entries_) {
+    tf::PluginInstance& p = *e.instance;
+    if (p.has_state_extension()) {
+      try {
+        out.push_back(p.SaveState());
+      } catch (const std::exception& ex) {
+        refused += std::string(refused.empty() ? "" : "; ") + ex.what();
+        out.emplace_back();
+      }
+    } else if (p.declares_stateless()) {
+      out.emplace_back();
+    } else {
+      refused += std::string(refused.empty() ? "" : "; ") + "plugin '" + p.name() + "' (" +
+                 std::string(p.library().id()) +
+                 ") has neither the state extension nor declares itself stateless, so its "
+                 "state cannot be checkpointed";
+      out.emplace_back();
+    }
+  }
+  if (!refused.empty()) throw std::runtime_error("transfer functions: " + refused);
+  return out;
+}
+
+void TfChain::LoadStates(const std::vector<std::vector<uint8_t>>& states) {
+  if (states.size() != entries_.size())
+    throw std::runtime_error("transfer functions: the checkpoint has " +
+                             std::to_string(states.size()) + " TF states, the run " +
+                             std::to_string(entries_.size()) + " plugins");
+  for (std::size_t i = 0; i < entries_.size(); ++i) {
+    tf::PluginInstance& p = *entries_[i].instance;
+    if (p.has_state_extension())
+      p.LoadState(states[i]);
+    else if (!states[i].empty())
+      throw std::runtime_error("transfer function '" + p.name() + "': the checkpoint holds " +
+                               std::to_string(states[i].size()) +
+                               " bytes of state but the plugin has no state extension");
+  }
 }
 
 }  // namespace vorloop::orchestrator

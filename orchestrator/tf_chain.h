@@ -1,14 +1,16 @@
-// The transfer functions of a run: plugins loaded in config order and wired to the four streams
-// of the loop by port name:
+// The transfer functions of a run: plugins loaded in config order, their ports bound to the
+// participants' messages by port name and IDL type name (no fixed set of streams):
 //
-//   inputs  (window k, just simulated)        outputs (act during window k+1)
-//   "joint_state"  <- body   JointState        "commands" -> body   JointCommands (merged)
-//   "brain_output" <- brain  BrainOutput       "rates"    -> brain  DeviceRates  (one device each)
+//   input port of type T  <- the output of the participant that publishes T (its window-k result)
+//   output port of type U -> merged into the input of the participant that reads U (window k+1)
 //
-// Port types are checked when binding (a mismatch names the plugin, the port and both types).
-// Run() encodes each input once, steps every plugin in order and merges the outputs: the commands
-// of all plugins are concatenated, every "rates" output becomes one device of the BrainInput.
-// No plugin reads another's output of the same window (spec 1.2: their order is irrelevant).
+// A port binds to the one participant whose output type (inputs) or accepted input type (outputs)
+// equals the port's type; if several qualify, or to choose explicitly, the config's
+// `bind: {port: participant}` names it. Every mismatch is refused at start-up naming the plugin,
+// the port, its type and the candidates.
+// Run() encodes each bound participant output once, steps every plugin in order and merges its
+// outputs. No plugin reads another's output of the same window (docs/model.md §1.2: their order
+// is irrelevant).
 //
 // Threads: the orchestrator's loop thread only. Run() does not throw; after the first window it
 // does not allocate unless message sizes grow (decoding into reused message objects).
@@ -16,42 +18,60 @@
 
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
 #include "orchestrator/experiment_config.h"
+#include "orchestrator/link.h"
 #include "transfer_functions/host/plugin_host.h"
-#include "vorloop/vorloop_msgs.h"
 
 namespace vorloop::orchestrator {
 
 class TfChain {
  public:
-  /// Loads, creates and binds every plugin. Throws tf::PluginError naming the plugin (and port).
-  explicit TfChain(const std::vector<PluginSpec>& plugins, tf::LogSink log = tf::LogToStderr);
+  /// Loads, creates and binds every plugin against `links`. Throws tf::PluginError naming the
+  /// plugin (and port).
+  TfChain(const std::vector<PluginSpec>& plugins, const std::vector<Link*>& links,
+          tf::LogSink log = tf::LogToStderr);
 
-  /// Evaluates all TFs on window `window`'s outputs at TF time `t_ns` (spec 1.2: the start of
-  /// that window) and writes the inputs of window + 1. Returns false with error() naming the
-  /// plugin, the window and the cause.
-  [[nodiscard]] bool Run(uint64_t run_id, uint64_t window, int64_t t_ns,
-                         const msg::JointState& joint_state, const msg::BrainOutput& brain_output,
-                         msg::JointCommands* next_commands, msg::BrainInput* next_brain_input);
+  /// Evaluates all TFs on window `window`'s outputs at TF time `t_ns` (docs/model.md §1.2: the
+  /// start of that window) and writes the inputs of window + 1 into the links. Returns false
+  /// with error() naming the plugin, the window and the cause.
+  [[nodiscard]] bool Run(uint64_t run_id, uint64_t window, int64_t t_ns);
 
   const std::string& error() const { return error_; }
   std::size_t size() const { return entries_.size(); }
   /// "name (id version)" of every plugin, for summary.json.
   std::vector<std::string> Describe() const;
+  /// "plugin.port -> participant (type)" for every binding, for summary.json and messages.
+  std::vector<std::string> DescribeBindings() const;
+
+  /// The TFs' states for a checkpoint: one entry per plugin (empty bytes for a stateless one).
+  /// Throws std::runtime_error naming every plugin whose state cannot be saved (it keeps state
+  /// but has no state extension, or its save failed).
+  std::vector<std::vector<uint8_t>> SaveStates() const;
+  /// The plugins whose state cannot be saved (no state extension, not declared stateless), as
+  /// "'name' (id), ..."; empty if every plugin can be checkpointed.
+  std::string UncheckpointablePlugins() const;
+  /// Restores what SaveStates returned. Throws naming the plugin.
+  void LoadStates(const std::vector<std::vector<uint8_t>>& states);
+  const std::vector<std::string>& names() const { return names_; }
 
  private:
-  enum class Stream { kJointState, kBrainOutput, kCommands, kRates };
   struct Entry {
     std::unique_ptr<tf::PluginInstance> instance;
-    std::vector<Stream> inputs;   // Bind order
-    std::vector<Stream> outputs;  // Bind order
+    std::vector<std::size_t> inputs;   // per bound input: index into sources_
+    std::vector<std::size_t> outputs;  // per bound output: index into sinks_
+    std::vector<std::string> output_types;
   };
   std::vector<Entry> entries_;
-  std::vector<uint8_t> joint_state_cdr_, brain_output_cdr_;
-  msg::JointCommands commands_scratch_;
+  std::vector<std::string> names_;
+  std::vector<std::string> bindings_;
+  std::vector<Link*> sources_;  // links whose output some TF reads
+  std::vector<Link*> sinks_;    // links whose input some TF writes
+  std::vector<std::vector<uint8_t>> source_cdr_;
+  std::vector<std::span<const uint8_t>> inputs_scratch_;
   std::string error_;
 };
 

@@ -60,4 +60,47 @@ bool TrialAccumulator::AddWindow(int64_t window, double v_head_rad_s, double v_e
   return true;
 }
 
+void TrialAccumulator::SaveState(state::StateWriter& w) const {
+  w.Begin("trial_accumulator", 1);
+  w.Put("n", n_);
+  w.PutVec("sums", std::vector<double>{abs_sum_, h_sin_, h_cos_, e_sin_, e_cos_});
+  w.PutVec("counts", counts_);
+  w.Put("n_trials", static_cast<uint64_t>(trials_.size()));
+  for (const TrialMetrics& m : trials_) {
+    w.Put("trial", m.trial);
+    w.PutVec("metrics", std::vector<double>{m.mae_rad_s, m.vor_gain, m.vor_phase_deg});
+    w.PutVec("rates_hz", m.rates_hz);
+  }
+}
+
+void TrialAccumulator::LoadState(state::StateReader& r) {
+  r.Begin("trial_accumulator", 1);
+  r.Get("n", &n_);
+  std::vector<double> sums(5);
+  r.GetVec("sums", &sums);
+  abs_sum_ = sums[0];
+  h_sin_ = sums[1];
+  h_cos_ = sums[2];
+  e_sin_ = sums[3];
+  e_cos_ = sums[4];
+  r.GetVec("counts", &counts_);
+  const auto n_trials = r.Get<uint64_t>("n_trials");
+  if (n_trials > 10'000'000)
+    r.Fail("n_trials", "a plausible trial count", std::to_string(n_trials));
+  trials_.clear();
+  for (uint64_t t = 0; t < n_trials; ++t) {
+    TrialMetrics m;
+    r.Get("trial", &m.trial);
+    std::vector<double> v(3);
+    r.GetVec("metrics", &v);
+    m.mae_rad_s = v[0];
+    m.vor_gain = v[1];
+    m.vor_phase_deg = v[2];
+    m.rates_hz.resize(groups_.size());
+    r.GetVec("rates_hz", &m.rates_hz);
+    trials_.push_back(m);
+  }
+  last_ = trials_.empty() ? TrialMetrics{} : trials_.back();
+}
+
 }  // namespace vorloop::orchestrator

@@ -1,14 +1,17 @@
-// Per-trial metrics of the r-VOR experiment (spec 8.2), accumulated window by window.
+// Per-trial metrics of the r-VOR experiment (docs/model.md §8.2), accumulated window by window.
 //
 // A trial is one period of the 1 Hz head rotation: trial k (1-based) covers windows 100(k-1) ...
 // 100k-1. Velocities are those seen by the transfer functions of each window (rad/s); t_s is the TF
-// time argument T_n = n * window (the start of the window that has just been simulated, spec 1.2).
+// time argument T_n = n * window (the start of the window that has just been simulated,
+// docs/model.md §1.2).
 #pragma once
 
 #include <cstdint>
 #include <span>
 #include <string>
 #include <vector>
+
+#include "common/state/state_io.h"
 
 namespace vorloop::orchestrator {
 
@@ -43,6 +46,10 @@ class TrialAccumulator {
                  std::span<const int64_t> spike_counts);
 
   const TrialMetrics& last() const { return last_; }
+  /// Everything accumulated so far (running sums and finished trials), for checkpoints.
+  void SaveState(state::StateWriter& w) const;
+  /// Throws state::StateError if the state has another number of rate groups.
+  void LoadState(state::StateReader& r);
   const std::vector<TrialMetrics>& trials() const { return trials_; }
   const std::vector<RateGroup>& groups() const { return groups_; }
 

@@ -5,7 +5,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 build=${1:-$here/build}
 shift || true
-# Stale Fast DDS shared-memory segments of crashed processes can disturb DDS tests (toolchain note §0 #18).
+# Stale Fast DDS shared-memory segments of crashed processes can disturb DDS tests (docs/build.md).
 command -v fastdds >/dev/null 2>&1 && fastdds shm clean >/dev/null 2>&1 || true
 cd "$build"
 ctest --output-on-failure --label-exclude bench -j"$(nproc)" "$@"

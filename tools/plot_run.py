@@ -34,7 +34,7 @@ except ImportError as import_error:
     )
     sys.exit(2)
 
-# Run layout constants (spec 1.2/1.3): 10 ms windows, 100 windows per 1 s trial.
+# Run layout constants (docs/model.md §1.2/1.3): 10 ms windows, 100 windows per 1 s trial.
 WINDOW_S = 0.01
 WINDOWS_PER_TRIAL = 100
 TRIAL_MS = 1000.0
@@ -273,7 +273,7 @@ def load_spikes(path):
 
 
 def choose_trials(n_trials):
-    """First, ~20th (spec 8.1: 'middle, ~20 s') and last trial, without duplicates."""
+    """First, ~20th (docs/model.md §8.1: 'middle, ~20 s') and last trial, without duplicates."""
     if n_trials <= 0:
         return []
     middle = 20 if n_trials >= 21 else (n_trials + 1) // 2
@@ -483,7 +483,7 @@ def fig3d_rasters(spikes, chosen, n_trials, partial_last, title, out_dir, writte
 def page_direction(yaw_rad):
     """Top view with the face's forward direction up the page and z towards the viewer.
 
-    Model frame (spec 7.1): x backward, y right, z up, so forward = -x points up and +y points
+    Model frame (docs/model.md §7.1): x backward, y right, z up, so forward = -x points up and +y points
     right on the page; a positive (counter-clockwise) yaw turns the ray to the left.
     Returns (page_right, page_up) = (y, -x) of the unit direction.
     """
@@ -519,7 +519,7 @@ def draw_head(ax, p_h, p_e):
 
 
 def fig4_topview(cycles, first, last, n_trials, title, out_dir, written):
-    # Snapshots where the head is far from straight ahead (p_h = -0.8 sin(2 pi t), spec 6.1):
+    # Snapshots where the head is far from straight ahead (p_h = -0.8 sin(2 pi t), docs/model.md §6.1):
     # a quarter and an eighth of a period on either side.
     phases = [0.125, 0.25, 0.625, 0.75]
     stages = [(first, "before learning"), (last, "after learning")] if last != first else [

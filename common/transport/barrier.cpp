@@ -5,6 +5,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <stdexcept>
+
+#include "common/transport/state_chunks.h"
 
 namespace vorloop::transport {
 namespace {
@@ -36,9 +39,18 @@ ServerLink::ServerLink(Participant& p, std::string name, uint64_t run_id)
     : participant_(p), name_(std::move(name)), run_id_(run_id) {
   const TransportConfig& cfg = p.config();
   hello_reader_ = p.MakeReader<msg::ServerHello>(topics::Hello(name_), cfg.latched_reader_profile);
+  state_writer_ =
+      p.MakeWriter<msg::StateRequest>(topics::StateRequest(name_), cfg.state_writer_profile);
+  state_reader_ =
+      p.MakeReader<msg::StateReply>(topics::StateReply(name_), cfg.state_reader_profile);
+  state_waitset_.attach_condition(state_reader_->condition());
+  state_waitset_.attach_condition(state_writer_->condition());
 }
 
-ServerLink::~ServerLink() = default;
+ServerLink::~ServerLink() {
+  state_waitset_.detach_condition(state_writer_->condition());
+  state_waitset_.detach_condition(state_reader_->condition());
+}
 
 std::string ServerLink::LastStatusText() const {
   if (!have_last_reply_) return "no reply yet";
@@ -46,6 +58,196 @@ std::string ServerLink::LastStatusText() const {
                   std::to_string(last_reply_.window());
   if (!last_reply_.detail().empty()) s += " (" + last_reply_.detail() + ")";
   return s;
+}
+
+// ---------------------------------------------------------------------------------------------
+// ServerLink: saving and restoring state (not on the hot path: it allocates freely)
+
+namespace {
+
+// Setup waits sleep at most this long before they look at the watched process again (a pidfd
+// cannot be put into a DDS WaitSet; samples and discovery changes wake them at once).
+constexpr auto kStatePoll = std::chrono::milliseconds(5);
+
+}  // namespace
+
+bool ServerLink::state_endpoints_matched() const {
+  return state_writer_->matched_readers() > 0 && state_reader_->matched_writers() > 0;
+}
+
+std::string ServerLink::StateTransferBroken() {
+  if (process_ != nullptr) {
+    if (const auto st = process_->Poll()) {
+      return "server process exited: " + st->Describe() + " (pid " +
+             std::to_string(process_->pid()) + ")";
+    }
+  }
+  const int matched = state_reader_->matched_writers();
+  const int alive = state_reader_->alive_writers();
+  state_seen_matched_ = state_seen_matched_ || matched > 0;
+  state_seen_alive_ = state_seen_alive_ || alive > 0;
+  if (state_seen_matched_ && matched == 0) {
+    return "the server left the DDS domain (its state reply writer was unmatched)";
+  }
+  if (state_seen_alive_ && alive == 0) return "the server lost DDS liveliness";
+  return {};
+}
+
+void ServerLink::WaitStateMatched(Clock::time_point deadline, std::chrono::nanoseconds timeout,
+                                  const std::string& what) {
+  for (;;) {
+    if (state_endpoints_matched()) return;
+    if (std::string broken = StateTransferBroken(); !broken.empty()) {
+      throw std::runtime_error(what + " failed: " + broken);
+    }
+    const auto now = Clock::now();
+    if (now >= deadline) {
+      throw std::runtime_error(
+          what + " failed: timed out after " + Ms(timeout) +
+          " waiting for the server's state endpoints (" + topics::StateRequest(name_) + ": " +
+          std::to_string(state_writer_->matched_readers()) + " readers, " +
+          topics::StateReply(name_) + ": " + std::to_string(state_reader_->matched_writers()) +
+          " writers); is the server running?");
+    }
+    dds::ConditionSeq active;
+    state_waitset_.wait(active,
+                        ToDdsDuration(std::min<Clock::duration>(deadline - now, kStatePoll)));
+  }
+}
+
+bool ServerLink::TakeStateReply(uint64_t id) {
+  while (state_reader_->Take(&state_reply_)) {
+    if (state_reply_.run_id() == run_id_ && state_reply_.request_id() == id) return true;
+  }
+  return false;
+}
+
+void ServerLink::WaitStateReply(uint64_t id, Clock::time_point deadline,
+                                std::chrono::nanoseconds timeout, const std::string& what,
+                                const std::string& progress) {
+  for (;;) {
+    if (TakeStateReply(id)) return;
+    if (std::string broken = StateTransferBroken(); !broken.empty()) {
+      throw std::runtime_error(what + " failed: " + broken + " (" + progress + ")");
+    }
+    const auto now = Clock::now();
+    if (now >= deadline) {
+      throw std::runtime_error(what + " failed: timed out after " + Ms(timeout) + " (" + progress +
+                               "); last step status: " + LastStatusText());
+    }
+    dds::ConditionSeq active;
+    state_waitset_.wait(active,
+                        ToDdsDuration(std::min<Clock::duration>(deadline - now, kStatePoll)));
+  }
+}
+
+std::vector<uint8_t> ServerLink::SaveState(uint64_t window, std::chrono::nanoseconds timeout) {
+  const auto deadline = Clock::now() + timeout;
+  const std::string what =
+      "SaveState(window " + std::to_string(window) + ") of server '" + name_ + "'";
+  WaitStateMatched(deadline, timeout, what);
+  const uint64_t id = next_request_id_++;
+  state_request_.run_id(run_id_);
+  state_request_.server(name_);
+  state_request_.request_id(id);
+  state_request_.op(msg::STATE_SAVE);
+  state_request_.window(window);
+  state_request_.chunk(0);
+  state_request_.n_chunks(1);
+  state_request_.data().clear();
+  if (!state_writer_->Write(state_request_)) {
+    throw std::runtime_error(what + " failed: could not publish the request on " +
+                             topics::StateRequest(name_) + " (DDS write failed)");
+  }
+  std::vector<uint8_t> state;
+  uint32_t n_chunks = 0;
+  for (uint32_t next = 0; next == 0 || next < n_chunks; ++next) {
+    WaitStateReply(
+        id, deadline, timeout, what,
+        next == 0 ? std::string("no reply yet")
+                  : std::to_string(next) + " of " + std::to_string(n_chunks) + " chunks received");
+    const msg::StateReply& r = state_reply_;
+    if (r.status() != msg::STEP_OK) {
+      expected_window_ = r.window();
+      throw std::runtime_error(what + " failed: " + ToString(r.status()) + ": " + r.detail());
+    }
+    if (next == 0) {
+      n_chunks = r.n_chunks();
+      if (n_chunks == 0 || n_chunks > kMaxStateChunks) {
+        throw std::runtime_error(what + " failed: the server announced " +
+                                 std::to_string(n_chunks) + " chunks (expected 1.." +
+                                 std::to_string(kMaxStateChunks) + ")");
+      }
+      // Reserve for the announced size, but never more than 64 MiB on the word of one sample.
+      state.reserve(std::min<size_t>(size_t{n_chunks} * kStateChunkBytes, size_t{64} << 20));
+    }
+    if (r.chunk() != next || r.n_chunks() != n_chunks || r.window() != window ||
+        r.data().size() > kStateChunkBytes) {
+      throw std::runtime_error(
+          what + " failed: inconsistent reply: chunk " + std::to_string(r.chunk()) + " of " +
+          std::to_string(r.n_chunks()) + " for window " + std::to_string(r.window()) + " with " +
+          std::to_string(r.data().size()) + " bytes, expected chunk " + std::to_string(next) +
+          " of " + std::to_string(n_chunks) + " for window " + std::to_string(window) +
+          " with at most " + std::to_string(kStateChunkBytes) + " bytes");
+    }
+    state.insert(state.end(), r.data().begin(), r.data().end());
+  }
+  expected_window_ = state_reply_.window();
+  state_config_sha256_ = state_reply_.config_sha256();
+  std::vector<uint8_t>().swap(state_reply_.data());  // do not keep a chunk's capacity around
+  return state;
+}
+
+void ServerLink::LoadState(uint64_t window, std::span<const uint8_t> bytes,
+                           std::chrono::nanoseconds timeout) {
+  const auto deadline = Clock::now() + timeout;
+  const std::string what = "LoadState(window " + std::to_string(window) + ", " +
+                           std::to_string(bytes.size()) + " bytes) of server '" + name_ + "'";
+  if (bytes.size() > kMaxStateBytes) {
+    throw std::runtime_error(what + " failed: the state exceeds the limit of " +
+                             std::to_string(kMaxStateBytes) + " bytes");
+  }
+  WaitStateMatched(deadline, timeout, what);
+  const uint64_t id = next_request_id_++;
+  const uint32_t n_chunks = StateChunkCount(bytes.size());
+  state_request_.run_id(run_id_);
+  state_request_.server(name_);
+  state_request_.request_id(id);
+  state_request_.op(msg::STATE_LOAD);
+  state_request_.window(window);
+  state_request_.n_chunks(n_chunks);
+  bool answered = false;  // the server refused early (its reply is in state_reply_)
+  for (uint32_t i = 0; i < n_chunks && !answered; ++i) {
+    const size_t begin = size_t{i} * kStateChunkBytes;
+    const size_t end = std::min(bytes.size(), begin + kStateChunkBytes);
+    state_request_.chunk(i);
+    state_request_.data().assign(bytes.begin() + static_cast<std::ptrdiff_t>(begin),
+                                 bytes.begin() + static_cast<std::ptrdiff_t>(end));
+    if (!state_writer_->Write(state_request_)) {
+      std::string broken = StateTransferBroken();
+      throw std::runtime_error(what + " failed: could not publish chunk " + std::to_string(i) +
+                               " of " + std::to_string(n_chunks) + " on " +
+                               topics::StateRequest(name_) + " (DDS write failed" +
+                               (broken.empty() ? "" : ": " + broken) + ")");
+    }
+    // A refusal comes after the first chunk: stop sending the rest.
+    answered = TakeStateReply(id);
+  }
+  std::vector<uint8_t>().swap(state_request_.data());
+  if (!answered) {
+    WaitStateReply(id, deadline, timeout, what,
+                   "all " + std::to_string(n_chunks) + " chunks sent, no reply yet");
+  }
+  const msg::StateReply& r = state_reply_;
+  expected_window_ = r.window();
+  if (r.status() != msg::STEP_OK) {
+    throw std::runtime_error(what + " failed: " + ToString(r.status()) + ": " + r.detail());
+  }
+  if (r.window() != window) {
+    throw std::runtime_error(what + " failed: the server confirmed, but expects window " +
+                             std::to_string(r.window()) + " next");
+  }
+  state_config_sha256_ = r.config_sha256();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -98,7 +300,7 @@ void Barrier::WatchProcesses() {
   }
 }
 
-void Barrier::Wait(Clock::time_point deadline) {
+void Barrier::Sleep(Clock::time_point deadline) {
   dds::ConditionSeq active;
   waitset_.wait(active, ToDdsDuration(deadline - Clock::now()));
   if (process_exited_.get_trigger_value()) process_exited_.set_trigger_value(false);
@@ -140,6 +342,7 @@ BarrierResult Barrier::WaitReady() {
         if (l.hello_.state() == msg::SERVER_READY) {
           l.ready_ = true;
           next_window_ = l.hello_.next_window();
+          l.expected_window_ = l.hello_.next_window();
         }
       }
       if (l.process_ != nullptr) {
@@ -150,7 +353,9 @@ BarrierResult Barrier::WaitReady() {
                       ") exited before it was ready: " + st->Describe()};
         }
       }
-      const bool matched = l.step_matched_readers() > 0 && l.result_matched_writers() > 0;
+      // The state endpoints too, so that a SaveState/LoadState right after does not wait.
+      const bool matched = l.step_matched_readers() > 0 && l.result_matched_writers() > 0 &&
+                           l.state_endpoints_matched();
       if (l.ready_ && matched) ++ready;
     }
     if (ready == links_.size() && shutdown_->matched_readers() >= static_cast<int>(links_.size())) {
@@ -178,7 +383,9 @@ BarrierResult Barrier::WaitReady() {
       std::string state;
       for (ServerLink* l : links_) {
         state += " '" + l->name_ + "': step " + std::to_string(l->step_matched_readers()) +
-                 ", result " + std::to_string(l->result_matched_writers()) + ";";
+                 ", result " + std::to_string(l->result_matched_writers()) + ", state " +
+                 std::to_string(l->state_writer_->matched_readers()) + "/" +
+                 std::to_string(l->state_reader_->matched_writers()) + ";";
       }
       failed_ = true;
       return {false,
@@ -190,7 +397,7 @@ BarrierResult Barrier::WaitReady() {
                   std::to_string(links_.size()) + ")"};
     }
     // Start-up only: discovery progress is polled at 5 ms (no per-window cost).
-    Wait(std::min(deadline, Clock::now() + std::chrono::milliseconds(5)));
+    Sleep(std::min(deadline, Clock::now() + std::chrono::milliseconds(5)));
     ClearStatuses();
   }
 }
@@ -207,16 +414,24 @@ void Barrier::ClearStatuses() {
 }
 
 BarrierResult Barrier::Step(uint64_t window) {
+  BarrierResult r = Send(window);
+  if (!r.ok) return r;
+  return Wait(window);
+}
+
+BarrierResult Barrier::Send(uint64_t window) {
   if (failed_) return {false, window, {}, "the barrier has already failed; the run is over"};
-  if (window != next_window_) {
+  if (in_flight_ || window != next_window_) {
     failed_ = true;
-    return {false,
-            window,
-            {},
-            "Barrier::Step(" + std::to_string(window) + ") out of order: expected window " +
-                std::to_string(next_window_)};
+    return {
+        false,
+        window,
+        {},
+        "Barrier::Send(" + std::to_string(window) + ") out of order: " +
+            (in_flight_ ? "window " + std::to_string(next_window_) + " was sent and not waited for"
+                        : "expected window " + std::to_string(next_window_))};
   }
-  const auto t0 = Clock::now();
+  send_start_ = Clock::now();
   const auto duration_ns = static_cast<uint64_t>(opts_.window_duration.count());
   for (ServerLink* l : links_) {
     l->done_at_ = {};
@@ -227,9 +442,31 @@ BarrierResult Barrier::Step(uint64_t window) {
                   l->name_ + "' (DDS write failed); last status: " + l->LastStatusText()};
     }
   }
-  const auto t_sent = Clock::now();
-  timings_.send.Record(t_sent - t0);
-  const auto deadline = t_sent + opts_.reply_timeout;
+  sent_at_ = Clock::now();
+  timings_.send.Record(sent_at_ - send_start_);
+  in_flight_ = true;
+  return {true, window, {}, {}};
+}
+
+BarrierResult Barrier::Wait(uint64_t window) {
+  if (failed_) return {false, window, {}, "the barrier has already failed; the run is over"};
+  if (!in_flight_ || window != next_window_) {
+    failed_ = true;
+    return {false,
+            window,
+            {},
+            "Barrier::Wait(" + std::to_string(window) + ") out of order: " +
+                (in_flight_ ? "window " + std::to_string(next_window_) + " is in flight"
+                            : "no window was sent (call Send first)")};
+  }
+  const auto wait_start = Clock::now();
+  // The reply timeout counts from the end of Send: the caller's own work in between is part of it.
+  const auto deadline = sent_at_ + opts_.reply_timeout;
+  const auto fail = [this](BarrierResult r) {
+    failed_ = true;
+    in_flight_ = false;
+    return r;
+  };
 
   size_t done = 0;
   for (;;) {
@@ -243,45 +480,67 @@ BarrierResult Barrier::Step(uint64_t window) {
       }
       if (l.TakeResult(window, &l.last_reply_)) {
         l.have_last_reply_ = true;
+        l.expected_window_ = l.last_reply_.expected_window();
         if (l.last_reply_.status() != msg::STEP_OK) {
-          failed_ = true;
-          return {false, window, l.name_,
-                  "server '" + l.name_ + "' failed window " + std::to_string(window) + ": " +
-                      l.LastStatusText()};
+          return fail({false, window, l.name_,
+                       "server '" + l.name_ + "' failed window " + std::to_string(window) + ": " +
+                           l.LastStatusText()});
         }
         l.done_at_ = Clock::now();
-        timings_.wait[i].Record(l.done_at_ - t_sent);
+        timings_.wait[i].Record(l.done_at_ - sent_at_);
         timings_.compute[i].Record(std::chrono::nanoseconds(l.last_reply_.compute_ns()));
         ++done;
         continue;
       }
       std::string dead = CheckAlive(i);
-      if (!dead.empty()) {
-        failed_ = true;
-        return {false, window, l.name_, std::move(dead)};
-      }
+      if (!dead.empty()) return fail({false, window, l.name_, std::move(dead)});
     }
     if (done == links_.size()) break;
     if (Clock::now() >= deadline) {
       for (ServerLink* l : links_) {
         if (l->done_at_ != Clock::time_point{}) continue;
-        failed_ = true;
-        return {false, window, l->name_,
-                "server '" + l->name_ + "' did not complete window " + std::to_string(window) +
-                    " within " + Ms(opts_.reply_timeout) + "; last status: " + l->LastStatusText()};
+        return fail({false, window, l->name_,
+                     "server '" + l->name_ + "' did not complete window " + std::to_string(window) +
+                         " within " + Ms(opts_.reply_timeout) +
+                         "; last status: " + l->LastStatusText()});
       }
     }
-    Wait(deadline);
+    Sleep(deadline);
   }
-  timings_.round_trip.Record(Clock::now() - t0);
+  const auto t_done = Clock::now();
+  timings_.round_trip.Record(t_done - send_start_);
+  timings_.blocked.Record(t_done - wait_start);
+  in_flight_ = false;
   ++next_window_;
+  return {true, window, {}, {}};
+}
+
+BarrierResult Barrier::ResumeAt(uint64_t window) {
+  const std::string what = "Barrier::ResumeAt(" + std::to_string(window) + ") refused: ";
+  if (failed_) return {false, window, {}, what + "the barrier has already failed"};
+  if (in_flight_) {
+    return {false,
+            window,
+            {},
+            what + "window " + std::to_string(next_window_) + " was sent and not waited for"};
+  }
+  for (ServerLink* l : links_) {
+    if (l->expected_window_ != window) {
+      return {false, window, l->name_,
+              what + "server '" + l->name_ + "' expects window " +
+                  std::to_string(l->expected_window_) + " next (load its state for window " +
+                  std::to_string(window) + " first)"};
+    }
+  }
+  next_window_ = window;
   return {true, window, {}, {}};
 }
 
 std::vector<std::string> Barrier::Shutdown(const std::string& reason) {
   msg::Shutdown sd;
   sd.run_id(links_[0]->run_id_);
-  sd.window(next_window_ == 0 ? 0 : next_window_ - 1);
+  // The window in flight (sent, not waited for), else the last one completed.
+  sd.window(in_flight_ || next_window_ == 0 ? next_window_ : next_window_ - 1);
   sd.server("");
   sd.reason(reason);
   shutdown_->Write(sd);
@@ -298,14 +557,15 @@ std::vector<std::string> Barrier::Shutdown(const std::string& reason) {
       if (!l->stopped_ && !exited) pending.push_back(l->name_);
     }
     if (pending.empty() || Clock::now() >= deadline) return pending;
-    Wait(std::min(deadline, Clock::now() + std::chrono::milliseconds(5)));
+    Sleep(std::min(deadline, Clock::now() + std::chrono::milliseconds(5)));
     ClearStatuses();
   }
 }
 
 std::string Barrier::TimingsJson() const {
   std::string s = "{\"send\":" + timings_.send.ToJson() +
-                  ",\"round_trip\":" + timings_.round_trip.ToJson() + ",\"wait\":{";
+                  ",\"round_trip\":" + timings_.round_trip.ToJson() +
+                  ",\"blocked\":" + timings_.blocked.ToJson() + ",\"wait\":{";
   for (size_t i = 0; i < links_.size(); ++i) {
     s += (i ? ",\"" : "\"") + links_[i]->name_ + "\":" + timings_.wait[i].ToJson();
   }

@@ -1,24 +1,31 @@
 // Client side of the lockstep protocol (v2; the orchestrator): one ServerClient per server, and a
 // Barrier that advances all of them through window k together:
 //
-//   Step(k): for every server: publish one step sample {StepRequest k, input k}
-//            -> the servers run in parallel
-//            -> wait until every server has delivered its result sample {StepReply k, output k}
-//               with STEP_OK, or fail: a refusal or failure status, a reply timeout, a server
-//               process that exited (pidfd), or a server whose writers were unmatched or lost
-//               liveliness (DDS). A failure names the server, the window and its last status.
+//   Step(k) = Send(k) + Wait(k):
+//   Send(k): for every server: publish one step sample {StepRequest k, input k}
+//            -> the servers run in parallel (the caller may do in-process work now)
+//   Wait(k): wait until every server has delivered its result sample {StepReply k, output k}
+//            with STEP_OK, or fail: a refusal or failure status, a reply timeout, a server
+//            process that exited (pidfd), or a server whose writers were unmatched or lost
+//            liveliness (DDS). A failure names the server, the window and its last status.
 //
-// Nothing here depends on wall-clock time except the timeouts. Step() never hangs: every wait is
-// bounded by BarrierOptions::reply_timeout. After a failure the caller calls Shutdown() (stops
+// Between windows (after Wait, before the next Send), ServerLink::SaveState/LoadState fetch or
+// replace one server's complete state (checkpoint/resume, vl/<server>/state_*), and
+// Barrier::ResumeAt(k) lets a barrier over servers whose state was just loaded continue at k.
+//
+// Nothing here depends on wall-clock time except the timeouts. Send/Wait never hang: every wait
+// is bounded by BarrierOptions::reply_timeout. After a failure the caller calls Shutdown() (stops
 // the servers that are still alive) and destroys the ChildProcesses (kills what remains).
 //
-// Threads: one thread owns the Barrier and its clients. A helper thread only watches the server
-// processes' pidfds and wakes the owner (GuardCondition); it touches nothing else.
+// Threads: one thread owns the Barrier and its clients (also for SaveState/LoadState). A helper
+// thread only watches the server processes' pidfds and wakes the owner (GuardCondition); it
+// touches nothing else.
 #pragma once
 
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
@@ -49,6 +56,23 @@ class ServerLink {
   std::string LastStatusText() const;
   /// Wall time the server reported for its last window (StepReply.compute_ns), 0 before the first.
   uint64_t last_compute_ns() const { return have_last_reply_ ? last_reply_.compute_ns() : 0; }
+  /// The window the server expects next, as it last reported it (ServerHello, StepReply or
+  /// StateReply); 0 before it reported anything.
+  uint64_t expected_window() const { return expected_window_; }
+
+  /// [setup, between windows] The server's complete state before window `window`, which must be
+  /// the window it expects next (i.e. the state between window-1 and window). The bytes are the
+  /// server's own format, reassembled from its chunks. Throws std::runtime_error with a complete
+  /// message (server, window, and the server's detail, "timed out after N ms" or "server process
+  /// exited: ...") if the server refuses, fails, exits or does not answer within `timeout`.
+  std::vector<uint8_t> SaveState(uint64_t window, std::chrono::nanoseconds timeout);
+  /// [setup, between windows] Sends `bytes` (from SaveState of the same kind of server) to the
+  /// server, which loads them and then expects window `window` next. Throws like SaveState;
+  /// after a failure the server keeps its previous state and expected window.
+  void LoadState(uint64_t window, std::span<const uint8_t> bytes, std::chrono::nanoseconds timeout);
+  /// The configuration hash (hex SHA-256) the server reported with its last state reply, to be
+  /// stored with a checkpoint and compared on resume; "" before the first state reply.
+  const std::string& state_config_sha256() const { return state_config_sha256_; }
 
  protected:
   ServerLink(Participant& p, std::string name, uint64_t run_id);
@@ -66,6 +90,22 @@ class ServerLink {
 
  private:
   friend class Barrier;
+  using Clock = std::chrono::steady_clock;
+  // State transfer helpers; `what` starts every error message ("SaveState(window 5) of server
+  // 'brain'"). They throw std::runtime_error.
+  void WaitStateMatched(Clock::time_point deadline, std::chrono::nanoseconds timeout,
+                        const std::string& what);
+  /// Takes state replies until one of request `id` is in state_reply_ (stale ones are dropped);
+  /// non-blocking. Returns whether one was found.
+  bool TakeStateReply(uint64_t id);
+  /// Waits for the next state reply of request `id` (see TakeStateReply) until `deadline`.
+  /// `progress` is appended to a timeout message.
+  void WaitStateReply(uint64_t id, Clock::time_point deadline, std::chrono::nanoseconds timeout,
+                      const std::string& what, const std::string& progress);
+  /// A failure detail if the watched process exited or the server's state writer is gone, else "".
+  std::string StateTransferBroken();
+  bool state_endpoints_matched() const;
+
   Participant& participant_;
   std::string name_;
   uint64_t run_id_;
@@ -77,7 +117,18 @@ class ServerLink {
   msg::StepReply last_reply_;
   bool have_last_reply_{false};
   bool seen_alive_{false};
-  std::chrono::steady_clock::time_point done_at_{};
+  uint64_t expected_window_{0};
+  Clock::time_point done_at_{};
+
+  std::unique_ptr<Writer<msg::StateRequest>> state_writer_;
+  std::unique_ptr<Reader<msg::StateReply>> state_reader_;
+  dds::WaitSet state_waitset_;       // state reader (data, discovery) and writer (matched)
+  msg::StateRequest state_request_;  // scratch, reused
+  msg::StateReply state_reply_;      // the taken sample
+  uint64_t next_request_id_{1};
+  bool state_seen_matched_{false};
+  bool state_seen_alive_{false};
+  std::string state_config_sha256_;
 };
 
 /// A client for one server with input type In and output type Out (on the wire: StepOf<In> and
@@ -146,11 +197,16 @@ struct BarrierResult {
   std::string detail;  // complete message: server, window, last status, cause
 };
 
-/// Per-stage timings of Step(), in nanoseconds.
+/// Per-stage timings of the windows, in nanoseconds. A server is "done" when Wait() takes its
+/// result: if the caller works between Send() and Wait() longer than a server, that server's
+/// result is taken only when Wait() starts, so `wait` and `round_trip` then include the caller's
+/// work (they measure the window's critical path) and `blocked` tells how long the caller actually
+/// waited for servers. With Step() (no work in between) blocked = round_trip - send.
 struct BarrierTimings {
-  LogHistogram send;                  // writing all inputs and requests
-  LogHistogram round_trip;            // Step() start -> the last server done
-  std::vector<LogHistogram> wait;     // per server (Barrier order): end of send -> that server done
+  LogHistogram send;                  // Send(): writing all inputs and requests
+  LogHistogram round_trip;            // Send() start -> the last server done
+  LogHistogram blocked;               // Wait() start -> the last server done
+  std::vector<LogHistogram> wait;     // per server (Barrier order): end of Send -> that server done
   std::vector<LogHistogram> compute;  // per server: compute_ns reported in its replies
 };
 
@@ -164,21 +220,34 @@ class Barrier {
 
   /// Waits until every server announced READY for this run and all endpoint pairs are matched.
   BarrierResult WaitReady();
-  /// Advances all servers through window `window` (must be the next window). See file comment.
+  /// Advances all servers through window `window` (must be the next window): Send + Wait.
   BarrierResult Step(uint64_t window);
+  /// Publishes every server's step of window `window` (must be the next window, and the previous
+  /// one must have been waited for). The inputs are serialized into the samples here, so
+  /// next_input() may be changed after Send() without affecting the window in flight.
+  BarrierResult Send(uint64_t window);
+  /// Waits for every server's result of window `window`, the window of the last Send().
+  BarrierResult Wait(uint64_t window);
+  /// [setup] Continues at window `window` instead of next_window(), e.g. after LoadState(window)
+  /// on every server (freshly started servers announce window 0 or their first_window). Refused
+  /// (ok = false; the barrier stays usable) if a window is in flight, the barrier has failed, or
+  /// a server last reported that it expects another window.
+  BarrierResult ResumeAt(uint64_t window);
   /// Asks every server to stop (Shutdown) and waits up to shutdown_timeout for their STOPPED
   /// announcements. Returns the names of the servers that did not confirm.
   std::vector<std::string> Shutdown(const std::string& reason);
 
   uint64_t next_window() const { return next_window_; }
   const BarrierTimings& timings() const { return timings_; }
-  /// {"send":{...},"round_trip":{...},"wait":{"brain":{...},...},"compute":{...}}
+  /// {"send":{...},"round_trip":{...},"blocked":{...},"wait":{"brain":{...},...},
+  ///  "compute":{...}}
   std::string TimingsJson() const;
 
  private:
   // Checks server i's process and DDS state; returns a failure detail or "".
   std::string CheckAlive(size_t i);
-  void Wait(std::chrono::steady_clock::time_point deadline);
+  /// Sleeps in the WaitSet until a result, a discovery change, a process exit or `deadline`.
+  void Sleep(std::chrono::steady_clock::time_point deadline);
   void ClearStatuses();  // reads the discovery statuses so that the WaitSet does not stay awake
   void WatchProcesses();
 
@@ -186,6 +255,8 @@ class Barrier {
   BarrierOptions opts_;
   uint64_t next_window_{0};
   bool failed_{false};
+  bool in_flight_{false};  // Send(next_window_) done, Wait() pending
+  std::chrono::steady_clock::time_point send_start_{}, sent_at_{};
   std::unique_ptr<Writer<msg::Shutdown>> shutdown_;
   dds::WaitSet waitset_;
   dds::GuardCondition process_exited_;

@@ -19,9 +19,10 @@ namespace {
 
 std::string ErrnoText(int err) { return std::string(std::strerror(err)); }
 
-int OpenOutput(const std::filesystem::path& file, const std::string& what) {
+int OpenOutput(const std::filesystem::path& file, const std::string& what, bool append) {
   if (file.empty()) return -1;
-  const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  const int fd =
+      ::open(file.c_str(), O_WRONLY | O_CREAT | (append ? O_APPEND : O_TRUNC) | O_CLOEXEC, 0644);
   if (fd < 0) {
     throw std::runtime_error("cannot open " + what + " file '" + file.string() +
                              "' for the child: " + ErrnoText(errno));
@@ -77,10 +78,10 @@ ChildProcess::ChildProcess(const ChildSpec& spec) : name_(spec.executable.filena
   for (auto& e : env_s) envp.push_back(e.data());
   envp.push_back(nullptr);
 
-  const int out_fd = OpenOutput(spec.stdout_file, "stdout");
+  const int out_fd = OpenOutput(spec.stdout_file, "stdout", spec.append_output);
   int err_fd = -1;
   try {
-    err_fd = OpenOutput(spec.stderr_file, "stderr");
+    err_fd = OpenOutput(spec.stderr_file, "stderr", spec.append_output);
   } catch (...) {
     if (out_fd >= 0) ::close(out_fd);
     throw;

@@ -32,6 +32,7 @@ struct ChildSpec {
   std::vector<std::string> args;      // argv[1..]; argv[0] is the executable
   std::filesystem::path stdout_file;  // created/truncated; empty = inherit
   std::filesystem::path stderr_file;  // created/truncated; empty = inherit
+  bool append_output{false};          // append to stdout_file/stderr_file instead of truncating
   std::vector<std::pair<std::string, std::string>> env;  // added to (or replacing in) our env
   /// The child gets SIGKILL if the thread that started it dies (PR_SET_PDEATHSIG): a crashed
   /// orchestrator leaves no orphans on this host, whatever DDS notices.

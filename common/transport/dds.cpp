@@ -1,6 +1,7 @@
 #include "common/transport/dds.h"
 
 #include <limits>
+#include <mutex>
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/log/Log.hpp>
@@ -13,9 +14,13 @@ namespace {
   throw DdsError(message);
 }
 
-// The XML file is parsed once per process; later loads of the same file are no-ops.
+// The XML file is parsed once per process; later loads of the same file are no-ops (loading it
+// again makes Fast DDS log an error for every profile already defined). Participants may be
+// created in several threads (e.g. a test's in-process server), hence the lock.
 void LoadProfiles(const std::filesystem::path& xml) {
+  static std::mutex mutex;
   static std::set<std::string> loaded;
+  const std::lock_guard<std::mutex> lock(mutex);
   const std::string key = std::filesystem::absolute(xml).lexically_normal().string();
   if (loaded.count(key) != 0) return;
   if (!std::filesystem::exists(xml)) {

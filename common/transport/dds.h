@@ -1,8 +1,9 @@
 // RAII over Fast DDS 2.9: one participant per process, typed writers and readers, QoS from XML.
 //
 // Every entity is null-checked at creation: a null entity throws DdsError naming the entity, the
-// topic and the QoS profile, after Log::Flush() so that Fast DDS's own (asynchronous) error message
-// is printed first (toolchain note §0 #7). Destructors delete the contained entities.
+// topic and the QoS profile, after Log::Flush(): Fast DDS logs from its own thread, so without the
+// flush its reason (e.g. which QoS is inconsistent) would be printed after ours or not at all when
+// the process exits. Destructors delete the contained entities.
 //
 // Threads: a Participant and the readers/writers made from it belong to one thread (the thread that
 // runs the server loop or the barrier). Fast DDS's own threads never call into this code: there are
@@ -56,6 +57,8 @@ struct TransportConfig {
   std::string reader_profile{"vl_reliable"};
   std::string latched_writer_profile{"vl_latched"};  // for ServerHello (late joiners get it)
   std::string latched_reader_profile{"vl_latched"};
+  std::string state_writer_profile{"vl_state"};  // vl/<server>/state_* (saved state, chunked)
+  std::string state_reader_profile{"vl_state"};
 };
 
 /// Converts a DDS duration to nanoseconds and back (saturating at DDS's "infinite").
@@ -117,7 +120,7 @@ class Participant {
   //    writer of the same type in bench_barrier (20 s; other topics matched), presumably because
   //    the type hashes depend on what else each process registered.
   // The TypeObjects are still generated (-typeobject) and registered locally. A recorder records
-  // raw CDR by topic and type name (toolchain note §3), which needs neither.
+  // the serialized CDR bytes of each sample with its topic and type name, which needs neither.
   template <class Msg>
   static dds::TypeSupport TypeSupportFor() {
     dds::TypeSupport ts(new typename MsgTraits<Msg>::PubSubType());

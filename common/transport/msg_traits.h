@@ -19,6 +19,8 @@ VL_MSG_TRAITS(vorloop::msg::StepRequest);
 VL_MSG_TRAITS(vorloop::msg::StepReply);
 VL_MSG_TRAITS(vorloop::msg::ServerHello);
 VL_MSG_TRAITS(vorloop::msg::Shutdown);
+VL_MSG_TRAITS(vorloop::msg::StateRequest);
+VL_MSG_TRAITS(vorloop::msg::StateReply);
 VL_MSG_TRAITS(vorloop::msg::BrainInput);
 VL_MSG_TRAITS(vorloop::msg::BrainOutput);
 VL_MSG_TRAITS(vorloop::msg::JointCommands);

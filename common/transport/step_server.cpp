@@ -3,11 +3,37 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <exception>
+#include <iostream>
+
+#include "common/transport/state_chunks.h"
 
 namespace vorloop::transport {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+std::string Ms(std::chrono::nanoseconds d) { return std::to_string(d.count() / 1'000'000) + " ms"; }
+
+// Discovery matches the two directions of a writer/reader pair independently: the orchestrator
+// can see our writer before our writer has seen its reader, and a volatile sample written in
+// between would be lost. So before the first sample on a topic we wait (waking on the writer's
+// publication_matched condition) until `matched()` > 0.
+template <class Matched>
+bool WaitMatched(dds::StatusCondition& condition, Matched matched,
+                 std::chrono::nanoseconds timeout) {
+  const auto deadline = Clock::now() + timeout;
+  dds::WaitSet ws;
+  ws.attach_condition(condition);
+  bool ok = matched() > 0;
+  while (!ok && Clock::now() < deadline) {
+    dds::ConditionSeq active;
+    ws.wait(active, ToDdsDuration(deadline - Clock::now()));
+    ok = matched() > 0;
+  }
+  ws.detach_condition(condition);
+  return ok;
+}
 
 }  // namespace
 
@@ -34,9 +60,16 @@ StepServerBase::StepServerBase(Participant& participant, StepServerOptions opts)
   shutdown_ = participant_.MakeReader<msg::Shutdown>(topics::kShutdown);
   shutdown_->WakeOn(true, false);
   waitset_.attach_condition(shutdown_->condition());
+  state_requests_ = participant_.MakeReader<msg::StateRequest>(topics::StateRequest(opts_.server),
+                                                               cfg.state_reader_profile);
+  state_replies_ = participant_.MakeWriter<msg::StateReply>(topics::StateReply(opts_.server),
+                                                            cfg.state_writer_profile);
+  state_requests_->WakeOn(true, false);
+  waitset_.attach_condition(state_requests_->condition());
 }
 
 StepServerBase::~StepServerBase() {
+  waitset_.detach_condition(state_requests_->condition());
   waitset_.detach_condition(shutdown_->condition());
   if (step_condition_ != nullptr) waitset_.detach_condition(*step_condition_);
 }
@@ -73,23 +106,226 @@ bool StepServerBase::Answer(msg::StepStatus status, std::string detail, uint64_t
   return PublishResult(&reply_, with_output);
 }
 
-// Discovery matches the two directions of a writer/reader pair independently: the orchestrator
-// can see our result writer before our writer has seen its reader, and a volatile sample written
-// in between would be lost. So before the first result we wait until the writer sees a reader.
+// Before the first result, wait until the result writer sees a reader (WaitMatched).
 bool StepServerBase::WaitResultMatched() {
   if (result_matched_) return true;
-  const auto deadline = Clock::now() + opts_.match_timeout;
-  dds::WaitSet ws;
-  ws.attach_condition(result_condition());
-  bool ok = result_matched_readers() > 0;
-  while (!ok && Clock::now() < deadline) {
-    dds::ConditionSeq active;
-    ws.wait(active, ToDdsDuration(deadline - Clock::now()));
-    ok = result_matched_readers() > 0;
+  result_matched_ = WaitMatched(
+      result_condition(), [this] { return result_matched_readers(); }, opts_.match_timeout);
+  return result_matched_;
+}
+
+// ---------------------------------------------------------------------------------------------
+// State requests
+
+bool StepServerBase::WriteStateReply() {
+  if (!state_reply_matched_) {
+    state_reply_matched_ = WaitMatched(
+        state_replies_->condition(), [this] { return state_replies_->matched_readers(); },
+        opts_.match_timeout);
   }
-  ws.detach_condition(result_condition());
-  result_matched_ = ok;
-  return ok;
+  if (state_reply_matched_ && state_replies_->Write(state_reply_)) return true;
+  // Not fatal for the server: the orchestrator's SaveState/LoadState times out and says so.
+  std::cerr << "server '" << opts_.server << "': could not publish the state reply (chunk "
+            << state_reply_.chunk() << " of " << state_reply_.n_chunks() << ") of request "
+            << state_reply_.request_id() << " on " << topics::StateReply(opts_.server)
+            << (state_reply_matched_
+                    ? " (DDS write failed)"
+                    : " (no reader matched within " + Ms(opts_.match_timeout) + ")")
+            << std::endl;
+  return false;
+}
+
+void StepServerBase::ReplyState(msg::StepStatus status, std::string detail, uint64_t expected) {
+  const msg::StateRequest& r = state_request_;
+  state_reply_.run_id(r.run_id());
+  state_reply_.server(opts_.server);
+  state_reply_.request_id(r.request_id());
+  state_reply_.status(status);
+  state_reply_.detail(std::move(detail));
+  state_reply_.window(expected);
+  state_reply_.chunk(0);
+  state_reply_.n_chunks(1);
+  state_reply_.data().clear();
+  state_reply_.config_sha256(opts_.config_sha256);
+  if (status != msg::STEP_OK) {
+    ignoring_ = true;
+    ignore_run_id_ = r.run_id();
+    ignore_request_id_ = r.request_id();
+  }
+  WriteStateReply();
+}
+
+void StepServerBase::AbandonLoad() {
+  load_.active = false;
+  std::vector<uint8_t>().swap(load_.bytes);  // a state can be large: give the memory back
+}
+
+void StepServerBase::HandleStateRequest(uint64_t* expected) {
+  const msg::StateRequest& r = state_request_;
+  // The remaining chunks of a request that was already answered with a refusal or failure.
+  if (ignoring_ && r.run_id() == ignore_run_id_ && r.request_id() == ignore_request_id_ &&
+      r.chunk() != 0) {
+    return;
+  }
+  ignoring_ = false;
+  if (r.run_id() != opts_.run_id || r.server() != opts_.server) {
+    ReplyState(msg::STEP_REFUSED_WRONG_RUN,
+               "state request for run " + std::to_string(r.run_id()) + " server '" + r.server() +
+                   "' refused by server '" + opts_.server + "' of run " +
+                   std::to_string(opts_.run_id),
+               *expected);
+    return;
+  }
+  if (r.op() == msg::STATE_SAVE) {
+    AbandonLoad();  // a SAVE in the middle of a LOAD: the orchestrator gave up on that LOAD
+    HandleSave(*expected);
+  } else if (r.op() == msg::STATE_LOAD) {
+    HandleLoadChunk(expected);
+  } else {
+    AbandonLoad();
+    ReplyState(msg::STEP_HANDLER_FAILED,
+               "state request with unknown operation " +
+                   std::to_string(static_cast<uint32_t>(r.op())) + " refused by server '" +
+                   opts_.server + "'",
+               *expected);
+  }
+}
+
+void StepServerBase::HandleSave(uint64_t expected) {
+  const msg::StateRequest& r = state_request_;
+  if (r.window() != expected) {
+    ReplyState(msg::STEP_REFUSED_OUT_OF_ORDER,
+               "state save at window " + std::to_string(r.window()) + " refused by server '" +
+                   opts_.server + "': it expects window " + std::to_string(expected) +
+                   " next (only the state before the expected window can be saved)",
+               expected);
+    return;
+  }
+  if (!opts_.save_state) {
+    ReplyState(msg::STEP_HANDLER_FAILED,
+               "server '" + opts_.server + "' cannot save/restore state (it has no save_state)",
+               expected);
+    return;
+  }
+  std::vector<uint8_t> state;
+  try {
+    state = opts_.save_state();
+  } catch (const std::exception& e) {
+    ReplyState(msg::STEP_HANDLER_FAILED,
+               "save_state of server '" + opts_.server + "' before window " +
+                   std::to_string(expected) + " failed: " + e.what(),
+               expected);
+    return;
+  } catch (...) {
+    ReplyState(msg::STEP_HANDLER_FAILED,
+               "save_state of server '" + opts_.server + "' before window " +
+                   std::to_string(expected) + " failed: an exception that is not a std::exception",
+               expected);
+    return;
+  }
+  if (state.size() > kMaxStateBytes) {
+    ReplyState(msg::STEP_HANDLER_FAILED,
+               "the state of server '" + opts_.server + "' (" + std::to_string(state.size()) +
+                   " bytes) exceeds the limit of " + std::to_string(kMaxStateBytes) + " bytes",
+               expected);
+    return;
+  }
+  const uint32_t n = StateChunkCount(state.size());
+  state_reply_.run_id(r.run_id());
+  state_reply_.server(opts_.server);
+  state_reply_.request_id(r.request_id());
+  state_reply_.status(msg::STEP_OK);
+  state_reply_.detail("");
+  state_reply_.window(expected);
+  state_reply_.n_chunks(n);
+  state_reply_.config_sha256(opts_.config_sha256);
+  for (uint32_t i = 0; i < n; ++i) {
+    const size_t begin = static_cast<size_t>(i) * kStateChunkBytes;
+    const size_t end = std::min(state.size(), begin + kStateChunkBytes);
+    state_reply_.chunk(i);
+    state_reply_.data().assign(state.begin() + static_cast<std::ptrdiff_t>(begin),
+                               state.begin() + static_cast<std::ptrdiff_t>(end));
+    if (!WriteStateReply()) break;  // the orchestrator times out on the missing chunks
+  }
+  std::vector<uint8_t>().swap(state_reply_.data());
+}
+
+void StepServerBase::HandleLoadChunk(uint64_t* expected) {
+  const msg::StateRequest& r = state_request_;
+  const auto refuse = [&](const std::string& why) {
+    AbandonLoad();
+    ReplyState(msg::STEP_HANDLER_FAILED,
+               "state load (request " + std::to_string(r.request_id()) + ", window " +
+                   std::to_string(r.window()) + ") refused by server '" + opts_.server +
+                   "': " + why,
+               *expected);
+  };
+  if (r.chunk() == 0) {
+    AbandonLoad();  // a new LOAD replaces one that never completed
+    if (!opts_.load_state) {
+      ReplyState(msg::STEP_HANDLER_FAILED,
+                 "server '" + opts_.server + "' cannot save/restore state (it has no load_state)",
+                 *expected);
+      return;
+    }
+    if (r.n_chunks() == 0 || r.n_chunks() > kMaxStateChunks) {
+      refuse(std::to_string(r.n_chunks()) + " chunks (expected 1.." +
+             std::to_string(kMaxStateChunks) + ", at most " + std::to_string(kMaxStateBytes) +
+             " bytes in chunks of " + std::to_string(kStateChunkBytes) + ")");
+      return;
+    }
+    load_.active = true;
+    load_.request_id = r.request_id();
+    load_.window = r.window();
+    load_.n_chunks = r.n_chunks();
+    load_.next_chunk = 0;
+    // Reserve for the announced size, but never more than 64 MiB on the word of one sample.
+    load_.bytes.reserve(
+        std::min<size_t>(size_t{r.n_chunks()} * kStateChunkBytes, size_t{64} << 20));
+  } else if (!load_.active || load_.request_id != r.request_id()) {
+    refuse("chunk " + std::to_string(r.chunk()) + " of " + std::to_string(r.n_chunks()) +
+           " arrived without the chunks before it");
+    return;
+  }
+  if (r.chunk() != load_.next_chunk || r.n_chunks() != load_.n_chunks ||
+      r.window() != load_.window) {
+    refuse("chunk " + std::to_string(r.chunk()) + " of " + std::to_string(r.n_chunks()) +
+           " for window " + std::to_string(r.window()) + " out of sequence (expected chunk " +
+           std::to_string(load_.next_chunk) + " of " + std::to_string(load_.n_chunks) +
+           " for window " + std::to_string(load_.window) + ")");
+    return;
+  }
+  if (r.data().size() > kStateChunkBytes) {
+    refuse("chunk " + std::to_string(r.chunk()) + " has " + std::to_string(r.data().size()) +
+           " bytes (at most " + std::to_string(kStateChunkBytes) + ")");
+    return;
+  }
+  load_.bytes.insert(load_.bytes.end(), r.data().begin(), r.data().end());
+  if (++load_.next_chunk < load_.n_chunks) return;
+
+  const uint64_t window = load_.window;
+  const size_t size = load_.bytes.size();
+  bool failed = true;
+  std::string failure;
+  try {
+    opts_.load_state(std::span<const uint8_t>(load_.bytes.data(), load_.bytes.size()), window);
+    failed = false;
+  } catch (const std::exception& e) {
+    failure = e.what();
+  } catch (...) {
+    failure = "an exception that is not a std::exception";
+  }
+  AbandonLoad();
+  if (failed) {
+    ReplyState(msg::STEP_HANDLER_FAILED,
+               "load_state of server '" + opts_.server + "' for window " + std::to_string(window) +
+                   " (" + std::to_string(size) + " bytes) failed: " + failure,
+               *expected);
+    return;
+  }
+  *expected = window;
+  ReplyState(msg::STEP_OK, "", *expected);
+  PublishHello(msg::SERVER_READY, *expected);  // the latched announcement stays true
 }
 
 ServeResult StepServerBase::Serve() {
@@ -160,6 +396,12 @@ ServeResult StepServerBase::Serve() {
                                std::to_string(request().window()) + " on " +
                                topics::Output(opts_.server) + " (DDS write failed)");
       }
+    }
+
+    while (state_requests_->Take(&state_request_)) {
+      last_request = Clock::now();
+      HandleStateRequest(&expected);
+      last_request = Clock::now();
     }
 
     // The orchestrator is gone when its step writer was matched (alive) and no longer is:

@@ -7,18 +7,35 @@
 //   -> loop: take the next step sample; refuse it if its run, server or window is not the expected
 //            one (never obey out of order: the result carries the refusal and an empty output);
 //            otherwise call the handler on its input and publish the result (reply + output)
+//   -> between steps: state requests (vl/<server>/state_request): SAVE returns the state before
+//      the expected window (save_state), LOAD replaces it and makes the server expect the
+//      request's window next (load_state); see "State requests" below
 //   -> ends on Shutdown (publishes ServerHello{STOPPED}), when the orchestrator disappears
 //      (its step writer unmatched or not alive: DDS discovery/liveliness), or after
 //      `idle_timeout` without any request (backstop). A server never outlives its orchestrator.
 //
-// Threads: Serve() runs in the caller's thread and calls the handler in that thread.
+// State requests (checkpoint/resume, docs/transport.md "Saving and restoring state"):
+//   SAVE{window}: refused (STEP_REFUSED_OUT_OF_ORDER) unless window == the expected window;
+//     otherwise save_state() and the bytes go back in chunks of <= 256 KiB (state_chunks.h).
+//   LOAD{window, chunks}: the chunks are reassembled (at most 4096 chunks / 1 GiB, in order);
+//     then load_state(bytes, window) and, on success, the expected window becomes `window` and
+//     ServerHello{READY, next_window = window} is published again.
+//   A request of another run or server is refused (STEP_REFUSED_WRONG_RUN), an exception of
+//   save_state/load_state or a server without them is reported as STEP_HANDLER_FAILED with a
+//   complete `detail`; after a refusal the server serves on as before. A state request counts as
+//   activity for the idle timeout.
+//
+// Threads: Serve() runs in the caller's thread and calls the handler, save_state and load_state
+// in that thread, never concurrently with each other.
 #pragma once
 
 #include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <span>
 #include <string>
+#include <vector>
 
 #include "common/transport/dds.h"
 #include "common/transport/topics.h"
@@ -34,6 +51,14 @@ struct StepServerOptions {
   uint64_t first_window{0};  // the first window expected (non-zero when resuming a checkpoint)
   std::chrono::nanoseconds idle_timeout{std::chrono::seconds(60)};
   std::chrono::nanoseconds match_timeout{std::chrono::seconds(2)};  // result writer -> a reader
+  /// Optional: the server's complete state between two windows (before the expected window), in
+  /// the server's own format. May throw std::exception (reported as STEP_HANDLER_FAILED).
+  std::function<std::vector<uint8_t>()> save_state;
+  /// Optional: replaces the server's state with `bytes` (from save_state of the same kind of
+  /// server); the next step will be `window`. May throw std::exception (reported as
+  /// STEP_HANDLER_FAILED, the expected window is then unchanged); it should then leave the
+  /// previous state intact or the orchestrator must not step the server any more.
+  std::function<void(std::span<const uint8_t> bytes, uint64_t window)> load_state;
 };
 
 enum class ServeEnd { kShutdown, kOrchestratorLost, kIdleTimeout, kTransportError };
@@ -79,6 +104,28 @@ class StepServerBase {
               bool with_output);
   bool WaitResultMatched();
 
+  // State requests (see the file comment). HandleStateRequest works on state_request_ and may
+  // change *expected (a successful LOAD).
+  void HandleStateRequest(uint64_t* expected);
+  void HandleSave(uint64_t expected);
+  void HandleLoadChunk(uint64_t* expected);
+  /// Publishes one state reply for state_request_ (n_chunks 1, no data) and, unless `status` is
+  /// STEP_OK, ignores the remaining chunks of that request.
+  void ReplyState(msg::StepStatus status, std::string detail, uint64_t expected);
+  /// Writes state_reply_; false (and a message on stderr) if no reader matched or DDS refused it.
+  bool WriteStateReply();
+  void AbandonLoad();
+
+  // A LOAD being reassembled (one at a time: a new request id abandons the previous one).
+  struct PendingLoad {
+    bool active{false};
+    uint64_t request_id{0};
+    uint64_t window{0};
+    uint32_t n_chunks{0};
+    uint32_t next_chunk{0};
+    std::vector<uint8_t> bytes;
+  };
+
   Participant& participant_;
   StepServerOptions opts_;
   std::unique_ptr<Writer<msg::ServerHello>> hello_;
@@ -87,6 +134,18 @@ class StepServerBase {
   dds::StatusCondition* step_condition_{nullptr};
   msg::StepReply reply_;  // scratch, reused (its strings keep their capacity)
   bool result_matched_{false};
+
+  std::unique_ptr<Reader<msg::StateRequest>> state_requests_;
+  std::unique_ptr<Writer<msg::StateReply>> state_replies_;
+  msg::StateRequest state_request_;  // the taken sample; reused
+  msg::StateReply state_reply_;      // scratch, reused
+  bool state_reply_matched_{false};
+  PendingLoad load_;
+  // The request whose remaining chunks are dropped silently (it was already answered with a
+  // refusal or failure): {run_id, request_id}.
+  bool ignoring_{false};
+  uint64_t ignore_run_id_{0};
+  uint64_t ignore_request_id_{0};
 };
 
 /// A server for one input type and one output type, e.g. StepServer<BrainInput, BrainOutput>;

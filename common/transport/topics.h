@@ -15,6 +15,14 @@ inline std::string Input(std::string_view server) { return "vl/" + std::string(s
 inline std::string Output(std::string_view server) {
   return "vl/" + std::string(server) + "/output";
 }
+/// Orchestrator -> server: save or load the server's state between windows (StateRequest).
+inline std::string StateRequest(std::string_view server) {
+  return "vl/" + std::string(server) + "/state_request";
+}
+/// Server -> orchestrator: the answer to a StateRequest, with the saved state (StateReply).
+inline std::string StateReply(std::string_view server) {
+  return "vl/" + std::string(server) + "/state_reply";
+}
 /// Shared by all servers; Shutdown.server selects the addressee ("" = everybody).
 inline constexpr std::string_view kShutdown = "vl/shutdown";
 /// ROS 2 topic /icub/joints (the "rt/" prefix is ROS 2's mapping of topics to DDS).

@@ -1,9 +1,9 @@
 <?xml version="1.0"?>
-<!-- iCub neck, head and eyes for the rotatory VOR (spec 7.2, 7.3, 7.8).
+<!-- iCub neck, head and eyes for the rotatory VOR (docs/model.md §7.2, 7.3, 7.8).
      Frames: every link frame is parallel to the iCub model frame (x backward, y right, z up);
-     joint origins are the offsets between the link origins of spec 7.2. The base link stands for
-     the torso/chest, fixed to the world at the iCub root origin (spec 7.6 simplification).
-     Efforts: URDF cannot say "unlimited"; 1000 N·m equals the PID command limit (spec 7.8).
+     joint origins are the offsets between the link origins of docs/model.md §7.2. The base link stands for
+     the torso/chest, fixed to the world at the iCub root origin (docs/model.md §7.6 simplification).
+     Efforts: URDF cannot say "unlimited"; 1000 N·m equals the PID command limit (docs/model.md §7.8).
      Visuals are simple shapes for drawing only; they do not affect the dynamics. -->
 <robot name="icub_vor_head">
   <material name="skin"><color rgba="0.9 0.8 0.7 1"/></material>

@@ -1,5 +1,5 @@
 # One neuron of each LIF model, each driven by its own stimulus parrot (inject spikes with
-# --spikes; see docs/brain.md). Weights are the single-event weights of spec Appendix B.1.
+# --spikes; see docs/brain.md). Weights are the single-event weights of docs/model.md Appendix B.1.
 simulation: {h_ms: 0.5, steps_per_window: 20, substeps: 10, seed: 1}
 populations:
   - {name: stim_grc, model: parrot, size: 1}

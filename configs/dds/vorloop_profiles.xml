@@ -13,10 +13,17 @@
   Endpoint profiles:
     vl_reliable   every lockstep topic: reliable, keep-all (never drops, never overwrites: a full
                   history blocks the writer for max_blocking_time and write() then fails),
-                  volatile, heartbeat 10 ms (the 3 s default repairs a lost sample seconds later,
-                  toolchain note §0 #8), liveliness lease 1 s so that a killed peer is noticed.
+                  volatile, heartbeat 10 ms (a lost sample is repaired only after the writer's
+                  next heartbeat, and Fast DDS's default period is 3 s), liveliness lease 1 s so
+                  that a killed peer is noticed.
     vl_latched    ServerHello: transient-local keep-last, so that a reader created after the
                   server announced itself still gets the announcement.
+    vl_state      vl/<server>/state_request and state_reply (saved state, MBs in chunks of
+                  <= 256 KiB): like vl_reliable, with room for 64 chunks (16 MiB) in flight and
+                  history memory allocated per sample and reused (DYNAMIC_REUSABLE), so that the
+                  chunk buffers are not preallocated for every endpoint.
+  Keep-all histories need max_samples >= max_samples_per_instance * max_instances and
+  allocated_samples <= max_samples, or create_datawriter/create_datareader returns null.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -29,10 +36,14 @@
       <transport_descriptor>
         <transport_id>vl_udp_loopback</transport_id>
         <type>UDPv4</type>
-        <!-- 4 MiB socket buffers: large samples are not dropped by the kernel (toolchain §0 #9) -->
+        <!-- 4 MiB socket buffers: the kernel's default (~200 KiB) drops the datagrams of bursts
+             of large samples (state chunks), which then wait for a repair. The kernel caps them
+             at net.core.rmem_max/wmem_max (4 MiB on the development machines). -->
         <sendBufferSize>4194304</sendBufferSize>
         <receiveBufferSize>4194304</receiveBufferSize>
-        <!-- initial peers with port 0 reach participant ids 0..7 of a host (toolchain §0 #16) -->
+        <!-- an initial peer without a port is tried on the ports of participant ids
+             0..maxInitialPeersRange-1 (default 4): with several servers, a test runner and
+             tools on one host, more than 4 participants share a domain -->
         <maxInitialPeersRange>8</maxInitialPeersRange>
         <interfaceWhiteList>
           <address>127.0.0.1</address>
@@ -129,6 +140,55 @@
         </liveliness>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_reader>
+
+    <data_writer profile_name="vl_state">
+      <topic>
+        <historyQos><kind>KEEP_ALL</kind></historyQos>
+        <resourceLimitsQos>
+          <max_samples>64</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>64</max_samples_per_instance>
+          <allocated_samples>4</allocated_samples>
+        </resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability>
+          <kind>RELIABLE</kind>
+          <max_blocking_time><sec>1</sec><nanosec>0</nanosec></max_blocking_time>
+        </reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <liveliness>
+          <kind>AUTOMATIC</kind>
+          <lease_duration><sec>1</sec><nanosec>0</nanosec></lease_duration>
+          <announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period>
+        </liveliness>
+      </qos>
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>10000000</nanosec></heartbeatPeriod>
+      </times>
+      <historyMemoryPolicy>DYNAMIC_REUSABLE</historyMemoryPolicy>
+    </data_writer>
+
+    <data_reader profile_name="vl_state">
+      <topic>
+        <historyQos><kind>KEEP_ALL</kind></historyQos>
+        <resourceLimitsQos>
+          <max_samples>64</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>64</max_samples_per_instance>
+          <allocated_samples>4</allocated_samples>
+        </resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <liveliness>
+          <kind>AUTOMATIC</kind>
+          <lease_duration><sec>1</sec><nanosec>0</nanosec></lease_duration>
+        </liveliness>
+      </qos>
+      <historyMemoryPolicy>DYNAMIC_REUSABLE</historyMemoryPolicy>
     </data_reader>
 
     <data_writer profile_name="vl_latched">

@@ -1,4 +1,4 @@
-// Shared helpers of the body tests: small URDFs, config builders, the spec 1.2 window loop and a
+// Shared helpers of the body tests: small URDFs, config builders, the docs/model.md §1.2 window loop and a
 // 1 Hz sinusoid fit.
 #pragma once
 
@@ -21,7 +21,7 @@ inline std::string RepoPath(const std::string& relative) {
   return std::string(VL_SOURCE_DIR) + "/" + relative;
 }
 
-/// The head twist of spec 6.1 with its default parameters (the TF room's implementation).
+/// The head twist of docs/model.md §6.1 with its default parameters (the TF room's implementation).
 inline double HeadTwist(double t_tf_s, double p_h_rad) {
   return tf::HeadTwistCommand(t_tf_s, p_h_rad, tf::HeadTwistParams{});
 }
@@ -70,7 +70,7 @@ inline std::unique_ptr<BodyPlant> MakeVorPlant(
   return BodyPlant::Build(ParseUrdfFile(c.urdf), c);
 }
 
-/// Spec 1.2 loop: the commands of window n are computed by `tf(t_tf_s, last sample)` with the
+/// docs/model.md §1.2 loop: the commands of window n are computed by `tf(t_tf_s, last sample)` with the
 /// TF time argument t_tf = T_{n−1} (start of the window just simulated); window 0 has none.
 /// Returns the samples of all windows; throws if the plant rejects a command.
 inline std::vector<JointState> RunClosedLoop(

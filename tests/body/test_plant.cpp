@@ -1,12 +1,15 @@
 // The plant against closed forms: a damped rotor under constant torque and under the velocity
-// PID of spec 7.5, energy with the servo off, integrator consistency, hard stops, locked and
+// PID of docs/model.md §7.5, energy with the servo off, integrator consistency, hard stops, locked and
 // virtual joints, sampling lag, checkpoints and the allocation-free window step.
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <new>
+#include <thread>
 
-#include "tests/body/alloc_counter.h"
 #include "tests/body/body_test_util.h"
+#include "tests/common/alloc_counter.h"
 
 namespace vorloop::body {
 namespace {
@@ -55,7 +58,7 @@ TEST_P(RotorIntegrators, ConstantTorqueMatchesClosedForm) {
   }
 }
 
-// The velocity PID of spec 7.5 on the rotor, against an independent scalar implementation of the
+// The velocity PID of docs/model.md §7.5 on the rotor, against an independent scalar implementation of the
 // same discrete loop (PID at the start of each 1 ms step, semi-implicit Euler), and against the
 // continuous P + damping closed form u → K_p·ω/(K_p + b)·(1 − e^{−(K_p + b)t/I}) with K_i = K_d =
 // 0.
@@ -321,12 +324,46 @@ TEST(PlantState, SteadyStateWindowDoesNotAllocate) {
     const JointCommand c[] = {{plant->joint_index("neck_yaw"), CommandMode::kVelocity, 1.0},
                               {plant->joint_index("eye_version"), CommandMode::kVelocity, -1.0}};
     for (int w = 0; w < 3; ++w) ASSERT_TRUE(plant->StepWindow(c, 2, &s, &js));  // warm-up
-    vorloop::test::g_allocations = 0;
-    vorloop::test::g_count_allocations = true;
+    vorloop::test::CountAllocations(true);
     for (int w = 0; w < 20; ++w) (void)plant->StepWindow(c, 2, &s, &js);
-    vorloop::test::g_count_allocations = false;
-    EXPECT_EQ(vorloop::test::g_allocations.load(), 0) << integrator;
+    vorloop::test::CountAllocations(false);
+    EXPECT_EQ(vorloop::test::AllocationCount(), 0) << integrator;
   }
+}
+
+// Positive control of the counter: every form of operator new, in this thread and in others. The
+// pointers go through a volatile so that the compiler cannot elide the new/delete pairs.
+TEST(AllocCounter, CountsEveryFormOfNewInEveryThread) {
+  struct alignas(64) Wide {
+    double x[8];
+  };
+  static void* volatile sink = nullptr;
+  vorloop::test::CountAllocations(true);
+  sink = new int(1);
+  delete static_cast<int*>(sink);
+  sink = new int[3];
+  delete[] static_cast<int*>(sink);
+  sink = new (std::nothrow) int(2);
+  delete static_cast<int*>(sink);
+  sink = new Wide;
+  const bool aligned = reinterpret_cast<uintptr_t>(sink) % alignof(Wide) == 0;
+  delete static_cast<Wide*>(sink);
+  sink = new (std::nothrow) Wide[2];
+  delete[] static_cast<Wide*>(sink);
+  vorloop::test::CountAllocations(false);
+  EXPECT_EQ(vorloop::test::AllocationCount(), 5);
+  EXPECT_TRUE(aligned);
+
+  vorloop::test::CountAllocations(true);
+  std::thread other([] {
+    for (int i = 0; i < 100; ++i) {
+      sink = new int(i);
+      delete static_cast<int*>(sink);
+    }
+  });
+  other.join();
+  vorloop::test::CountAllocations(false);
+  EXPECT_GE(vorloop::test::AllocationCount(), 100);
 }
 
 }  // namespace

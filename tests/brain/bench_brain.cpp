@@ -1,4 +1,4 @@
-// bench_brain: the open-loop VOR drive on the spec-default cerebellum with plasticity on (not a
+// bench_brain: the open-loop VOR drive on the default cerebellum (configs/brain/cerebellum.yaml) with plasticity on (not a
 // test). BM_OpenLoopVor/60 is the 60 s run of the performance target; /1 is the smoke run that
 // ctest executes with label "bench". The second argument is the thread count (Network::SetThreads);
 // the reported time is wall time.

@@ -1,4 +1,4 @@
-// Network-level tests: connectivity of the spec default (4.1, 4.2, 4.3), devices (6.4, 6.5),
+// Network-level tests: connectivity of the default network (docs/model.md §4.1–§4.3), devices (§6.4, §6.5),
 // delays and configuration errors. Full-network runs are in system_test.cpp (label slow).
 #include <gtest/gtest.h>
 
@@ -31,7 +31,6 @@ int ProjectionIndex(const Network& net, const std::string& name) {
 }
 
 TEST(Connectivity, SpecTableCounts) {
-  if (!PlasticityAvailable()) GTEST_SKIP() << "plasticity component not built";
   Network net(CerebellumSpec());
   EXPECT_EQ(net.num_neurons(), 2800);
   EXPECT_EQ(net.num_synapses(), 430560);
@@ -61,7 +60,7 @@ projections:
   return SpecFromYaml(yaml);
 }
 
-TEST(Connectivity, MfAndGolgiWindows) {  // spec 4.2
+TEST(Connectivity, MfAndGolgiWindows) {  // docs/model.md §4.2
   Network net(WindowsOnly(false));
   const Projection& mf = net.projection(0);
   const Projection& goc = net.projection(1);
@@ -93,7 +92,7 @@ TEST(Connectivity, MfAndGolgiWindows) {  // spec 4.2
   EXPECT_EQ(with_mf0.projection(0).Count(), 2000);
 }
 
-TEST(Connectivity, WeightAndDelayDistributions) {  // spec 4.3
+TEST(Connectivity, WeightAndDelayDistributions) {  // docs/model.md §4.3
   Network net(WindowsOnly(false));
   std::map<int, int> delay_hist;
   int64_t n = 0;
@@ -142,7 +141,7 @@ devices:
 )");
 }
 
-TEST(Poisson, CountsArePoissonAndStreamsIndependent) {  // spec 6.5
+TEST(Poisson, CountsArePoissonAndStreamsIndependent) {  // docs/model.md §6.5
   Network net(PoissonOnly());
   const std::vector<double> rates{600.0, 600.0, 100.0, 0.0};
   const int windows = 2000;  // 20 s
@@ -168,7 +167,7 @@ TEST(Poisson, CountsArePoissonAndStreamsIndependent) {  // spec 6.5
     const double var = sum2 / n - mean * mean;
     EXPECT_NEAR(mean, mu, 4 * std::sqrt(mu / n)) << i;
     EXPECT_NEAR(var, mu, 0.05 * mu) << i;
-    if (i == 0) {  // P(N >= 2 | N >= 1) = 1 - mu / (e^mu - 1): 3.7 % at 600 Hz (spec 3.1)
+    if (i == 0) {  // P(N >= 2 | N >= 1) = 1 - mu / (e^mu - 1): 3.7 % at 600 Hz (docs/model.md §3.1)
       EXPECT_NEAR(double(multi) / nonzero, 1.0 - mu / (std::exp(mu) - 1.0), 0.004);
     }
   }
@@ -187,7 +186,7 @@ TEST(Poisson, CountsArePoissonAndStreamsIndependent) {  // spec 6.5
   }
 }
 
-TEST(Poisson, RelayChainDelayIsOnePointFiveMs) {  // spec 4.1 E1
+TEST(Poisson, RelayChainDelayIsOnePointFiveMs) {  // docs/model.md §4.1 E1
   Network net(PoissonOnly());
   net.SetPoissonRates(0, std::vector<double>{1e6, 0, 0, 0});  // mu = 500: an event every step
   net.AdvanceWindow();
@@ -199,7 +198,7 @@ TEST(Poisson, RelayChainDelayIsOnePointFiveMs) {  // spec 4.1 E1
   EXPECT_THROW(net.SetPoissonRates(0, std::vector<double>{-1, 0, 0, 0}), std::invalid_argument);
 }
 
-TEST(Delivery, InjectedSpikeArrivesAfterItsDelay) {  // spec 1.1 delivery rule
+TEST(Delivery, InjectedSpikeArrivesAfterItsDelay) {  // docs/model.md §1.1 delivery rule
   Network net(SpecFromYaml(R"(
 populations:
   - {name: S, model: parrot, size: 1}
@@ -219,7 +218,7 @@ projections:
   EXPECT_EQ(net.window_spikes()[1].pop, 1);
 }
 
-TEST(Readout, KernelOfOneVnSpike) {  // spec 6.4: K_r(u) = 20 (e^{-u/20} - e^{-u/10}) mV
+TEST(Readout, KernelOfOneVnSpike) {  // docs/model.md §6.4: K_r(u) = 20 (e^{-u/20} - e^{-u/10}) mV
   Network net(SpecFromYaml(R"(
 simulation: {steps_per_window: 1}
 populations:
@@ -290,7 +289,6 @@ TEST(Config, ErrorsNameFileLineKeyValueAndRange) {
 }
 
 TEST(Config, CerebellumDefaultsAreTheSpecValues) {
-  if (!PlasticityAvailable()) GTEST_SKIP() << "plasticity component not built";
   const NetworkSpec s = CerebellumSpec();
   ASSERT_EQ(s.populations.size(), 6u);
   const char* order[] = {"MF", "GoC", "GrC", "PC", "VN", "IO"};

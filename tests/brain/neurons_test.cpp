@@ -1,4 +1,4 @@
-// Spec Appendix B.1 and 3.5/3.6: the engine's exponential integrator against an adaptive RK45
+// docs/model.md Appendix B.1 and 3.5/3.6: the engine's exponential integrator against an adaptive RK45
 // (Dormand-Prince, tol 1e-8) reference, for h = 0.5, 0.25 and 0.1 ms.
 #include <gtest/gtest.h>
 
@@ -107,9 +107,9 @@ TEST_P(PspTest, SingleEventPeaksMatchReferenceAndSpec) {
     const Peak pr = PeakAfter(ref, arrival, h, p.E_L_mV);
     SCOPED_TRACE(std::string(NeuronModelName(c.model)) + " h=" + std::to_string(h));
     EXPECT_TRUE(eng.spikes.empty());
-    EXPECT_NEAR(pe.dv_mV, pr.dv_mV, 0.005 * pr.dv_mV);  // spec 3.6: < 0.5 %
+    EXPECT_NEAR(pe.dv_mV, pr.dv_mV, 0.005 * pr.dv_mV);  // docs/model.md §3.6: < 0.5 %
     EXPECT_DOUBLE_EQ(pe.t_ms, pr.t_ms);
-    // The grid-sampled reference agrees with the spec's fine-step values (1 %, and the peak time
+    // The grid-sampled reference agrees with the fine-step values of docs/model.md Appendix B.1 (1 %, and the peak time
     // within one grid step).
     EXPECT_NEAR(pr.dv_mV, c.expected_peak_mV, 0.01 * c.expected_peak_mV + 0.002);
     EXPECT_NEAR(pr.t_ms, c.expected_time_ms, h + 1e-9);
@@ -161,7 +161,7 @@ TEST_P(PspTest, PoissonDrivenSpikeStepsMatchReference) {
     const Trace ref = RunReference(d.model, p, h, n, ev);
     SCOPED_TRACE(std::string(NeuronModelName(d.model)) + " h=" + std::to_string(h));
     EXPECT_GT(ref.spikes.size(), 20u);
-    // Spec 3.6.4: identical spike steps, allowing +-1 step in < 1 % of spikes.
+    // docs/model.md §3.6.4: identical spike steps, allowing +-1 step in < 1 % of spikes.
     ASSERT_EQ(eng.spikes.size(), ref.spikes.size());
     for (size_t s = 0; s < eng.spikes.size(); ++s) {
       const int64_t diff = std::llabs(eng.spikes[s] - ref.spikes[s]);
@@ -182,7 +182,7 @@ TEST(Neurons, VnShuntedByOnePcSpike) {  // B.1.6
   const std::vector<testing::GridEvent> ev{{0, 1, 0.02}};  // jump at t = 0.1 ms
   const Trace eng = RunEngine(NeuronModel::kIafCondExpCos, p, h, 40, ev);
   const Trace ref = RunReference(NeuronModel::kIafCondExpCos, p, h, 40, ev);
-  // ~1.05 ms after the event V is at -79.9 mV (spec 3.7).
+  // ~1.05 ms after the event V is at -79.9 mV (docs/model.md §3.7).
   const size_t k = 11;  // 1.1 ms after the jump
   EXPECT_NEAR(ref.v_mV[k], -79.9, 0.15);
   EXPECT_NEAR(eng.v_mV[k], ref.v_mV[k], 0.05);
@@ -203,7 +203,7 @@ TEST(Neurons, RefractoryIsiIsThreeSteps) {  // B.1.7
 }
 
 TEST(Neurons, AlphaInputAfterThresholdExpInputBefore) {
-  // A jump at the end of step k never changes V at that grid point (spec 3.5 note): V after the
+  // A jump at the end of step k never changes V at that grid point (docs/model.md §3.5 note): V after the
   // step of arrival equals the V without the event.
   for (NeuronModel m : {NeuronModel::kIafCondAlpha, NeuronModel::kIafCondExpCs}) {
     const LifParams p = AtRest(m);
@@ -215,7 +215,7 @@ TEST(Neurons, AlphaInputAfterThresholdExpInputBefore) {
   }
 }
 
-TEST(Neurons, InitialConditions) {  // spec 3.2-3.4, Q22
+TEST(Neurons, InitialConditions) {  // docs/model.md §3.2-3.4, Q22
   EXPECT_EQ(DefaultLifParams(NeuronModel::kIafCondAlpha).V_init_mV, -65.0);
   EXPECT_EQ(DefaultLifParams(NeuronModel::kIafCondExpCs).V_init_mV, -70.0);
   EXPECT_EQ(DefaultLifParams(NeuronModel::kIafCondExpCos).V_init_mV, -70.0);
@@ -224,7 +224,7 @@ TEST(Neurons, InitialConditions) {  // spec 3.2-3.4, Q22
   for (double v : grc.v_mV()) EXPECT_EQ(v, -65.0);
 }
 
-TEST(Neurons, ParrotEmitsOneEventWithMultiplicity) {  // spec 3.1
+TEST(Neurons, ParrotEmitsOneEventWithMultiplicity) {  // docs/model.md §3.1
   Population parrot("MF", NeuronModel::kParrot, 2, LifParams{}, 0.5, 10, 4);
   StepSpikes out;
   out.Reserve(2);

@@ -9,7 +9,7 @@
 
 #include "brain_server/network.h"
 #include "brain_server/network_spec.h"
-#include "tests/brain/alloc_counter.h"
+#include "tests/common/alloc_counter.h"
 
 namespace vorloop::brain {
 namespace {
@@ -49,7 +49,6 @@ uint64_t RasterHash(Network& net, int windows, bool drive) {
 }
 
 TEST(Determinism, SameSeedSameRasterDifferentSeedDifferent) {
-  if (!PlasticityAvailable()) GTEST_SKIP() << "plasticity component not built";
   NetworkSpec spec = CerebellumSpec();
   Network a(spec);
   Network b(spec);
@@ -68,7 +67,6 @@ TEST(Determinism, SameSeedSameRasterDifferentSeedDifferent) {
 // The thread count changes nothing (Network::SetThreads): same raster, read-outs, plastic weights
 // and event count for 1, 2 and 3 threads, and when the count changes between windows.
 TEST(Determinism, ThreadCountDoesNotChangeResults) {
-  if (!PlasticityAvailable()) GTEST_SKIP() << "plasticity component not built";
   const NetworkSpec spec = CerebellumSpec();
   int pf_pc = -1, mf_vn = -1;
   for (size_t j = 0; j < spec.projections.size(); ++j) {
@@ -107,7 +105,6 @@ TEST(Determinism, ThreadCountDoesNotChangeResults) {
 }
 
 TEST(StepLoop, AdvanceWindowDoesNotAllocate) {
-  if (!PlasticityAvailable()) GTEST_SKIP() << "plasticity component not built";
   for (int threads : {1, 2}) {
     Network net(CerebellumSpec());
     net.SetThreads(threads);
@@ -116,15 +113,15 @@ TEST(StepLoop, AdvanceWindowDoesNotAllocate) {
     net.SetPoissonRates(0, mf);
     net.SetPoissonRates(1, cf);
     ASSERT_TRUE(net.InjectSpike(0, 3, net.current_step() + 5));
-    testing::CountAllocations(true);
+    vorloop::test::CountAllocations(true);
     for (int w = 0; w < 50; ++w) net.AdvanceWindow();
-    testing::CountAllocations(false);
-    EXPECT_EQ(testing::AllocationCount(), 0);
+    vorloop::test::CountAllocations(false);
+    EXPECT_EQ(vorloop::test::AllocationCount(), 0);
     // The counter itself works: a vector allocation is seen.
-    testing::CountAllocations(true);
+    vorloop::test::CountAllocations(true);
     std::vector<double> probe(1000, 1.0);
-    testing::CountAllocations(false);
-    EXPECT_GE(testing::AllocationCount(), 1) << probe[0];
+    vorloop::test::CountAllocations(false);
+    EXPECT_GE(vorloop::test::AllocationCount(), 1) << probe[0];
     EXPECT_GT(net.synaptic_events(), 0);
   }
 }

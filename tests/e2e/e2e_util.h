@@ -78,11 +78,32 @@ inline OrchestratorRun RunOrchestrator(const fs::path& config, const fs::path& o
   return r;
 }
 
-/// Writes a copy of configs/experiments/rvor.yaml with `replace` applied (line-based: every line
-/// that starts with the key, after indentation, is replaced) into `dir`, with absolute paths.
+/// Runs `orchestrator resume out args...` to completion (stderr appended to out.resume.log).
+inline OrchestratorRun ResumeOrchestrator(
+    const fs::path& out, const std::vector<std::string>& extra,
+    std::chrono::seconds timeout = std::chrono::seconds(300)) {
+  transport::ChildSpec spec;
+  spec.executable = BinDir() / "orchestrator";
+  spec.args = {"resume", out.string()};
+  spec.args.insert(spec.args.end(), extra.begin(), extra.end());
+  spec.stdout_file = out.string() + ".resume.stdout.log";
+  spec.stderr_file = out.string() + ".resume.log";
+  transport::ChildProcess p(spec);
+  std::optional<transport::ExitStatus> st = p.WaitFor(timeout);
+  OrchestratorRun r;
+  r.status = st ? *st : p.Stop(std::chrono::seconds(1));
+  r.log = ReadFile(out.string() + ".resume.log");
+  r.out = out;
+  return r;
+}
+
+/// Writes a copy of configs/experiments/<source> (default rvor.yaml) with `replace` applied
+/// (line-based: every line that starts with the key, after indentation, is replaced) into `dir`,
+/// with absolute paths.
 inline fs::path WriteExperimentConfig(const fs::path& dir, const std::string& name,
-                                      const std::vector<std::pair<std::string, std::string>>& set) {
-  std::string text = ReadFile(SourceDir() / "configs/experiments/rvor.yaml");
+                                      const std::vector<std::pair<std::string, std::string>>& set,
+                                      const std::string& source = "rvor.yaml") {
+  std::string text = ReadFile(SourceDir() / "configs/experiments" / source);
   const std::string cfg = (SourceDir() / "configs").string();
   auto replace_all = [&](const std::string& a, const std::string& b) {
     for (std::size_t pos = 0; (pos = text.find(a, pos)) != std::string::npos; pos += b.size())

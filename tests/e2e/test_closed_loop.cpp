@@ -61,14 +61,14 @@ TEST(ClosedLoop, ShortRunOverDdsIsBitIdenticalToInProcessAndRepeatable) {
   EXPECT_EQ(ReadFile(dir / "dds1/trials.csv"), ReadFile(dir / "dds2/trials.csv"));
   EXPECT_EQ(CsvRows(dir / "dds1/cycles.csv"), 300);
   EXPECT_EQ(CsvRows(dir / "dds1/trials.csv"), 3);
-  // Weight statistics per trial (spec 8.2): PF-PC weights start at 0.005 nS and only fall while
-  // the eye is still (LTD from the CF bursts dominates LTP).
+  // Weight statistics per trial (docs/model.md §8.2): PF-PC weights start at 0.005 nS and only fall
+  // while the eye is still (LTD from the CF bursts dominates LTP).
   const auto w = s1["weights_nS_per_trial"]["w_pfpc_ag_mean"].get<std::vector<double>>();
   ASSERT_EQ(w.size(), 3u);
   EXPECT_LT(w[0], 0.005);
   EXPECT_LT(w[2], w[0]);
   EXPECT_NE(ReadFile(dir / "dds1/trials.csv").find(",w_mfvn_an_max"), std::string::npos);
-  // Eye still at first: MAE of trial 1 is the mean |v_h| of the head twist (spec 8.3).
+  // Eye still at first: MAE of trial 1 is the mean |v_h| of the head twist (docs/model.md §8.3).
   const double mae1 = s1["mae_per_trial"][0];
   EXPECT_GT(mae1, 3.0);
   EXPECT_LT(mae1, 3.3);
@@ -137,7 +137,7 @@ TEST(ClosedLoop, KilledServerIsReportedAndOutputsUpToThatWindowAreKept) {
   EXPECT_EQ(errno, ESRCH);
 }
 
-TEST(ClosedLoop, PluginWithWrongPortTypeIsRefusedNamingPluginPortAndTypes) {
+TEST(ClosedLoop, PluginWithAPortTypeNoParticipantHasIsRefusedNamingPluginPortAndTypes) {
   const fs::path dir = FreshDir("wrong_port");
   fs::path cfg = WriteExperimentConfig(dir, "rvor.yaml", {{"trials", "1"}});
   std::string text = ReadFile(cfg);
@@ -148,8 +148,8 @@ TEST(ClosedLoop, PluginWithWrongPortTypeIsRefusedNamingPluginPortAndTypes) {
   EXPECT_FALSE(r.status.ok());
   EXPECT_NE(r.log.find("bad_head"), std::string::npos) << r.log;
   EXPECT_NE(r.log.find("joint_state"), std::string::npos) << r.log;
-  EXPECT_NE(r.log.find("vorloop::msg::BrainOutput"), std::string::npos) << r.log;
-  EXPECT_NE(r.log.find("vorloop::msg::JointState"), std::string::npos) << r.log;
+  EXPECT_NE(r.log.find("vorloop::msg::ImuState"), std::string::npos) << r.log;
+  EXPECT_NE(r.log.find("body publishes vorloop::msg::JointState"), std::string::npos) << r.log;
   EXPECT_EQ(ReadJson(dir / "run/summary.json")["status"], "aborted");
 }
 

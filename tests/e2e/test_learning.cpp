@@ -1,4 +1,4 @@
-// The result that must hold (issue 4, spec 8.3): with the default config, for seeds 1, 2 and 3,
+// The result that must hold (docs/model.md §8.3): with the default config, for seeds 1, 2 and 3,
 // the full 60-trial closed-loop run over DDS learns the VOR.
 #include <gtest/gtest.h>
 
@@ -14,8 +14,9 @@ double Mean(const std::vector<double>& v, std::size_t from, std::size_t to) {
   return std::accumulate(v.begin() + from, v.begin() + to, 0.0) / static_cast<double>(to - from);
 }
 
-// Coefficient of variation across trials (spec 8.3 "stationary": < 5 %). Trial 1 is excluded:
-// the MF rates start at 0 Hz in window 0 (spec 1.2) and the first window's drive is missing.
+// Coefficient of variation across trials (docs/model.md §8.3 "stationary": < 5 %). Trial 1 is
+// excluded: the MF rates start at 0 Hz in window 0 (docs/model.md §1.2) and the first window's
+// drive is missing.
 double CoefficientOfVariation(const std::vector<double>& v) {
   const double m = Mean(v, 1, v.size());
   double ss = 0;
@@ -54,7 +55,8 @@ TEST_P(RvorLearning, SixtyTrialsReduceTheRetinalSlip) {
     EXPECT_LE(gain[t], 1.2) << "trial " << t + 1;
   }
   EXPECT_LE(cf[59], 0.6 * cf[0]);
-  // Spec 8.3's suggested pass criteria, on this one seed: MAE_60 <= 0.2 MAE_1, CF in trial 60
+  // docs/model.md §8.3's suggested pass criteria, on this one seed: MAE_60 <= 0.2 MAE_1, CF in
+  // trial 60
   // <= 8 Hz, and a 5-trial moving average of the MAE that never rises by 10 % of MAE_1 or more.
   EXPECT_LE(mae[59], 0.2 * mae1);
   EXPECT_LE(cf[59], 8.0);

@@ -1,11 +1,12 @@
-/* A TF plugin whose input port "joint_state" claims the wrong IDL type (BrainOutput instead of
- * JointState): the orchestrator must refuse to bind it, naming the plugin, the port and both types. */
+/* A TF plugin whose input port "joint_state" claims a type that no participant publishes
+ * (vorloop::msg::ImuState): the orchestrator must refuse to bind it, naming the plugin, the port,
+ * its type and the types the participants do publish. */
 #include "transfer_functions/abi/vorloop_tf.h"
 
 #include <stddef.h>
 
 static const vl_tf_port kPorts[2] = {
-    {"joint_state", "vorloop::msg::BrainOutput", VL_TF_INPUT, 0},
+    {"joint_state", "vorloop::msg::ImuState", VL_TF_INPUT, 0},
     {"commands", "vorloop::msg::JointCommands", VL_TF_OUTPUT, 256},
 };
 static int kInstance;

@@ -1,8 +1,8 @@
 #!/usr/bin/python3
 """Writes a small synthetic r-VOR run directory in the exact format of docs/run_outputs.md.
 
-The numbers are not a simulation: head motion follows the head TF's target (spec 6.1), the eye
-compensates with a gain that grows from trial to trial, MF and CF rates follow the spec's
+The numbers are not a simulation: head motion follows the head TF's target (docs/model.md §6.1), the eye
+compensates with a gain that grows from trial to trial, MF and CF rates follow the
 transfer functions (6.2, 6.3), and spikes are seeded Poisson draws from simple rate profiles.
 It exists so that tools/plot_run.py can be tested (and looked at) without running the
 co-simulation.
@@ -25,7 +25,7 @@ TICKS_PER_WINDOW = 20  # 10 ms window / 0.5 ms step
 WINDOWS_PER_TRIAL = 100
 POPULATIONS = [("MF", 100), ("GoC", 100), ("GrC", 2000), ("PC", 200), ("VN", 200), ("IO", 200)]
 HEAD_AMPLITUDE_RAD = 0.8
-HEAD_VELOCITY_AMPLITUDE = 0.8 * 2 * 3.141592  # rad/s, spec 6.1
+HEAD_VELOCITY_AMPLITUDE = 0.8 * 2 * 3.141592  # rad/s, docs/model.md §6.1
 
 
 def learned_gain(trial_index, n_trials):
@@ -35,7 +35,7 @@ def learned_gain(trial_index, n_trials):
 
 
 def mf_rates_hz(p_h, v_h):
-    """Spec 6.2: 50 position + 50 velocity Gaussian receptive fields, 600 Hz peak."""
+    """docs/model.md §6.2: 50 position + 50 velocity Gaussian receptive fields, 600 Hz peak."""
     mu = np.arange(50) / 50.0 + 0.01
     x_p = np.clip((p_h + 0.8) / 1.6, 0.0, 1.0)
     x_v = np.clip((v_h + 0.8 * 2 * 3.14) / (1.6 * 2 * 3.14), 0.0, 1.0)
@@ -45,7 +45,7 @@ def mf_rates_hz(p_h, v_h):
 
 
 def cf_rates_hz(e):
-    """Spec 6.3: ramp over the 100 cells of the active group, 1 Hz elsewhere."""
+    """docs/model.md §6.3: ramp over the 100 cells of the active group, 1 Hz elsewhere."""
     ramp = np.clip(1.0 + 0.24 * (100.0 * abs(e) - np.arange(100)), 1.0, 25.0)
     rest = np.ones(100)
     return np.concatenate([ramp, rest]) if e < 0 else np.concatenate([rest, ramp])

@@ -7,28 +7,47 @@ if(TARGET vorloop::msgs)
                LABELS "unit;fast" TIMEOUT 30)
 endif()
 
-# Test plugins. The C one is compiled as strict C99: this is the "ABI header compiles as C" check.
+# Test plugins. The C ones are compiled as strict C99: this is the "ABI header compiles as C" check.
+# c_echo is a TF ABI 1.0 plugin: its unchanged source is compiled against abi_v1/, a frozen copy of
+# abi/vorloop_tf.h as it was in ABI 1.0, which proves that 1.0 plugins still load and run.
 set(VL_TF_C_FLAGS -std=c99 -pedantic -Wall -Wextra $<$<BOOL:${VL_WERROR}>:-Werror>)
 foreach(variant c_echo c_echo_bad_abi c_echo_fail)
   vorloop_add_tf_plugin(vl_tf_test_${variant} SOURCES c_echo_plugin.c)
   target_compile_options(vl_tf_test_${variant} PRIVATE ${VL_TF_C_FLAGS})
   set_target_properties(vl_tf_test_${variant} PROPERTIES C_EXTENSIONS OFF)
+  target_include_directories(vl_tf_test_${variant} BEFORE PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/abi_v1)
 endforeach()
 target_compile_definitions(vl_tf_test_c_echo_bad_abi PRIVATE TEST_ABI_VERSION=99u)
 target_compile_definitions(vl_tf_test_c_echo_fail PRIVATE TEST_FAIL_AT_WINDOW=2u)
 vorloop_add_tf_plugin(vl_tf_test_throwing SOURCES throwing_plugin.cpp)
 target_link_libraries(vl_tf_test_throwing PRIVATE vorloop::build_flags)
 add_library(vl_tf_test_no_entry SHARED no_entry.c)
+# ABI 1.1 test plugins with state: c_accumulator (C, raw ABI; variants that break one table rule
+# each) and stateful_filter (C++ SDK).
+foreach(variant c_accumulator c_accumulator_short_table c_accumulator_future_minor
+        c_accumulator_both c_accumulator_null_load)
+  vorloop_add_tf_plugin(vl_tf_test_${variant} SOURCES c_accumulator_plugin.c)
+  target_compile_options(vl_tf_test_${variant} PRIVATE ${VL_TF_C_FLAGS})
+  set_target_properties(vl_tf_test_${variant} PROPERTIES C_EXTENSIONS OFF)
+endforeach()
+target_compile_definitions(vl_tf_test_c_accumulator_short_table PRIVATE TEST_SHORT_TABLE)
+target_compile_definitions(vl_tf_test_c_accumulator_future_minor PRIVATE TEST_FUTURE_MINOR)
+target_compile_definitions(vl_tf_test_c_accumulator_both PRIVATE TEST_BOTH)
+target_compile_definitions(vl_tf_test_c_accumulator_null_load PRIVATE TEST_NULL_LOAD)
+vorloop_add_tf_plugin(vl_tf_test_stateful_filter SOURCES stateful_filter_plugin.cpp)
+target_link_libraries(vl_tf_test_stateful_filter PRIVATE vorloop::build_flags)
 
 if(TARGET vorloop::msgs)
-  vl_add_gtest(tf_plugin_tests SOURCES test_plugin_host.cpp test_vor_plugins.cpp
+  vl_add_gtest(tf_plugin_tests SOURCES test_plugin_host.cpp test_vor_plugins.cpp test_plugin_state.cpp
                LIBS vorloop::tf_host vorloop::tf vorloop::msgs LABELS "unit;fast" TIMEOUT 60)
   # Own binary: it replaces the global operator new to count allocations.
   vl_add_gtest(tf_step_alloc_tests SOURCES test_step_no_alloc.cpp
-               LIBS vorloop::tf_host vorloop::msgs LABELS "unit" TIMEOUT 60)
+               LIBS vorloop::tf_host vorloop::msgs vorloop::test_alloc_counter LABELS "unit" TIMEOUT 60)
   set(vl_tf_test_plugins vl_tf_test_c_echo vl_tf_test_c_echo_bad_abi vl_tf_test_c_echo_fail
       vl_tf_test_throwing vl_tf_test_no_entry vl_tf_velocity_reflex vl_tf_head_twist
-      vl_tf_sensory_activity vl_tf_error_activity vl_tf_eye_twist)
+      vl_tf_sensory_activity vl_tf_error_activity vl_tf_eye_twist vl_tf_test_c_accumulator
+      vl_tf_test_c_accumulator_short_table vl_tf_test_c_accumulator_future_minor
+      vl_tf_test_c_accumulator_both vl_tf_test_c_accumulator_null_load vl_tf_test_stateful_filter)
   foreach(t tf_plugin_tests tf_step_alloc_tests)
     add_dependencies(${t} ${vl_tf_test_plugins})
     target_compile_definitions(${t} PRIVATE
@@ -38,6 +57,12 @@ if(TARGET vorloop::msgs)
       VL_TF_C_FAIL_PLUGIN="$<TARGET_FILE:vl_tf_test_c_echo_fail>"
       VL_TF_THROWING_PLUGIN="$<TARGET_FILE:vl_tf_test_throwing>"
       VL_TF_NO_ENTRY_LIBRARY="$<TARGET_FILE:vl_tf_test_no_entry>"
+      VL_TF_C_ACCUMULATOR_PLUGIN="$<TARGET_FILE:vl_tf_test_c_accumulator>"
+      VL_TF_C_ACCUMULATOR_SHORT_TABLE_PLUGIN="$<TARGET_FILE:vl_tf_test_c_accumulator_short_table>"
+      VL_TF_C_ACCUMULATOR_FUTURE_MINOR_PLUGIN="$<TARGET_FILE:vl_tf_test_c_accumulator_future_minor>"
+      VL_TF_C_ACCUMULATOR_BOTH_PLUGIN="$<TARGET_FILE:vl_tf_test_c_accumulator_both>"
+      VL_TF_C_ACCUMULATOR_NULL_LOAD_PLUGIN="$<TARGET_FILE:vl_tf_test_c_accumulator_null_load>"
+      VL_TF_STATEFUL_FILTER_PLUGIN="$<TARGET_FILE:vl_tf_test_stateful_filter>"
       VL_TF_PLUGIN_head_twist="$<TARGET_FILE:vl_tf_head_twist>"
       VL_TF_PLUGIN_sensory_activity="$<TARGET_FILE:vl_tf_sensory_activity>"
       VL_TF_PLUGIN_error_activity="$<TARGET_FILE:vl_tf_error_activity>"
@@ -49,6 +74,7 @@ endif()
 find_program(VL_NM nm)
 if(VL_NM)
   set(vl_tf_exported_plugins vl_tf_test_c_echo vl_tf_test_throwing vl_tf_velocity_reflex
+      vl_tf_test_c_accumulator vl_tf_test_stateful_filter
       vl_tf_head_twist vl_tf_sensory_activity vl_tf_error_activity vl_tf_eye_twist)
   set(vl_tf_plugin_files)
   foreach(t ${vl_tf_exported_plugins})

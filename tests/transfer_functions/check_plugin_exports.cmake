@@ -1,5 +1,6 @@
 # cmake -DNM=<nm> -DFILES=<a.so;b.so> -P check_plugin_exports.cmake
-# Fails unless every file defines exactly one dynamic symbol, vl_tf_entry (toolchain note §6).
+# Fails unless every file defines exactly one dynamic symbol, vl_tf_entry (the version script of
+# transfer_functions/cmake/vl_tf_plugin.map is in effect).
 foreach(f ${FILES})
   execute_process(COMMAND ${NM} -D --defined-only ${f} OUTPUT_VARIABLE out RESULT_VARIABLE rc)
   if(NOT rc EQUAL 0)

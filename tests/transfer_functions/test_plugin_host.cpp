@@ -1,5 +1,6 @@
-// The plugin host against real plugins: the example plugin, a plugin written in C, and plugins
-// that break the contract (wrong ABI version, wrong port type, failing or throwing step).
+// The plugin host against real plugins: the example plugin, a plugin written in C (against the
+// 1.0 header, see CMakeLists.txt), and plugins that break the contract (wrong ABI version, wrong
+// port type, failing or throwing step).
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -101,7 +102,7 @@ TEST(PluginHost, LoadsAPluginWrittenInC) {
 TEST(PluginHost, TheSameFileLoadsTwiceIndependently) {
   auto a = std::make_shared<const PluginLibrary>(VL_TF_C_ECHO_PLUGIN);
   auto b = std::make_shared<const PluginLibrary>(VL_TF_C_ECHO_PLUGIN);
-  EXPECT_NE(&a->table(), &b->table());  // two private copies, two mappings
+  EXPECT_NE(a->table().create, b->table().create);  // two private copies, two mappings
 }
 
 TEST(PluginHost, AFileReplacedByRenameLoadsTheNewCodeWhileTheOldStaysLoaded) {
@@ -122,8 +123,8 @@ TEST(PluginHost, AFileReplacedByRenameLoadsTheNewCodeWhileTheOldStaysLoaded) {
 TEST(PluginHost, RefusesAWrongAbiVersion) {
   const std::string msg = ErrorOf([] { PluginLibrary lib(VL_TF_C_BAD_ABI_PLUGIN); });
   EXPECT_NE(msg.find("org.vorloop.test.c_echo"), std::string::npos) << msg;
-  EXPECT_NE(msg.find("ABI version 99"), std::string::npos) << msg;
-  EXPECT_NE(msg.find("implements version 1"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("ABI version 99.0"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("implements version 1.1 (it accepts 1.x)"), std::string::npos) << msg;
   EXPECT_NE(msg.find("c_echo_bad_abi"), std::string::npos) << msg;  // the file
 }
 

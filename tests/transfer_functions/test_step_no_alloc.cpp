@@ -1,44 +1,21 @@
 // [loop] contract: stepping the four VOR plugins through the host allocates nothing.
-// This binary replaces the global operator new; plugins resolve operator new to it (the
-// executable's definition interposes libstdc++'s), as the positive control checks.
-#include <atomic>
-#include <cstdlib>
+// This binary links the counting global operator new (tests/common/alloc_counter.h); plugins
+// resolve operator new to it (the executable's definition interposes libstdc++'s), as the positive
+// control checks.
 #include <memory>
-#include <new>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
 
+#include "tests/common/alloc_counter.h"
 #include "transfer_functions/host/cdr_codec.h"
 #include "transfer_functions/host/plugin_host.h"
 #include "vorloop/vorloop_msgs.h"
 
 namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-void* operator new(std::size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-
-namespace {
 
 namespace tf = vorloop::tf;
-
-struct Counted {
-  Counted() {
-    g_allocations = 0;
-    g_counting = true;
-  }
-  ~Counted() { g_counting = false; }
-  long count() const { return g_allocations.load(); }
-};
 
 std::vector<uint8_t> JointStateCdr() {
   vorloop::msg::JointState js;
@@ -80,7 +57,7 @@ long AllocationsIn100Steps(const char* file, const char* params, const tf::PortB
   const std::span<const uint8_t> inputs[] = {input};
   const std::span<const std::span<const uint8_t>> step_inputs(inputs, in.name.empty() ? 0 : 1);
   EXPECT_TRUE(p.Step(1, 0, 0, step_inputs)) << p.last_error();  // warm-up outside the count
-  const Counted counted;
+  const vorloop::test::ScopedAllocationCount counted;
   for (uint64_t k = 1; k <= 100; ++k) {
     const bool ok = p.Step(1, k, static_cast<int64_t>(k) * 10'000'000, step_inputs);
     if (!ok) ADD_FAILURE() << "step " << k << " failed";

@@ -1,4 +1,4 @@
-// Transfer-function math against the formulas of spec section 6 and the protocol of Appendix B.3.
+// Transfer-function math against the formulas of docs/model.md §6 and the protocol of Appendix B.3.
 #include <array>
 #include <cmath>
 #include <numbers>
@@ -78,7 +78,7 @@ TEST(MfRates, RestingHeadActivatesTheMiddleFieldsAt529Hz) {  // Appendix B.3
   EXPECT_LT(r[99], 1e-100);
 }
 
-TEST(MfRates, PopulationSumsMatchSpec) {  // spec 6.2 [DER]: 1504 interior, 1052 at 0.01, 752 at 0
+TEST(MfRates, PopulationSumsMatchSpec) {  // docs/model.md §6.2 [DER]: 1504 interior, 1052 at 0.01, 752 at 0
   std::array<double, kNumMf> r{};
   const auto sum_pos = [&] { return std::accumulate(r.begin(), r.begin() + 50, 0.0); };
   const auto sum_vel = [&] { return std::accumulate(r.begin() + 50, r.end(), 0.0); };
@@ -224,7 +224,7 @@ TEST(TfConfig, ReadsOverrides) {
   EXPECT_EQ(p.head_twist.amplitude_rad, 0.5);
   EXPECT_EQ(p.head_twist.correction_gain, 0.0);
   EXPECT_EQ(p.sensory.rate_max_hz, 300.0);
-  EXPECT_EQ(p.error.rate_max_hz, 10.0);  // the paper's 1-10 Hz CF range (spec Q5)
+  EXPECT_EQ(p.error.rate_max_hz, 10.0);  // the paper's 1-10 Hz CF range (docs/model.md §9 Q5)
   EXPECT_EQ(p.eye.clip_value_factor, 1.55);
 }
 

@@ -16,10 +16,20 @@ vl_add_gtest(transport_lockstep_tests
   TIMEOUT 90)
 add_dependencies(transport_lockstep_tests transport_test_peer)
 
-# `fastdds shm clean` removes shared-memory segments left by crashed processes (toolchain note
-# §0 #18/#19). It runs once, as a ctest fixture before all lockstep tests, never next to a running
-# DDS test: cleaning while another process is creating its segments is not known to be safe (one
-# segfault was seen while every test process cleaned at its start under ctest -j2).
+# Saving/restoring server state over DDS (checkpoint/resume) and Barrier::Send/Wait.
+vl_add_gtest(transport_state_tests
+  SOURCES test_state_ops.cpp
+  LIBS vorloop::transport
+  LABELS "slow;dds"
+  TIMEOUT 120)
+add_dependencies(transport_state_tests transport_test_peer)
+
+# `fastdds shm clean` removes shared-memory segments and port files left in /dev/shm by crashed
+# or killed DDS processes (the tests kill servers with SIGKILL); stale ones can make later
+# participants fail to open their ports or fill /dev/shm. It runs once, as a ctest fixture before
+# all DDS tests, never next to a running DDS test: cleaning while another process is creating its
+# segments is not known to be safe (one segfault was seen while every test process cleaned at its
+# start under ctest -j2).
 find_program(VL_FASTDDS_CLI fastdds)
 if(VL_FASTDDS_CLI)
   add_test(NAME transport_shm_clean COMMAND ${VL_FASTDDS_CLI} shm clean)
@@ -28,15 +38,17 @@ if(VL_FASTDDS_CLI)
   # The lockstep tests are discovered at test time (gtest_discover_tests writes their names into
   # transport_lockstep_tests_TESTS); this include file runs after that and adds the fixture.
   file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake
-       "if(transport_lockstep_tests_TESTS)\n"
-       "  set_tests_properties(\${transport_lockstep_tests_TESTS} PROPERTIES\n"
-       "                       FIXTURES_REQUIRED vl_dds_shm_clean)\n"
-       "endif()\n")
+       "foreach(tests transport_lockstep_tests_TESTS transport_state_tests_TESTS)\n"
+       "  if(\${tests})\n"
+       "    set_tests_properties(\${\${tests}} PROPERTIES FIXTURES_REQUIRED vl_dds_shm_clean)\n"
+       "  endif()\n"
+       "endforeach()\n")
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
                ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake)
 endif()
-target_compile_definitions(transport_lockstep_tests PRIVATE
-  VL_TEST_PEER="$<TARGET_FILE:transport_test_peer>")
+foreach(t transport_lockstep_tests transport_state_tests)
+  target_compile_definitions(${t} PRIVATE VL_TEST_PEER="$<TARGET_FILE:transport_test_peer>")
+endforeach()
 
 if(VL_BUILD_BENCHMARKS)
   # A plain main printing JSON (it launches processes, which Google Benchmark does not model).
@@ -45,9 +57,13 @@ if(VL_BUILD_BENCHMARKS)
   add_dependencies(bench_barrier transport_test_peer)
   target_compile_definitions(bench_barrier PRIVATE
     VL_TEST_PEER="$<TARGET_FILE:transport_test_peer>")
-  # Smoke run only (it checks that the bench works, not the targets: exit code 1 = targets
-  # missed is accepted, 2 = the bench itself failed).
-  add_test(NAME bench_barrier_smoke COMMAND bench_barrier --profile shm --windows 200 --block 100)
-  set_tests_properties(bench_barrier_smoke PROPERTIES LABELS "bench" TIMEOUT 60
-                       SKIP_RETURN_CODE 1)
+  # Smoke run: it checks that the bench runs and reports (exit code 0 and its JSON result), not
+  # the latency targets. Those depend on the machine's load: they are checked when the bench is
+  # run as a benchmark (`bench_barrier --check-targets`: exit code 1 if missed), and the figures
+  # are reported in docs/transport.md.
+  add_test(NAME bench_barrier_smoke
+           COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:bench_barrier>
+                   "-DARGS=--profile shm --windows 200 --block 100" "-DEXPECT=\"barrier_step\":"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke.cmake)
+  set_tests_properties(bench_barrier_smoke PROPERTIES LABELS "bench" TIMEOUT 60)
 endif()

@@ -3,7 +3,7 @@
 // from other processes on the machine hits both alike). Prints one JSON object per profile.
 //
 //   bench_barrier [--profile shm|udp_loopback] [--windows N] [--block B] [--servers 1|2]
-//                 [--rates R]
+//                 [--rates R] [--check-targets]
 //
 // bare:    this process writes StepRequest{k} to a pong process (this binary, --pong), which
 //          answers StepReply{k} (WaitSet wake-up, take, write): one message each way.
@@ -13,7 +13,10 @@
 //          server one step sample {request, input} out and one result {reply, output} back
 //          (protocol v2), both servers in parallel. --servers 1: brain only (the same exchange
 //          as bare, through StepServer/Barrier). --rates: size of the brain input (default 300).
-// Targets (issue 4): barrier median <= 1.3 x bare median, barrier p99 <= 500 us.
+// Targets (README.md, "Performance"): barrier median <= 1.3 x bare median, barrier p99 <= 500 us; every JSON
+// object says whether they were met ("pass").
+// Exit code: 0 = measured and printed (targets not checked), 1 = a target was missed (only with
+// --check-targets), 2 = the bench itself failed (nothing or not everything was measured).
 // Nobody spins: every wait is a WaitSet wait (2 shared cores).
 #include <unistd.h>
 
@@ -189,6 +192,9 @@ std::string Measure(const Bench& b, const fs::path& self) {
   body_proc.WaitFor(5s);
   fs::remove_all(dir);
 
+  if (bare.count() == 0 || fanout.count() == 0 || step.count() == 0) {
+    throw std::runtime_error("no round trip was measured");
+  }
   const double ratio = static_cast<double>(step.median().count()) /
                        static_cast<double>(std::max<int64_t>(1, bare.median().count()));
   const double p99_us = static_cast<double>(step.p99().count()) / 1e3;
@@ -213,6 +219,7 @@ int main(int argc, char** argv) {
     int domain = -1;
     Bench b;
     bool pong = false;
+    bool check_targets = false;
     std::string pong_name;
     for (size_t i = 0; i < args.size(); ++i) {
       const auto value = [&]() -> std::string {
@@ -234,10 +241,12 @@ int main(int argc, char** argv) {
         b.servers = std::stoi(value());
       } else if (args[i] == "--rates") {
         b.rates = std::stoi(value());
+      } else if (args[i] == "--check-targets") {
+        check_targets = true;
       } else {
         throw std::invalid_argument(
             "unknown argument '" + args[i] +
-            "' (expected --profile, --windows, --block, --servers, --rates)");
+            "' (expected --profile, --windows, --block, --servers, --rates, --check-targets)");
       }
     }
     if (b.windows < 1 || b.block < 1 || b.rates < 0 || (b.servers != 1 && b.servers != 2)) {
@@ -255,7 +264,7 @@ int main(int argc, char** argv) {
       std::cout << json << std::endl;
       pass = pass && json.find("\"pass\":true") != std::string::npos;
     }
-    return pass ? 0 : 1;
+    return check_targets && !pass ? 1 : 0;
   } catch (const std::exception& e) {
     std::cerr << "bench_barrier: " << e.what() << std::endl;
     return 2;

@@ -499,7 +499,8 @@ TEST(Participant, UnknownEndpointProfileIsReported) {
   }
 }
 
-// The XML profiles are applied, not silently ignored (toolchain note §0 #6).
+// The XML profiles are applied, not silently ignored: a profile that failed to apply would leave
+// Fast DDS's defaults (builtin transports that multicast on every interface, 3 s heartbeat).
 TEST(Participant, ProfilesFromXmlAreApplied) {
   for (const char* profile : {"shm", "udp_loopback"}) {
     vt::TransportConfig cfg;
@@ -521,6 +522,15 @@ TEST(Participant, ProfilesFromXmlAreApplied) {
     EXPECT_EQ(wq.liveliness().lease_duration.seconds, 1);
     auto h = p.MakeWriter<msg::ServerHello>("vl/qos/hello", "vl_latched");
     EXPECT_EQ(h->raw()->get_qos().durability().kind, vt::dds::TRANSIENT_LOCAL_DURABILITY_QOS);
+    auto sw = p.MakeWriter<msg::StateReply>("vl/qos/state_reply", "vl_state");
+    const auto sq = sw->raw()->get_qos();
+    EXPECT_EQ(sq.reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
+    EXPECT_EQ(sq.history().kind, vt::dds::KEEP_ALL_HISTORY_QOS);
+    EXPECT_EQ(sq.resource_limits().max_samples, 64);
+    EXPECT_EQ(sq.endpoint().history_memory_policy,
+              eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE);
+    auto sr = p.MakeReader<msg::StateRequest>("vl/qos/state_request", "vl_state");
+    EXPECT_EQ(sr->raw()->get_qos().reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
   }
 }
 

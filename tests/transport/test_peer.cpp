@@ -2,6 +2,7 @@
 //
 //   transport_test_peer --mode serve --role brain|body --name NAME --domain D --profile P
 //                       --run-id R [--idle-timeout-ms T] [--work-us U] [--fail-at-window W]
+//                       [--state-bytes N]
 //   transport_test_peer --mode client --name NAME --domain D --profile P --run-id R --windows N
 //
 // serve: a StepServer whose handler is deterministic arithmetic on its input (the tests recompute
@@ -13,6 +14,9 @@
 //   body:  JointCommands -> JointState. joint i = command i: position = value + window,
 //          velocity = 2 * value, effort = mode (0/1/2); sim_time_ns = (window + 1) * duration.
 //          The same state is published as ROS 2 sensor_msgs/JointState on rt/icub/joints.
+//   --state-bytes N: the server can save and load its state, an opaque blob of N bytes
+//          (initially byte i = i % 251) that load_state replaces with whatever it is given
+//          (for the state transfer timings). Without it the server has no save_state/load_state.
 // client: an orchestrator with one brain server NAME: waits READY, steps N windows, prints
 //         "stepped N" and then blocks until killed (the test kills it with SIGKILL).
 // Exit codes: 0 Shutdown, 3 orchestrator lost, 4 idle timeout, 5 transport error, 2 bad usage,
@@ -24,9 +28,11 @@
 #include <cstdio>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "common/transport/barrier.h"
 #include "common/transport/step_server.h"
@@ -107,6 +113,16 @@ vt::StepServerOptions ServerOptions(const Args& a, const std::string& role) {
   o.run_id = static_cast<uint64_t>(a.GetInt("run-id", 0, INT64_MAX));
   o.config_sha256 = std::string(64, role == "brain" ? 'b' : 'd');
   o.idle_timeout = std::chrono::milliseconds(a.GetInt("idle-timeout-ms", 1, 3'600'000, "30000"));
+  const int64_t state_bytes = a.GetInt("state-bytes", -1, int64_t{1} << 30, "-1");
+  if (state_bytes >= 0) {
+    // Shared by both functions; Serve() calls them in its own thread, one at a time.
+    auto state = std::make_shared<std::vector<uint8_t>>(static_cast<size_t>(state_bytes));
+    for (size_t i = 0; i < state->size(); ++i) (*state)[i] = static_cast<uint8_t>(i % 251);
+    o.save_state = [state] { return *state; };
+    o.load_state = [state](std::span<const uint8_t> bytes, uint64_t) {
+      state->assign(bytes.begin(), bytes.end());
+    };
+  }
   return o;
 }
 

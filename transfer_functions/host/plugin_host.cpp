@@ -3,8 +3,11 @@
 #include <dlfcn.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdio>
+#include <cstring>
+#include <limits>
 #include <set>
 #include <sstream>
 #include <system_error>
@@ -45,8 +48,8 @@ const char* StatusName(vl_tf_status s) {
   }
 }
 
-// A private copy per load: glibc caches dlopen by path, so reloading a rebuilt file at the same
-// path would return the old code (toolchain note §6, cases B and D).
+// A private copy per load: glibc caches dlopen by path (and by inode), so reloading a rebuilt file
+// at the same path would return the already loaded old code.
 fs::path PrivateCopy(const fs::path& file) {
   static std::atomic<unsigned> counter{0};
   const fs::path dir = fs::temp_directory_path() / ("vorloop-tf-" + std::to_string(::getpid()));
@@ -98,29 +101,63 @@ PluginLibrary::PluginLibrary(const fs::path& file, std::string_view expected_id)
   void* sym = ::dlsym(handle_, VL_TF_ENTRY_SYMBOL);
   if (sym == nullptr) fail("not a vorloop TF plugin: it does not export '" VL_TF_ENTRY_SYMBOL "'");
   const auto entry = reinterpret_cast<vl_tf_entry_fn>(sym);
-  table_ = entry(VL_TF_ABI_VERSION);
-  if (table_ == nullptr)
-    fail("refused to work with this host's TF ABI version " + std::to_string(VL_TF_ABI_VERSION));
-  const std::string id = table_->id != nullptr ? table_->id : "";
-  if (table_->abi_version != VL_TF_ABI_VERSION)
-    fail("plugin '" + id + "' was built for TF ABI version " + std::to_string(table_->abi_version) +
-         ", but this host implements version " + std::to_string(VL_TF_ABI_VERSION) +
-         "; rebuild it against this vorloop_tf.h");
-  if (table_->struct_size < sizeof(vl_tf_plugin))
-    fail("plugin '" + id + "' has a function table of " + std::to_string(table_->struct_size) +
-         " bytes; ABI version " + std::to_string(VL_TF_ABI_VERSION) + " needs " +
-         std::to_string(sizeof(vl_tf_plugin)));
+  const vl_tf_plugin* const table = entry(VL_TF_ABI_VERSION_MAJOR);
+  if (table == nullptr)
+    fail("refused to work with this host: vl_tf_entry(" + std::to_string(VL_TF_ABI_VERSION_MAJOR) +
+         ") returned NULL (this host implements TF ABI version " +
+         FormatAbiVersion(VL_TF_ABI_VERSION) + ")");
+  // abi_version and struct_size are the first two fields of every version of the table.
+  const std::string id = table->id != nullptr ? table->id : "";
+  if (VL_TF_ABI_MAJOR_OF(table->abi_version) != VL_TF_ABI_VERSION_MAJOR)
+    fail("plugin '" + id + "' was built for TF ABI version " +
+         FormatAbiVersion(table->abi_version) + ", but this host implements version " +
+         FormatAbiVersion(VL_TF_ABI_VERSION) + " (it accepts " +
+         std::to_string(VL_TF_ABI_VERSION_MAJOR) + ".x); rebuild it against this vorloop_tf.h");
+  if (table->struct_size < VL_TF_PLUGIN_SIZE_1_0)
+    fail("plugin '" + id + "' has a function table of " + std::to_string(table->struct_size) +
+         " bytes; TF ABI version 1.0 already needs " + std::to_string(VL_TF_PLUGIN_SIZE_1_0));
+  // Copy only what the plugin's table has: a 1.0 table ends before get_extension, and reading past
+  // it would read whatever the plugin's linker put next.
+  std::memcpy(&table_, table, VL_TF_PLUGIN_SIZE_1_0);
+  if (table->struct_size >= offsetof(vl_tf_plugin, get_extension) + sizeof table_.get_extension)
+    table_.get_extension = table->get_extension;
   if (id.empty()) fail("the plugin table has no id");
-  if (table_->version == nullptr) fail("plugin '" + id + "' has no version string");
-  if (table_->create == nullptr || table_->get_ports == nullptr || table_->step == nullptr ||
-      table_->destroy == nullptr)
+  if (table_.version == nullptr) fail("plugin '" + id + "' has no version string");
+  if (table_.create == nullptr || table_.get_ports == nullptr || table_.step == nullptr ||
+      table_.destroy == nullptr)
     fail("plugin '" + id + "' leaves a function of its table null");
   if (!expected_id.empty() && id != expected_id)
     fail("plugin id is '" + id + "', expected '" + std::string(expected_id) + "'");
+
+  state_ = static_cast<const vl_tf_state_extension*>(extension(VL_TF_EXT_STATE));
+  stateless_ = extension(VL_TF_EXT_STATELESS) != nullptr;
+  if (state_ != nullptr && (state_->save_state == nullptr || state_->load_state == nullptr))
+    fail("plugin '" + id +
+         "' implements the extension " VL_TF_EXT_STATE " but leaves save_state or load_state null");
+  if (state_ != nullptr && stateless_)
+    fail("plugin '" + id +
+         "' implements both " VL_TF_EXT_STATE " and " VL_TF_EXT_STATELESS
+         "; a plugin either keeps state or does not");
+}
+
+uint32_t PluginLibrary::negotiated_abi_version() const {
+  return VL_TF_ABI_MAKE_VERSION(VL_TF_ABI_VERSION_MAJOR,
+                                std::min<uint32_t>(VL_TF_ABI_VERSION_MINOR, abi_minor()));
+}
+
+const void* PluginLibrary::extension(std::string_view id) const {
+  if (table_.get_extension == nullptr) return nullptr;
+  const std::string text(id);  // NUL-terminated for the C side
+  return table_.get_extension(text.c_str());
 }
 
 PluginLibrary::~PluginLibrary() {
   if (handle_ != nullptr) ::dlclose(handle_);
+}
+
+std::string FormatAbiVersion(uint32_t abi_version) {
+  return std::to_string(VL_TF_ABI_MAJOR_OF(abi_version)) + "." +
+         std::to_string(VL_TF_ABI_MINOR_OF(abi_version));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -135,7 +172,7 @@ PluginInstance::PluginInstance(std::shared_ptr<const PluginLibrary> library, std
                                std::string_view params, std::string_view params_origin, LogSink log)
     : library_(std::move(library)), name_(std::move(name)), log_(std::move(log)) {
   if (!library_) throw PluginError("TF plugin '" + name_ + "': no library");
-  host_.abi_version = VL_TF_ABI_VERSION;
+  host_.abi_version = library_->negotiated_abi_version();
   host_.ctx = this;
   host_.log = &PluginInstance::LogCallback;
 
@@ -193,6 +230,10 @@ void PluginInstance::LogCallback(void* ctx, int32_t level, const char* message) 
     if (self->log_) self->log_(level, self->name_, msg);
   } catch (...) {
   }
+}
+
+std::string PluginInstance::LoggedCause() const {
+  return last_logged_error_.empty() ? "" : ": " + last_logged_error_;
 }
 
 std::string PluginInstance::Describe() const {
@@ -286,6 +327,79 @@ bool PluginInstance::Step(uint64_t run_id, uint64_t window, int64_t t_ns,
                                     "', more than its max_size " + std::to_string(o.capacity));
   }
   return true;
+}
+
+// ---------------------------------------------------------------------------------------------
+// State
+
+namespace {
+
+// The vl_tf_ostream behind SaveState: a growable buffer. Called from plugin code through a C
+// function pointer, so nothing may propagate out of it.
+struct StateSink {
+  std::vector<uint8_t> bytes;
+  bool refused{false};  // a write returned -1
+
+  static int64_t Write(void* ctx, const void* data, uint64_t size) {
+    auto* self = static_cast<StateSink*>(ctx);
+    if (size == 0) return 0;
+    if (data == nullptr || size > static_cast<uint64_t>(std::numeric_limits<int64_t>::max()) ||
+        size > self->bytes.max_size() - self->bytes.size()) {
+      self->refused = true;
+      return -1;
+    }
+    try {
+      const auto* p = static_cast<const uint8_t*>(data);
+      self->bytes.insert(self->bytes.end(), p, p + size);
+    } catch (...) {
+      self->refused = true;
+      return -1;
+    }
+    return static_cast<int64_t>(size);
+  }
+};
+
+}  // namespace
+
+void PluginInstance::RequireKnownState(const char* action) const {
+  if (!can_save_state())
+    Fail(std::string("cannot ") + action +
+         " its state: its state is unknown, as it neither implements the extension " VL_TF_EXT_STATE
+         " nor declares " VL_TF_EXT_STATELESS " (it was built for TF ABI version " +
+         FormatAbiVersion(abi_version()) + ")");
+  if (fatal_) Fail(std::string("cannot ") + action + " its state: it reported VL_TF_FATAL before");
+}
+
+std::vector<uint8_t> PluginInstance::SaveState() {
+  RequireKnownState("save");
+  if (declares_stateless()) return {};
+  StateSink sink;
+  const vl_tf_ostream stream{&sink, &StateSink::Write};
+  last_logged_error_.clear();
+  const vl_tf_status s = library_->state_extension()->save_state(instance_, &stream);
+  if (s == VL_TF_FATAL) fatal_ = true;
+  if (s != VL_TF_OK && s != VL_TF_WARNING)
+    Fail(std::string("save_state failed (") + StatusName(s) + ")" + LoggedCause());
+  if (sink.refused)
+    Fail("save_state returned success although the host could not take some of its bytes");
+  return std::move(sink.bytes);
+}
+
+void PluginInstance::LoadState(std::span<const uint8_t> state) {
+  RequireKnownState("load");
+  if (declares_stateless()) {
+    if (!state.empty())
+      Fail("declares " VL_TF_EXT_STATELESS ", but is given a state of " +
+           std::to_string(state.size()) + " bytes to load");
+    return;
+  }
+  last_logged_error_.clear();
+  const vl_tf_status s =
+      library_->state_extension()->load_state(instance_, state.data(), state.size());
+  if (s == VL_TF_FATAL) fatal_ = true;
+  if (s != VL_TF_OK && s != VL_TF_WARNING)
+    Fail("load_state of " + std::to_string(state.size()) + " bytes failed (" + StatusName(s) + ")" +
+         LoggedCause());
 }
 
 std::span<const uint8_t> PluginInstance::Output(std::size_t j) const {

@@ -7,6 +7,11 @@
 // by one thread at a time (the orchestrator's loop thread). Construction, Bind and destruction are
 // [setup] (may allocate and throw PluginError); Step is [loop]: it allocates and throws nothing on
 // success, and on failure returns false with last_error() set (building that message allocates).
+// SaveState and LoadState are [setup]: between steps only.
+//
+// ABI versions: the host implements VL_TF_ABI_VERSION (1.1) and accepts plugins of the same major
+// and any minor; it reads a plugin's table only up to its struct_size, so 1.0 plugins (no
+// get_extension) load and run unchanged and simply have no extensions.
 #pragma once
 
 #include <cstddef>
@@ -30,10 +35,14 @@ class PluginError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// "1.1" for VL_TF_ABI_MAKE_VERSION(1, 1).
+std::string FormatAbiVersion(uint32_t abi_version);
+
 /// RAII over dlopen. Loads a private copy of the file (a unique temporary path, removed right after
 /// dlopen with RTLD_NOW | RTLD_LOCAL), so that the same file can be loaded again after it has been
 /// rebuilt (hot swap) and two versions never share static state. Checks the entry symbol, the ABI
-/// version, the table and, if `expected_id` is not empty, the plugin id.
+/// major, the table and, if `expected_id` is not empty, the plugin id; then asks the plugin (if its
+/// table has get_extension) for the extensions this host knows, and checks them.
 class PluginLibrary {
  public:
   explicit PluginLibrary(const std::filesystem::path& file, std::string_view expected_id = {});
@@ -41,15 +50,35 @@ class PluginLibrary {
   PluginLibrary(const PluginLibrary&) = delete;
   PluginLibrary& operator=(const PluginLibrary&) = delete;
 
-  const vl_tf_plugin& table() const { return *table_; }
-  std::string_view id() const { return table_->id; }
-  std::string_view version() const { return table_->version; }
+  /// The plugin's table as far as this host knows it: the fields beyond the plugin's struct_size
+  /// are zero (a 1.0 plugin's get_extension is null here), so every field may be read.
+  const vl_tf_plugin& table() const { return table_; }
+  std::string_view id() const { return table_.id; }
+  std::string_view version() const { return table_.version; }
   const std::filesystem::path& file() const { return file_; }
+
+  /// The ABI version the plugin declares, VL_TF_ABI_MAKE_VERSION(major, minor) (1 = 1.0).
+  uint32_t abi_version() const { return table_.abi_version; }
+  uint32_t abi_major() const { return VL_TF_ABI_MAJOR_OF(table_.abi_version); }
+  uint32_t abi_minor() const { return VL_TF_ABI_MINOR_OF(table_.abi_version); }
+  /// The version the host speaks with this plugin (vl_tf_host.abi_version): the lower minor of the
+  /// two.
+  uint32_t negotiated_abi_version() const;
+
+  /// [setup] The plugin's table for extension `id`, or null: if the plugin does not implement it,
+  /// or if its table is too short to have get_extension (then the plugin is never asked).
+  const void* extension(std::string_view id) const;
+  /// The plugin's VL_TF_EXT_STATE table (both functions checked non-null), or null.
+  const vl_tf_state_extension* state_extension() const { return state_; }
+  /// True if the plugin implements VL_TF_EXT_STATELESS.
+  bool declares_stateless() const { return stateless_; }
 
  private:
   std::filesystem::path file_;
   void* handle_{nullptr};
-  const vl_tf_plugin* table_{nullptr};
+  vl_tf_plugin table_{};
+  const vl_tf_state_extension* state_{nullptr};
+  bool stateless_{false};
 };
 
 enum class PortDirection { kInput, kOutput };
@@ -90,6 +119,27 @@ class PluginInstance {
   const std::string& name() const { return name_; }
   const PluginLibrary& library() const { return *library_; }
   const std::vector<PortInfo>& ports() const { return ports_; }
+  /// The ABI version the plugin declares (see PluginLibrary::abi_version).
+  uint32_t abi_version() const { return library_->abi_version(); }
+
+  /// What a checkpoint can do with this instance:
+  ///   has_state_extension()  its state can be saved and loaded (VL_TF_EXT_STATE);
+  ///   declares_stateless()   it keeps no state, nothing needs saving (VL_TF_EXT_STATELESS);
+  ///   neither                its state is unknown (every 1.0 plugin): refuse to checkpoint.
+  bool has_state_extension() const { return library_->state_extension() != nullptr; }
+  bool declares_stateless() const { return library_->declares_stateless(); }
+  bool can_save_state() const { return has_state_extension() || declares_stateless(); }
+
+  /// [setup] The instance's state, as the plugin's save_state writes it; empty for a stateless
+  /// plugin. Throws PluginError naming the instance and the cause (what the plugin logged) if the
+  /// plugin fails, or if its state is unknown (!can_save_state()).
+  std::vector<uint8_t> SaveState();
+
+  /// [setup] Replaces the instance's state by `state` from SaveState of an instance of the same
+  /// plugin with the same params. A stateless plugin accepts only an empty state. Throws
+  /// PluginError naming the instance and the cause (what the plugin logged) if the plugin refuses
+  /// the bytes (the plugin then keeps its previous state) or if its state is unknown.
+  void LoadState(std::span<const uint8_t> state);
 
   /// [setup] Binds ports by name. `inputs[i]` is what the host will pass as Step input i;
   /// `outputs[j]` is what it will read as Output(j). Every plugin port must be bound exactly once,
@@ -110,6 +160,8 @@ class PluginInstance {
 
  private:
   static void LogCallback(void* ctx, int32_t level, const char* message);
+  void RequireKnownState(const char* action) const;
+  std::string LoggedCause() const;  // ": <what the plugin logged>", or empty
   [[noreturn]] void Fail(const std::string& what) const;
   bool StepFailed(uint64_t window, const std::string& what);
   std::string Describe() const;  // "plugin 'name' (id x.y.z, file f)"

@@ -1,8 +1,8 @@
-// TF plugin "error_activity" (spec 6.3): head + eye state -> 200 CF Poisson rates.
+// TF plugin "error_activity" (docs/model.md §6.3): head + eye state -> 200 CF Poisson rates.
 //   input  joint_state : vorloop::msg::JointState  (head_joint and eye_joint: position, velocity)
 //   output rates       : vorloop::msg::DeviceRates (device `device`, 200 rates in Hz)
 // Params (all optional): head_joint (neck_yaw), eye_joint (eye_version, the body server's virtual
-// joint, spec 7.4), device (cf), and the keys of CfParams.
+// joint, docs/model.md §7.4), device (cf), and the keys of CfParams.
 #include <array>
 #include <string>
 
@@ -18,6 +18,9 @@ class ErrorActivityTf {
  public:
   static constexpr const char* kId = "org.vorloop.tf.error_activity";
   static constexpr const char* kVersion = "1.0.0";
+  // Each window's rates depend on that window's joint state only (docs/model.md §6.3); rates_hz_ is scratch
+  // space, overwritten entirely by every step.
+  static constexpr bool kStateless = true;
 
   ErrorActivityTf(const sdk::HostLog& log, std::string_view params, std::string_view origin)
       : log_(log) {

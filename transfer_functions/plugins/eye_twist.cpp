@@ -1,4 +1,4 @@
-// TF plugin "eye_twist" (spec 6.4): VN population read-outs -> eye_version velocity target.
+// TF plugin "eye_twist" (docs/model.md §6.4): VN population read-outs -> eye_version velocity target.
 //   input  brain_output : vorloop::msg::BrainOutput   (read-outs `agonist_readout`,
 //   `antagonist_readout`) output commands     : vorloop::msg::JointCommands (one JOINT_VELOCITY
 //   command for `joint`)
@@ -20,6 +20,8 @@ class EyeTwistTf {
  public:
   static constexpr const char* kId = "org.vorloop.tf.eye_twist";
   static constexpr const char* kVersion = "1.0.0";
+  // Each command depends on that window's read-outs only (docs/model.md §6.4).
+  static constexpr bool kStateless = true;
 
   EyeTwistTf(const sdk::HostLog& log, std::string_view params, std::string_view origin)
       : log_(log) {

@@ -1,4 +1,4 @@
-// TF plugin "head_twist" (spec 6.1): neck_yaw state -> neck_yaw velocity target.
+// TF plugin "head_twist" (docs/model.md §6.1): neck_yaw state -> neck_yaw velocity target.
 //   input  joint_state : vorloop::msg::JointState    (reads position of `joint`)
 //   output commands    : vorloop::msg::JointCommands (one JOINT_VELOCITY command for `joint`)
 // Params (all optional): joint (default neck_yaw) and the keys of HeadTwistParams.
@@ -17,6 +17,8 @@ class HeadTwistTf {
  public:
   static constexpr const char* kId = "org.vorloop.tf.head_twist";
   static constexpr const char* kVersion = "1.0.0";
+  // Each command is a function of t_ns and this window's neck_yaw position only (docs/model.md §6.1).
+  static constexpr bool kStateless = true;
 
   HeadTwistTf(const sdk::HostLog& log, std::string_view params, std::string_view origin)
       : log_(log) {

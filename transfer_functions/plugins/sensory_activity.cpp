@@ -1,4 +1,4 @@
-// TF plugin "sensory_activity" (spec 6.2): neck_yaw state -> 100 MF Poisson rates.
+// TF plugin "sensory_activity" (docs/model.md §6.2): neck_yaw state -> 100 MF Poisson rates.
 //   input  joint_state : vorloop::msg::JointState  (position and velocity of `joint`)
 //   output rates       : vorloop::msg::DeviceRates (device `device`, 100 rates in Hz)
 // Params (all optional): joint (default neck_yaw), device (default mf), and the keys of MfParams.
@@ -17,6 +17,9 @@ class SensoryActivityTf {
  public:
   static constexpr const char* kId = "org.vorloop.tf.sensory_activity";
   static constexpr const char* kVersion = "1.0.0";
+  // Each window's rates depend on that window's joint state only (docs/model.md §6.2); rates_hz_ is scratch
+  // space, overwritten entirely by every step.
+  static constexpr bool kStateless = true;
 
   SensoryActivityTf(const sdk::HostLog& log, std::string_view params, std::string_view origin)
       : log_(log) {

@@ -8,8 +8,22 @@
 //          std::string_view params_origin);                // [setup] parse params; may throw
 //     std::span<const vl_tf_port> Ports() const;           // [setup]
 //     vl_tf_status Step(const vl_tf_step_io& io);          // [loop] no alloc, no lock, no block
+//
+//     // State (optional; detected at compile time). Either declare that steps keep no state:
+//     static constexpr bool kStateless = true;             // -> VL_TF_EXT_STATELESS
+//     // or save and restore it (both functions; -> VL_TF_EXT_STATE, see sdk/state.h):
+//     void SaveState(vorloop::tf::sdk::StateWriter& out) const;  // [setup] may throw
+//     void LoadState(vorloop::tf::sdk::StateReader& in);         // [setup] may throw
+//     static constexpr uint32_t kStateVersion = 1;         // optional: bump when the format
+//     changes
 //   };
 //   VL_TF_DEFINE_PLUGIN(MyTf)
+//
+// A class with neither has unknown state: a host refuses to checkpoint it. LoadState must read
+// everything (StateReader throws on truncated bytes) and check it before it changes a member, so
+// that a refused state leaves the instance as it was; the SDK refuses a blob of another plugin or
+// state version, or truncated or corrupt, before LoadState is called, and a LoadState that leaves
+// bytes unread is reported as an error.
 //
 // Every exception is caught at the ABI edge, logged through the host at VL_TF_LOG_ERROR and turned
 // into VL_TF_ERROR, so no C++ exception ever crosses into the host. Build the plugin with hidden
@@ -21,12 +35,15 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <span>
 #include <string_view>
+#include <utility>
 
 #include "transfer_functions/abi/vorloop_tf.h"
 #include "transfer_functions/sdk/cdr.h"
+#include "transfer_functions/sdk/state.h"
 
 namespace vorloop::tf::sdk {
 
@@ -82,7 +99,33 @@ concept TfPlugin = requires(T& tf, const T& ctf, const vl_tf_step_io& io, const 
   { tf.Step(io) } -> std::same_as<vl_tf_status>;
 };
 
+/// T declares VL_TF_EXT_STATELESS: `static constexpr bool kStateless = true;`.
+template <class T>
+concept DeclaresStateless = requires {
+  requires T::kStateless;
+};
+
+/// T implements VL_TF_EXT_STATE: SaveState(StateWriter&) const and LoadState(StateReader&).
+template <class T>
+concept HasSaveState = requires(const T& ctf, StateWriter& out) {
+  ctf.SaveState(out);
+};
+template <class T>
+concept HasLoadState = requires(T& tf, StateReader& in) {
+  tf.LoadState(in);
+};
+template <class T>
+concept HasState = HasSaveState<T> && HasLoadState<T>;
+
 namespace detail {
+
+template <class T>
+constexpr uint32_t StateVersionOf() {
+  if constexpr (requires { T::kStateVersion; })
+    return T::kStateVersion;
+  else
+    return 1;
+}
 
 template <class T>
 struct Instance {
@@ -137,20 +180,111 @@ void Destroy(void* instance) {
   delete static_cast<Instance<T>*>(instance);
 }
 
+// Writes all of `bytes` to the host's stream.
+inline bool WriteAll(const vl_tf_ostream& stream, std::span<const uint8_t> bytes) {
+  return stream.write(stream.ctx, bytes.data(), bytes.size()) == static_cast<int64_t>(bytes.size());
+}
+
+template <class T>
+vl_tf_status SaveState(void* instance, const vl_tf_ostream* stream) {
+  if (instance == nullptr || stream == nullptr || stream->write == nullptr) return VL_TF_ERROR;
+  const auto* inst = static_cast<const Instance<T>*>(instance);
+  try {
+    StateWriter payload;
+    inst->tf.SaveState(payload);
+    const std::vector<uint8_t> header = StateHeader(T::kId, StateVersionOf<T>(), payload.bytes());
+    if (!WriteAll(*stream, header) || !WriteAll(*stream, payload.bytes())) {
+      inst->log.Printf(VL_TF_LOG_ERROR, "save_state: the host could not take the %zu bytes",
+                       header.size() + payload.bytes().size());
+      return VL_TF_ERROR;
+    }
+    return VL_TF_OK;
+  } catch (const std::exception& e) {
+    inst->log.Printf(VL_TF_LOG_ERROR, "save_state: %s", e.what());
+  } catch (...) {
+    inst->log.Write(VL_TF_LOG_ERROR, "save_state threw an unknown exception");
+  }
+  return VL_TF_ERROR;
+}
+
+template <class T>
+vl_tf_status LoadState(void* instance, const uint8_t* bytes, std::size_t size) {
+  if (instance == nullptr || (bytes == nullptr && size > 0)) return VL_TF_ERROR;
+  auto* inst = static_cast<Instance<T>*>(instance);
+  try {
+    StateReader in(StatePayload({bytes, size}, T::kId, StateVersionOf<T>()));
+    inst->tf.LoadState(in);
+    if (in.remaining() != 0) {
+      inst->log.Printf(VL_TF_LOG_ERROR,
+                       "load_state: LoadState read %zu of the %zu bytes SaveState wrote; the "
+                       "plugin's LoadState does not match its SaveState",
+                       in.position(), in.position() + in.remaining());
+      return VL_TF_ERROR;
+    }
+    return VL_TF_OK;
+  } catch (const std::exception& e) {
+    inst->log.Printf(VL_TF_LOG_ERROR, "load_state: %s", e.what());
+  } catch (...) {
+    inst->log.Write(VL_TF_LOG_ERROR, "load_state threw an unknown exception");
+  }
+  return VL_TF_ERROR;
+}
+
+template <class T>
+constexpr vl_tf_state_extension MakeStateExtension() {
+  if constexpr (HasState<T>)
+    return {&SaveState<T>, &LoadState<T>};
+  else
+    return {nullptr, nullptr};
+}
+
+// get_extension of T, given the static tables VL_TF_DEFINE_PLUGIN defines for it.
+template <class T>
+const void* FindExtension(const char* id, [[maybe_unused]] const vl_tf_state_extension* state,
+                          [[maybe_unused]] const vl_tf_stateless_extension* stateless) {
+  if (id == nullptr) return nullptr;
+  if constexpr (HasState<T>)
+    if (std::strcmp(id, VL_TF_EXT_STATE) == 0) return state;
+  if constexpr (DeclaresStateless<T>)
+    if (std::strcmp(id, VL_TF_EXT_STATELESS) == 0) return stateless;
+  return nullptr;
+}
+
 template <TfPlugin T>
-constexpr vl_tf_plugin MakeTable() {
-  return vl_tf_plugin{VL_TF_ABI_VERSION, sizeof(vl_tf_plugin), T::kId,   T::kVersion,
-                      &Create<T>,        &GetPorts<T>,         &Step<T>, &Destroy<T>};
+constexpr vl_tf_plugin MakeTable(const void* (*get_extension)(const char*)) {
+  static_assert(HasSaveState<T> == HasLoadState<T>,
+                "a TF plugin class defines both SaveState(StateWriter&) const and "
+                "LoadState(StateReader&), or neither");
+  static_assert(!(HasState<T> && DeclaresStateless<T>),
+                "a TF plugin class either has state (SaveState/LoadState) or declares "
+                "kStateless, not both");
+  return vl_tf_plugin{.abi_version = VL_TF_ABI_VERSION,
+                      .struct_size = sizeof(vl_tf_plugin),
+                      .id = T::kId,
+                      .version = T::kVersion,
+                      .create = &Create<T>,
+                      .get_ports = &GetPorts<T>,
+                      .step = &Step<T>,
+                      .destroy = &Destroy<T>,
+                      .get_extension = get_extension};
 }
 
 }  // namespace detail
 }  // namespace vorloop::tf::sdk
 
-/// Defines the plugin's table (internal linkage) and its exported entry point.
-#define VL_TF_DEFINE_PLUGIN(T)                                                         \
-  namespace {                                                                          \
-  const vl_tf_plugin kVlTfTable = ::vorloop::tf::sdk::detail::MakeTable<T>();          \
-  }                                                                                    \
-  extern "C" VL_TF_EXPORT const vl_tf_plugin* vl_tf_entry(uint32_t host_abi_version) { \
-    return host_abi_version == VL_TF_ABI_VERSION ? &kVlTfTable : nullptr;              \
+/// Defines the plugin's tables (internal linkage, so that no symbol but the entry is shared with
+/// other libraries) and its exported entry point.
+#define VL_TF_DEFINE_PLUGIN(T)                                                                    \
+  namespace {                                                                                     \
+  const vl_tf_state_extension kVlTfStateExtension =                                               \
+      ::vorloop::tf::sdk::detail::MakeStateExtension<T>();                                        \
+  const vl_tf_stateless_extension kVlTfStatelessExtension{0};                                     \
+  const void* VlTfGetExtension(const char* id) {                                                  \
+    return ::vorloop::tf::sdk::detail::FindExtension<T>(id, &kVlTfStateExtension,                 \
+                                                        &kVlTfStatelessExtension);                \
+  }                                                                                               \
+  const vl_tf_plugin kVlTfTable = ::vorloop::tf::sdk::detail::MakeTable<T>(&VlTfGetExtension);    \
+  }                                                                                               \
+  extern "C" VL_TF_EXPORT const vl_tf_plugin* vl_tf_entry(uint32_t host_abi_major) {              \
+    return VL_TF_ABI_MAJOR_OF(host_abi_major) == VL_TF_ABI_VERSION_MAJOR ? &kVlTfTable : nullptr; \
   }

@@ -1,8 +1,9 @@
-# PF→PC and MF→VN plasticity: spec Appendix B.2 protocols and optimised == literal reference.
+# PF→PC and MF→VN plasticity: docs/model.md Appendix B.2 protocols, optimised == literal reference, state
+# save/restore.
 if(VL_BUILD_TESTS)
   vl_add_gtest(plasticity_tests
-    SOURCES test_plasticity.cpp alloc_counter.cpp
-    LIBS vorloop::brain_plasticity
+    SOURCES test_plasticity.cpp test_state.cpp
+    LIBS vorloop::brain_plasticity vorloop::test_alloc_counter
     LABELS "unit;fast"
     TIMEOUT 60)
 endif()

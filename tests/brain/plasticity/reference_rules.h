@@ -1,7 +1,7 @@
-// Literal per-synapse algorithms of spec 5.1 (stdp_sin_synapse) and 5.2 (stdp_cos_synapse + VN
-// teaching trace), written as directly as the spec states them: every synapse owns its trace, every
+// Literal per-synapse algorithms of docs/model.md §5.1 (stdp_sin_synapse) and 5.2 (stdp_cos_synapse + VN
+// teaching trace), written as directly as docs/model.md §5.1/§5.2 state them: every synapse owns its trace, every
 // postsynaptic cell keeps its whole stamp history, exact double-precision exp/sin/cos, and the
-// spec 5.4 cut-off (a trace is reset to 0 when one update spans a decay exponent > 20). Test-only:
+// docs/model.md §5.4 cut-off (a trace is reset to 0 when one update spans a decay exponent > 20). Test-only:
 // slow and allocating on purpose.
 #pragma once
 
@@ -74,7 +74,7 @@ class RefPfPc {
 
   void Advance(Syn& s, int64_t lag_ticks) const {
     const double delta = static_cast<double>(lag_ticks) * p_.h_ms;
-    if (beta_ * delta > 20.0) {  // spec 5.4: exp(x < -20) = 0
+    if (beta_ * delta > 20.0) {  // docs/model.md §5.4: exp(x < -20) = 0
       s.e = 0;
       std::fill(s.c.begin(), s.c.end(), 0.0);
       std::fill(s.s.begin(), s.s.end(), 0.0);

@@ -1,4 +1,4 @@
-// Spec Appendix B.2 protocols for the two plasticity rules, the spec 5.4 cut-off and switches, and
+// docs/model.md Appendix B.2 protocols for the two plasticity rules, the docs/model.md §5.4 cut-off and switches, and
 // the equality of the optimised implementation with the literal per-synapse algorithm
 // (reference_rules.h).
 #include <atomic>
@@ -13,23 +13,23 @@
 #include <gtest/gtest.h>
 
 #include "brain_server/plasticity/plasticity.h"
-#include "tests/brain/plasticity/alloc_counter.h"
 #include "tests/brain/plasticity/reference_rules.h"
+#include "tests/common/alloc_counter.h"
 
 namespace vorloop::brain {
 namespace {
 
-using testing::g_allocations;
-using testing::g_count_allocations;
 using testing::RefMfVn;
 using testing::RefPfPc;
+using vorloop::test::AllocationCount;
+using vorloop::test::CountAllocations;
 
 constexpr double kH = 0.5;  // ms per tick
 int64_t Tick(double t_ms) { return std::llround(t_ms / kH); }
 
 CsrTopology OneSynapse() { return CsrTopology{{0, 1}, {0}}; }
 
-// Independent closed form of spec 5.1: K_PF(Δ) = F e^{−βΔ} sin^n(βΔ) for Δ > 0.
+// Independent closed form of docs/model.md §5.1: K_PF(Δ) = F e^{−βΔ} sin^n(βΔ) for Δ > 0.
 double KpfClosedForm(double delta_ms, int n = 10, double peak_ms = 100.0) {
   if (delta_ms <= 0) return 0.0;
   const double beta = std::atan(static_cast<double>(n)) / peak_ms;
@@ -471,8 +471,7 @@ TEST(Plasticity, NoAllocationInRecordOrOnPreSpike) {
   std::vector<uint8_t> spike(static_cast<size_t>(steps) *
                              250);  // drawn up front: the loop allocates nothing
   for (auto& s : spike) s = u(rng) < 0.01;
-  g_allocations = 0;
-  g_count_allocations = true;
+  CountAllocations(true);
   double sink = 0;
   for (int64_t k = 0; k < steps; ++k) {
     const uint8_t* row = &spike[static_cast<size_t>(k) * 250];
@@ -493,8 +492,8 @@ TEST(Plasticity, NoAllocationInRecordOrOnPreSpike) {
       }
     }
   }
-  g_count_allocations = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  CountAllocations(false);
+  EXPECT_EQ(AllocationCount(), 0);
   EXPECT_GT(sink, 0.0);
   EXPECT_EQ(pf.rejected_calls() + mf.rejected_calls(), 0);
   EXPECT_EQ(pf_sparse.rejected_calls() + mf_sparse.rejected_calls(), 0);

@@ -20,6 +20,9 @@ class VelocityReflex {
  public:
   static constexpr const char* kId = "org.vorloop.examples.velocity_reflex";
   static constexpr const char* kVersion = "1.0.0";
+  // Each command depends on that window's input only: a checkpoint needs nothing from this plugin.
+  // A plugin with memory (a filter, a counter) defines SaveState and LoadState instead.
+  static constexpr bool kStateless = true;
 
   // [setup] Parses the parameters; a thrown exception becomes VL_TF_ERROR with its message.
   VelocityReflex(const sdk::HostLog& log, std::string_view params, std::string_view origin)

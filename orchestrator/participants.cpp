@@ -1,0 +1,225 @@
+#include "orchestrator/participants.h"
+
+#include <algorithm>
+#include <optional>
+#include <stdexcept>
+
+#include "common/server_args.h"
+#include "common/transport/barrier.h"
+#include "common/transport/transport_config.h"
+#include "orchestrator/roles.h"
+
+namespace vorloop::orchestrator {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+/// launcher: local. The server process of `spec`'s role, told where to find the run.
+std::unique_ptr<transport::ChildProcess> LaunchLocal(const ParticipantSpec& spec,
+                                                     const char* executable,
+                                                     const ServerArgs& common,
+                                                     const LaunchOptions& o) {
+  ServerArgs args = common;
+  args.name = spec.name;
+  args.config = spec.config;
+  if (spec.role == "brain") {
+    args.seed = o.seed;
+    args.out_dir = o.out_dir;
+  }
+  if (spec.role == "body") args.urdf = spec.urdf;
+  transport::ChildSpec child;
+  child.executable = o.bin_dir / executable;
+  child.args = args.ToArgs();
+  child.stdout_file = o.out_dir / (spec.name + "_server.stdout.log");
+  child.stderr_file = o.out_dir / (spec.name + "_server.log");
+  child.append_output = o.append_logs;
+  return std::make_unique<transport::ChildProcess>(child);
+}
+
+template <class Role>
+std::unique_ptr<typename Role::Service> MakeService(const ParticipantSpec& spec,
+                                                    const LaunchOptions& o);
+template <>
+std::unique_ptr<brain::BrainService> MakeService<BrainRole>(const ParticipantSpec& spec,
+                                                            const LaunchOptions& o) {
+  return std::make_unique<brain::BrainService>(spec.config, o.seed);
+}
+template <>
+std::unique_ptr<body::BodyService> MakeService<BodyRole>(const ParticipantSpec& spec,
+                                                         const LaunchOptions&) {
+  return std::make_unique<body::BodyService>(spec.config, spec.urdf);
+}
+
+template <class Role>
+std::unique_ptr<Link> MakeLink(const ParticipantSpec& spec, const LaunchOptions& o,
+                               transport::Participant* dds, const ServerArgs& common,
+                               std::chrono::nanoseconds state_timeout) {
+  if (spec.link == "in-process")
+    return std::make_unique<InProcessLink<Role>>(spec.name, MakeService<Role>(spec, o), o.out_dir);
+  return std::make_unique<DdsLink<Role>>(
+      spec.name, *dds, o.run_id, LaunchLocal(spec, Role::kExecutable, common, o), state_timeout);
+}
+
+}  // namespace
+
+LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
+    : window_ns_(static_cast<uint64_t>(c.window_ns)) {
+  const bool any_dds = std::any_of(c.participants.begin(), c.participants.end(),
+                                   [](const ParticipantSpec& p) { return p.link == "dds"; });
+  ServerArgs common;
+  transport::TransportConfig tc;
+  if (any_dds) {
+    tc.domain_id = c.domain_id >= 0 ? c.domain_id : transport::DomainIdFromPid();
+    tc.profiles_xml = c.dds_profiles_xml;
+    tc.participant_profile = c.dds_profile;
+    common.run_id = o.run_id;
+    common.domain_id = tc.domain_id;
+    common.profiles_xml = tc.profiles_xml;
+    common.participant_profile = tc.participant_profile;
+    // Backstop only (DDS notices a lost orchestrator first): longer than any legitimate silence,
+    // i.e. another server's start-up plus a barrier timeout.
+    common.idle_timeout_s =
+        std::max<int64_t>(10, (c.startup_timeout_ms + 2 * c.barrier_timeout_ms) / 1000 + 5);
+    participant_ = std::make_unique<transport::Participant>(tc, "vorloop orchestrator");
+  }
+  // A state transfer of a few MB takes milliseconds; the barrier timeout bounds it generously.
+  const auto state_timeout =
+      std::chrono::milliseconds(std::max<int64_t>(c.barrier_timeout_ms, 2000));
+  for (const ParticipantSpec& spec : c.participants) {
+    std::unique_ptr<Link> link;
+    try {
+      if (spec.role == "brain")
+        link = MakeLink<BrainRole>(spec, o, participant_.get(), common, state_timeout);
+      else if (spec.role == "body")
+        link = MakeLink<BodyRole>(spec, o, participant_.get(), common, state_timeout);
+      else
+        throw std::runtime_error("unknown role '" + spec.role + "'");
+    } catch (const std::exception& e) {
+      throw std::runtime_error(spec.where + ": participant '" + spec.name + "': " + e.what());
+    }
+    view_.push_back(link.get());
+    if (link->server_link() == nullptr) local_.push_back(link.get());
+    links_.push_back(std::move(link));
+  }
+  std::vector<transport::ServerLink*> remote;
+  for (Link* l : view_)
+    if (l->server_link() != nullptr) remote.push_back(l->server_link());
+  if (!remote.empty()) {
+    transport::BarrierOptions bo;
+    bo.ready_timeout = std::chrono::milliseconds(c.startup_timeout_ms);
+    bo.reply_timeout = std::chrono::milliseconds(c.barrier_timeout_ms);
+    bo.window_duration = std::chrono::nanoseconds(c.window_ns);
+    barrier_ = std::make_unique<transport::Barrier>(remote, bo);
+    const transport::BarrierResult ready = barrier_->WaitReady();
+    if (!ready.ok) {
+      std::string logs;
+      for (const ParticipantSpec& p : c.participants)
+        if (p.link == "dds")
+          logs += (logs.empty() ? "" : ", ") + (o.out_dir / (p.name + "_server.log")).string();
+      throw std::runtime_error("participants did not become ready: " + ready.detail +
+                               " (server logs: " + logs + ")");
+    }
+  }
+}
+
+LinkSet::LinkSet(std::vector<std::unique_ptr<Link>> local_links) : links_(std::move(local_links)) {
+  for (auto& l : links_) {
+    view_.push_back(l.get());
+    local_.push_back(l.get());
+  }
+}
+
+LinkSet::~LinkSet() {
+  barrier_.reset();
+  links_.clear();  // the DDS clients before the participant they belong to
+  participant_.reset();
+}
+
+Link* LinkSet::Find(const std::string& name) const {
+  for (Link* l : view_)
+    if (l->name() == name) return l;
+  return nullptr;
+}
+
+Link* LinkSet::FindRole(const std::string& role) const {
+  for (Link* l : view_)
+    if (l->role() == role) return l;
+  return nullptr;
+}
+
+void LinkSet::ResumeAt(uint64_t window) {
+  if (barrier_) {
+    const transport::BarrierResult r = barrier_->ResumeAt(window);
+    if (!r.ok)
+      throw std::runtime_error("cannot resume at window " + std::to_string(window) + ": " +
+                               r.detail);
+  }
+  next_window_ = window;
+}
+
+LinkStepResult LinkSet::Step(uint64_t window) {
+  LinkStepResult r;
+  const auto t0 = Clock::now();
+  if (barrier_) {  // 1. every server gets its input and starts computing
+    const transport::BarrierResult sent = barrier_->Send(window);
+    if (!sent.ok) return {false, sent.server, sent.detail, {}, {}};
+  }
+  std::chrono::nanoseconds local_compute{0};
+  for (Link* l : local_) {  // 2. meanwhile, the in-process engines, one after the other
+    std::string detail;
+    if (!l->StepLocal(window, window_ns_, &detail))
+      return {
+          false,
+          l->name(),
+          "participant '" + l->name() + "' failed window " + std::to_string(window) + ": " + detail,
+          {},
+          {}};
+    local_compute += l->last_compute();
+  }
+  // The critical path: the in-process engines run one after the other, the servers in parallel.
+  r.max_compute = local_compute;
+  if (barrier_) {  // 3. the barrier: every server's reply for this window
+    const transport::BarrierResult done = barrier_->Wait(window);
+    if (!done.ok) return {false, done.server, done.detail, {}, {}};
+    for (Link* l : view_)
+      if (l->server_link() != nullptr) r.max_compute = std::max(r.max_compute, l->last_compute());
+  }
+  r.round_trip = Clock::now() - t0;
+  ++next_window_;
+  return r;
+}
+
+std::string LinkSet::Stop(const std::string& reason) {
+  if (stopped_) return "";
+  stopped_ = true;
+  std::string report;
+  std::vector<std::string> silent;
+  if (barrier_) silent = barrier_->Shutdown(reason);
+  for (auto& l : links_) {
+    transport::ChildProcess* p = nullptr;
+    if (auto* b = dynamic_cast<DdsLink<BrainRole>*>(l.get())) p = b->process();
+    if (auto* b = dynamic_cast<DdsLink<BodyRole>*>(l.get())) p = b->process();
+    if (p != nullptr) {
+      // A server that confirmed the shutdown still writes its final files (weights): it gets
+      // time to exit by itself. One that did not confirm (dead or hung) is stopped at once.
+      const bool confirmed = std::find(silent.begin(), silent.end(), l->name()) == silent.end();
+      std::optional<transport::ExitStatus> st;
+      if (confirmed) st = p->WaitFor(std::chrono::seconds(10));
+      if (!st) st = p->Stop(std::chrono::seconds(2));
+      if (!confirmed || !st->ok())
+        report += l->name() + (confirmed ? "" : " (did not confirm the shutdown)") + ": " +
+                  st->Describe() + "\n";
+    }
+    try {
+      l->Finish();
+    } catch (const std::exception& e) {
+      report += l->name() + ": writing its final files failed: " + e.what() + "\n";
+    }
+  }
+  return report;
+}
+
+std::string LinkSet::TimingsJson() const { return barrier_ ? barrier_->TimingsJson() : "{}"; }
+
+}  // namespace vorloop::orchestrator

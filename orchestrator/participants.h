@@ -1,0 +1,89 @@
+// The participants of a run: launched (how each process comes to exist) and linked (how window
+// k's messages go and come back), then stepped together.
+//
+//   launcher local      -> a child process (brain_server/body_server --serve) -> link dds
+//   launcher in-process -> the engine in this process                           -> link in-process
+//
+// LinkSet::Step(k) publishes the step of every DDS link, simulates the in-process links while the
+// servers compute, then waits at the barrier for every DDS reply. The first failure names the
+// participant, the window and the cause; the run then stops every other participant.
+//
+// Threads: the orchestrator's loop thread (the barrier has a helper thread of its own that only
+// watches child processes).
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "orchestrator/experiment_config.h"
+#include "orchestrator/link.h"
+
+namespace vorloop::transport {
+class Barrier;
+class Participant;
+}  // namespace vorloop::transport
+
+namespace vorloop::orchestrator {
+
+struct LinkStepResult {
+  bool ok{true};
+  std::string participant;  // the failed participant ("" if ok)
+  std::string detail;       // complete message
+  /// Wall time of the step (send -> all done) and the compute on its critical path: the larger of
+  /// the in-process engines' sum (they run one after the other) and the slowest server's.
+  std::chrono::nanoseconds round_trip{0}, max_compute{0};
+};
+
+struct LaunchOptions {
+  uint64_t run_id{0};
+  uint64_t seed{1};
+  std::filesystem::path bin_dir;  // where brain_server and body_server are
+  std::filesystem::path out_dir;  // run directory (server logs, final weights)
+  bool append_logs{false};        // a resumed run appends to the server logs
+};
+
+class LinkSet {
+ public:
+  /// Launches every participant of `config` and waits until all are ready. Throws
+  /// std::runtime_error naming the participant (and its log file) if one cannot be started.
+  LinkSet(const ExperimentConfig& config, const LaunchOptions& options);
+  /// For tests: the given links, stepped in order (no DDS, no processes).
+  explicit LinkSet(std::vector<std::unique_ptr<Link>> local_links);
+  ~LinkSet();
+  LinkSet(const LinkSet&) = delete;
+  LinkSet& operator=(const LinkSet&) = delete;
+
+  const std::vector<Link*>& links() const { return view_; }
+  /// The participant called `name`, or nullptr.
+  Link* Find(const std::string& name) const;
+  /// The first participant with role `role`, or nullptr.
+  Link* FindRole(const std::string& role) const;
+
+  /// Advances every participant through window `window` (consecutive from next_window()).
+  LinkStepResult Step(uint64_t window);
+  uint64_t next_window() const { return next_window_; }
+  /// After the participants' states were loaded: the next Step is `window`.
+  void ResumeAt(uint64_t window);
+
+  /// Ends the participants (Shutdown over DDS, then their final files, then the processes);
+  /// returns a line per participant that misbehaved ("" if all ended cleanly).
+  std::string Stop(const std::string& reason);
+  /// Per-stage barrier timings as a JSON object ("{}" without DDS links).
+  std::string TimingsJson() const;
+
+ private:
+  std::vector<std::unique_ptr<Link>> links_;
+  std::vector<Link*> view_;
+  std::vector<Link*> local_;  // stepped in this thread
+  std::unique_ptr<transport::Participant> participant_;
+  std::unique_ptr<transport::Barrier> barrier_;  // over the DDS links, if any
+  uint64_t window_ns_{10'000'000};
+  uint64_t next_window_{0};
+  bool stopped_{false};
+};
+
+}  // namespace vorloop::orchestrator
