@@ -8,8 +8,13 @@
 
 #include "body_server/offline.h"
 #include "body_server/serve.h"
+#include "vorloop/version.h"
 
 int main(int argc, char** argv) {
+  if (argc == 2 && std::string(argv[1]) == "--version") {
+    std::cout << VL_SOFTWARE_VERSION << "\n";
+    return 0;
+  }
   if (argc >= 2 && std::string(argv[1]) == "--serve") {
     const std::vector<std::string> args(argv + 1, argv + argc);
     vorloop::ServerArgs serve;

@@ -24,7 +24,6 @@ int RunBodyServe(const ServerArgs& args, std::ostream& err) {
 
     transport::StepServerOptions opts =
         transport::StepServerOptionsFor(args, "body", service.config_sha256());
-    opts.software_version = VL_SOFTWARE_VERSION;
     // Checkpoints: the complete state between two windows, as the in-process link saves it.
     opts.save_state = [&service] {
       state::StateWriter w;

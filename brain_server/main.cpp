@@ -7,8 +7,13 @@
 
 #include "brain_server/offline.h"
 #include "brain_server/serve.h"
+#include "vorloop/version.h"
 
 int main(int argc, char** argv) {
+  if (argc == 2 && std::string(argv[1]) == "--version") {
+    std::cout << VL_SOFTWARE_VERSION << "\n";
+    return 0;
+  }
   std::vector<std::string> args(argv + 1, argv + argc);
   if (args.empty() || args[0] == "--help" || args[0] == "-h") {
     std::cout << vorloop::brain::OfflineUsage() << vorloop::ServerArgsUsage();

@@ -18,7 +18,6 @@ int RunBrainServe(const ServerArgs& args, std::ostream& err) {
     transport::Participant participant(transport::TransportConfigFor(args), "vorloop " + args.name);
     transport::StepServerOptions opts =
         transport::StepServerOptionsFor(args, "brain", service.config_sha256());
-    opts.software_version = VL_SOFTWARE_VERSION;
     // Checkpoints: the complete state between two windows, as the in-process link saves it.
     opts.save_state = [&service] {
       state::StateWriter w;

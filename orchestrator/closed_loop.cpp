@@ -189,7 +189,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
 
   std::filesystem::create_directories(options.out_dir);
   LoopTimings timings;
-  transport::LogHistogram checkpoint_hist;
+  transport::LogHistogram checkpoint_hist, checkpoint_collect_hist;  // total; states gathered
   std::unique_ptr<LinkSet> links;
   std::unique_ptr<RunContext> ctx;
   std::vector<std::unique_ptr<RunObserver>> observers;
@@ -237,8 +237,10 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       out.parts.push_back({"transfer_functions", "tf", tf_hash, SaveTfStates(tfs)});
       out.parts.push_back(
           {"orchestrator", "orchestrator", run_sha, SaveOrchestratorState(*links, observers)});
+      const auto c1 = Clock::now();
       WriteCheckpoint(checkpoints, out);
       checkpoint_hist.Record(Clock::now() - c0);
+      checkpoint_collect_hist.Record(c1 - c0);
     };
 
     if (resume) {
@@ -292,8 +294,10 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   }
   summary["stage_us"]["transfer_functions"] = HistogramJson(timings.tf);
   summary["stage_us"]["step_round_trip"] = HistogramJson(timings.round_trip);
-  if (checkpoint_hist.count() > 0)
+  if (checkpoint_hist.count() > 0) {
     summary["stage_us"]["checkpoint"] = HistogramJson(checkpoint_hist);
+    summary["stage_us"]["checkpoint_collect"] = HistogramJson(checkpoint_collect_hist);
+  }
   summary["barrier_us"] = {{"median", timings.overhead.median().count() / 1e3},
                            {"p99", timings.overhead.p99().count() / 1e3},
                            {"definition",

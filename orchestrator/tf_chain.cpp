@@ -38,8 +38,8 @@ TfChain::TfChain(const std::vector<PluginSpec>& plugins, const std::vector<Link*
         ports += (ports.empty() ? "" : ", ") + port.name;
       }
       if (!found)
-        throw tf::PluginError(spec.where + ": plugin '" + spec.name + "': bind." + bound +
-                              " names a port the plugin does not have (its ports: " + ports + ")");
+        throw tf::PluginError(spec.where + ": plugin '" + spec.name + "': bind: '" + bound +
+                              "' is not a port of the plugin (its ports: " + ports + ")");
     }
     for (const tf::PortInfo& port : e.instance->ports()) {
       const bool is_input = port.direction == tf::PortDirection::kInput;

@@ -39,6 +39,7 @@
 
 #include "common/transport/dds.h"
 #include "common/transport/topics.h"
+#include "vorloop/version.h"
 
 namespace vorloop::transport {
 
@@ -47,7 +48,7 @@ struct StepServerOptions {
   std::string role;    // "brain", "body", "test"
   uint64_t run_id{0};  // requests of another run are refused
   std::string config_sha256;
-  std::string software_version{"vorloop 0.2.0"};
+  std::string software_version{VL_SOFTWARE_VERSION};  // the CMake project version
   uint64_t first_window{0};  // the first window expected (non-zero when resuming a checkpoint)
   std::chrono::nanoseconds idle_timeout{std::chrono::seconds(60)};
   std::chrono::nanoseconds match_timeout{std::chrono::seconds(2)};  // result writer -> a reader

@@ -220,8 +220,8 @@ TEST(TfChain, RefusesABindToAParticipantThatDoesNotReadOrPublishTheType) {
   EXPECT_HAS(n, "bind names participant 'nobody'");
 }
 
-// A bind entry for a port the plugin does not have (a typo) is ignored today: the port it was
-// meant for binds by type instead. Enable once TfChain refuses unknown ports in `bind`.
+// A bind entry for a port the plugin does not have (a typo) is refused, not ignored (the port it
+// was meant for would silently bind by type instead).
 TEST(TfChain, RefusesABindForAPortThePluginDoesNotHave) {
   Participants p;
   p.Body();
