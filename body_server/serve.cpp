@@ -4,9 +4,8 @@
 #include <exception>
 
 #include "body_server/body_service.h"
-#include "common/state/state_io.h"
+#include "common/state/service_state.h"
 #include "common/transport/server_process.h"
-#include "vorloop/version.h"
 
 namespace vorloop::body {
 
@@ -25,25 +24,10 @@ int RunBodyServe(const ServerArgs& args, std::ostream& err) {
     transport::StepServerOptions opts =
         transport::StepServerOptionsFor(args, "body", service.config_sha256());
     // Checkpoints: the complete state between two windows, as the in-process link saves it.
-    opts.save_state = [&service] {
-      state::StateWriter w;
-      service.SaveState(w);
-      return w.Take();
-    };
+    opts.save_state = [&service] { return state::SaveServiceState(service); };
     opts.load_state = [&service, &args](std::span<const uint8_t> bytes, uint64_t window) {
-      // A state for another window than the request's is refused and the old state kept.
-      state::StateWriter previous;
-      service.SaveState(previous);
-      state::StateReader r(bytes, "state sent to body server '" + args.name + "'");
-      service.LoadState(r);
-      r.ExpectEnd();
-      if (service.next_window() != window) {
-        const uint64_t got = service.next_window();
-        state::StateReader back(previous.bytes(), "previous state");
-        service.LoadState(back);
-        throw std::runtime_error("the state resumes at window " + std::to_string(got) +
-                                 ", the request says " + std::to_string(window));
-      }
+      state::LoadServiceState(service, bytes, window,
+                              "state sent to body server '" + args.name + "'");
     };
     transport::StepServer<msg::JointCommands, msg::JointState> server(
         participant, opts,

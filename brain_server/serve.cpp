@@ -5,9 +5,8 @@
 
 #include "brain_server/brain_service.h"
 #include "brain_server/offline.h"
-#include "common/state/state_io.h"
+#include "common/state/service_state.h"
 #include "common/transport/server_process.h"
-#include "vorloop/version.h"
 
 namespace vorloop::brain {
 
@@ -19,25 +18,10 @@ int RunBrainServe(const ServerArgs& args, std::ostream& err) {
     transport::StepServerOptions opts =
         transport::StepServerOptionsFor(args, "brain", service.config_sha256());
     // Checkpoints: the complete state between two windows, as the in-process link saves it.
-    opts.save_state = [&service] {
-      state::StateWriter w;
-      service.SaveState(w);
-      return w.Take();
-    };
+    opts.save_state = [&service] { return state::SaveServiceState(service); };
     opts.load_state = [&service, &args](std::span<const uint8_t> bytes, uint64_t window) {
-      // A state for another window than the request's is refused and the old state kept.
-      state::StateWriter previous;
-      service.SaveState(previous);
-      state::StateReader r(bytes, "state sent to brain server '" + args.name + "'");
-      service.LoadState(r);
-      r.ExpectEnd();
-      if (service.next_window() != window) {
-        const uint64_t got = service.next_window();
-        state::StateReader back(previous.bytes(), "previous state");
-        service.LoadState(back);
-        throw std::runtime_error("the state resumes at window " + std::to_string(got) +
-                                 ", the request says " + std::to_string(window));
-      }
+      state::LoadServiceState(service, bytes, window,
+                              "state sent to brain server '" + args.name + "'");
     };
     transport::StepServer<msg::BrainInput, msg::BrainOutput> server(
         participant, opts,

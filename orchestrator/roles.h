@@ -14,7 +14,7 @@
 
 #include "body_server/body_service.h"
 #include "brain_server/brain_service.h"
-#include "common/state/state_io.h"
+#include "common/state/service_state.h"
 #include "common/transport/barrier.h"
 #include "orchestrator/link.h"
 #include "transfer_functions/host/cdr_codec.h"
@@ -149,27 +149,11 @@ class InProcessLink final : public RoleLink<Role> {
                                "': state requested before window " + std::to_string(window) +
                                ", but it expects window " +
                                std::to_string(service_->next_window()));
-    state::StateWriter w;
-    service_->SaveState(w);
-    return w.Take();
+    return state::SaveServiceState(*service_);
   }
   void LoadState(uint64_t window, std::span<const uint8_t> bytes) override {
-    // A state for another window than the checkpoint's is refused and the old state kept.
-    state::StateWriter previous;
-    service_->SaveState(previous);
-    state::StateReader r(bytes, "state of participant '" + this->name() + "'");
-    service_->LoadState(r);
-    r.ExpectEnd();
-    if (service_->next_window() != window) {
-      const uint64_t got = service_->next_window();
-      state::StateReader back(previous.bytes(), "previous state");
-      service_->LoadState(back);
-      throw std::runtime_error("participant '" + this->name() +
-                               "': the loaded state resumes at "
-                               "window " +
-                               std::to_string(got) + ", the checkpoint at window " +
-                               std::to_string(window));
-    }
+    state::LoadServiceState(*service_, bytes, window,
+                            "state of participant '" + this->name() + "'");
   }
   std::string config_sha256() const override { return service_->config_sha256(); }
   std::string where() const override { return "in-process"; }

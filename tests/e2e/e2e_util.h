@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
+
+#include <sys/types.h>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -52,6 +54,23 @@ struct OrchestratorRun {
   std::string log;  // the orchestrator's stderr
   fs::path out;
 };
+
+/// Children of `pid` whose command name is `comm` (/proc/<pid>/task/*/children).
+inline std::vector<pid_t> ChildrenNamed(pid_t pid, const std::string& comm) {
+  std::vector<pid_t> out;
+  const fs::path task = fs::path("/proc") / std::to_string(pid) / "task";
+  std::error_code ec;
+  for (const auto& t : fs::directory_iterator(task, ec)) {
+    std::istringstream children(ReadFile(t.path() / "children"));
+    pid_t c = 0;
+    while (children >> c) {
+      std::string name = ReadFile(fs::path("/proc") / std::to_string(c) / "comm");
+      if (!name.empty() && name.back() == '\n') name.pop_back();
+      if (name == comm) out.push_back(c);
+    }
+  }
+  return out;
+}
 
 /// Starts `orchestrator run config args...` writing into out/ (stderr into out.log).
 inline std::unique_ptr<transport::ChildProcess> StartOrchestrator(

@@ -16,22 +16,6 @@ namespace {
 
 using namespace std::chrono_literals;
 
-std::vector<pid_t> ChildrenNamed(pid_t pid, const std::string& comm) {
-  std::vector<pid_t> out;
-  const fs::path task = fs::path("/proc") / std::to_string(pid) / "task";
-  std::error_code ec;
-  for (const auto& t : fs::directory_iterator(task, ec)) {
-    std::istringstream children(ReadFile(t.path() / "children"));
-    pid_t c = 0;
-    while (children >> c) {
-      std::string name = ReadFile(fs::path("/proc") / std::to_string(c) / "comm");
-      if (!name.empty() && name.back() == '\n') name.pop_back();
-      if (name == comm) out.push_back(c);
-    }
-  }
-  return out;
-}
-
 void ExpectSameResults(const fs::path& a, const fs::path& b) {
   const auto sa = ReadJson(a / "summary.json");
   const auto sb = ReadJson(b / "summary.json");

@@ -15,23 +15,6 @@ namespace {
 
 using namespace std::chrono_literals;
 
-// Children of `pid` whose command name is `comm` (/proc/<pid>/task/*/children).
-std::vector<pid_t> ChildrenNamed(pid_t pid, const std::string& comm) {
-  std::vector<pid_t> out;
-  const fs::path task = fs::path("/proc") / std::to_string(pid) / "task";
-  std::error_code ec;
-  for (const auto& t : fs::directory_iterator(task, ec)) {
-    std::istringstream children(ReadFile(t.path() / "children"));
-    pid_t c = 0;
-    while (children >> c) {
-      std::string name = ReadFile(fs::path("/proc") / std::to_string(c) / "comm");
-      if (!name.empty() && name.back() == '\n') name.pop_back();
-      if (name == comm) out.push_back(c);
-    }
-  }
-  return out;
-}
-
 TEST(ClosedLoop, ShortRunOverDdsIsBitIdenticalToInProcessAndRepeatable) {
   const fs::path dir = FreshDir("short_run");
   const fs::path cfg = WriteExperimentConfig(dir, "rvor.yaml", {{"trials", "3"}});
