@@ -1,9 +1,10 @@
 // Typed body configuration (configs/body/*.yaml), read with common/config.h (file:line:key errors).
 //
 // The URDF says what the body is; this config says how it is run: physics step and window,
-// integrator, which joints are locked, the per-joint PID servos of docs/model.md §7.5, the virtual eye
-// joints of docs/model.md §7.4 and the sensor options. Joint names are checked against the URDF when the
-// plant is built (BodyPlant::Build); `where` strings keep the config location for those messages.
+// integrator, which joints are locked, the per-joint PID servos of docs/model.md §7.5, the virtual
+// eye joints of docs/model.md §7.4 and the sensor options. Joint names are checked against the URDF
+// when the plant is built (BodyPlant::Build); `where` strings keep the config location for those
+// messages.
 #pragma once
 
 #include <array>
@@ -17,21 +18,24 @@
 namespace vorloop::body {
 
 enum class IntegratorKind {
-  kSemiImplicitEuler,  ///< reference (docs/model.md §7.6): fixed physics step, u += h·u̇(q,u); q += h·u
+  /// reference (docs/model.md §7.6): fixed physics step, u += h·u̇(q,u); q += h·u
+  kSemiImplicitEuler,
   /// The same scheme with M(q) and the bias forces c(q,u) − τ_g(q) evaluated once per window
   /// (exact when they are constant, as for parallel yaw axes; see docs/body.md for the error).
   kSemiImplicitEulerWindow,
   kRungeKuttaMerson,  ///< Simbody error-controlled RK-Merson between the 1 ms servo updates
 };
 
-/// Gains of one PID mode (docs/model.md §7.5): τ = −(K_p·e + K_i·∫e + K_d·ė), e = measured − target.
+/// Gains of one PID mode (docs/model.md §7.5): τ = −(K_p·e + K_i·∫e + K_d·ė), e = measured −
+/// target.
 struct PidGains {
   double kp{0.0};  ///< N·m/rad (position) or N·m·s/rad (velocity)
   double ki{0.0};
   double kd{0.0};
 };
 
-/// One joint's servo (docs/model.md §7.5). A joint without a servo is passive (damping, limits only).
+/// One joint's servo (docs/model.md §7.5). A joint without a servo is passive (damping, limits
+/// only).
 struct ServoConfig {
   std::string joint;
   std::string where;  ///< config location, for errors found at build time
@@ -59,7 +63,8 @@ struct BodyConfig {
   IntegratorKind integrator{IntegratorKind::kSemiImplicitEuler};
   double rk_accuracy{1e-6};  ///< relative accuracy of the RK-Merson option
   std::array<double, 3> gravity_m_s2{0.0, 0.0, -9.8};  ///< in the root-link (world) frame
-  /// Joint state sampled after (window_steps − lag) steps (docs/model.md §7.5: default lag 1 → T_n + 9 ms).
+  /// Joint state sampled after (window_steps − lag) steps (docs/model.md §7.5: default lag 1 → T_n
+  /// + 9 ms).
   int joint_state_lag_steps{1};
   std::string gyro_link;                   ///< link carrying the gyro frame ("" = no gyro)
   std::string gyro_where;                  ///< config location of gyro_link, for build errors

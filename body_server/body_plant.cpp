@@ -82,8 +82,9 @@ struct BodyState::Impl {
   SimTK::State state_;
   // Per movable joint (index = joint index):
   std::vector<Mode> mode_;
-  std::vector<double> target_;     // rad, rad/s or N·m depending on mode_
-  std::vector<Pid> position_pid_;  // separate PID memories per mode, never reset (docs/model.md §7.5)
+  std::vector<double> target_;  // rad, rad/s or N·m depending on mode_
+  // separate PID memories per mode, never reset (docs/model.md §7.5)
+  std::vector<Pid> position_pid_;
   std::vector<Pid> velocity_pid_;
   std::vector<double> tau_N_m_;  // torque applied during the current/last step
   // Working copies of q and u during a window (the SimTK::State is updated at the window end).
@@ -410,7 +411,8 @@ bool BodyPlant::Impl::ApplyCommands(const JointCommand* commands, size_t count,
       const double x_r = velocity ? u[r.u] : q[r.q];
       double target_l = 0.0, target_r = 0.0;
       if (c.joint == version_index_) {
-        // docs/model.md §7.4: both pans get ω (default), or ω ± current vergence/2 (preserve_vergence).
+        // docs/model.md §7.4: both pans get ω (default), or ω ± current vergence/2
+        // (preserve_vergence).
         const double half_vergence =
             (velocity && !config_.eye_version.preserve_vergence) ? 0.0 : (x_l - x_r) / 2;
         target_l = c.value + half_vergence;
@@ -439,9 +441,9 @@ bool BodyPlant::Impl::ApplyCommands(const JointCommand* commands, size_t count,
   return ok;
 }
 
-// docs/model.md §7.5: e = measured − target; I ← I + h·e; i_term = K_i·I clamped to [i_min, i_max] (and I
-// set back to i_limit/K_i); d_term = K_d·(e − e_prev)/h; τ = −(K_p·e + i_term + d_term), clipped.
-// Reads q, u from the state's buffers q_/u_ (start of the step); writes tau_N_m_.
+// docs/model.md §7.5: e = measured − target; I ← I + h·e; i_term = K_i·I clamped to [i_min, i_max]
+// (and I set back to i_limit/K_i); d_term = K_d·(e − e_prev)/h; τ = −(K_p·e + i_term + d_term),
+// clipped. Reads q, u from the state's buffers q_/u_ (start of the step); writes tau_N_m_.
 void BodyPlant::Impl::ComputeTorques(State* state) const {
   for (size_t i = 0; i < joints_.size(); ++i) {
     const Joint& j = joints_[i];
@@ -532,7 +534,8 @@ void BodyPlant::Impl::StepExact(State* state, JointState* sample) const {
   HoldTorques(state);
   const bool euler = config_.integrator == IntegratorKind::kSemiImplicitEuler;
   system_.realize(s, euler ? Stage::Acceleration : Stage::Velocity);
-  if (sample != nullptr) Sample(*state, CalcGyro(s), sample);  // docs/model.md §7.5: before the step
+  // docs/model.md §7.5: before the step
+  if (sample != nullptr) Sample(*state, CalcGyro(s), sample);
   if (euler) {
     const SimTK::Vector& udot = s.getUDot();
     for (int i = 0; i < udot.size(); ++i) state->u_[i] += h_s_ * udot[i];
@@ -543,8 +546,8 @@ void BodyPlant::Impl::StepExact(State* state, JointState* sample) const {
     SimTK::Integrator& rk = *state->rk_;
     const double t_end = static_cast<double>(state->step_ + 1) * h_s_;
     rk.initialize(s);
-    // The first stepTo after initialize() only reports the start (Simbody 3.7: a stepTo right after initialize() does
-    // not advance; docs/build.md).
+    // The first stepTo after initialize() only reports the start (Simbody 3.7: a stepTo right after
+    // initialize() does not advance; docs/build.md).
     while (rk.getTime() < t_end - 1e-9 * h_s_) rk.stepTo(t_end, t_end);
     const SimTK::Vector& q = rk.getState().getQ();
     const SimTK::Vector& u = rk.getState().getU();
@@ -618,7 +621,8 @@ void BodyPlant::Impl::FreezeDynamics(State* state) const {
 // Fast path, one physics step: u ← u + h·M⁻¹(τ − b·u − bias), q ← q + h·u, with M and bias frozen.
 void BodyPlant::Impl::StepFrozen(State* state, JointState* sample) const {
   ComputeTorques(state);
-  if (sample != nullptr) {  // docs/model.md §7.5: the state before the step; the gyro from exact kinematics
+  // docs/model.md §7.5: the state before the step; the gyro from exact kinematics
+  if (sample != nullptr) {
     StoreBuffers(state);
     system_.realize(state->state_, Stage::Velocity);
     Sample(*state, CalcGyro(state->state_), sample);
@@ -654,7 +658,8 @@ void BodyPlant::Impl::Sample(const State& state, const SimTK::Vec3& w_WG_G, Join
     out->velocity[i] = j.locked ? 0.0 : state.u_[j.u];
     out->effort[i] = j.locked ? 0.0 : state.tau_N_m_[i];
   }
-  if (version_index_ >= 0) {  // docs/model.md §7.4: version = mean, vergence = difference of the pans
+  // docs/model.md §7.4: version = mean, vergence = difference of the pans
+  if (version_index_ >= 0) {
     for (std::vector<double>* x : {&out->position, &out->velocity, &out->effort}) {
       const double l = (*x)[left_eye_], r = (*x)[right_eye_];
       (*x)[version_index_] = (l + r) / 2;

@@ -40,10 +40,10 @@
 
 namespace vorloop::body {
 
-/// What a command sets. Position/velocity go through the joint's PID servo (docs/model.md §7.5); the first
-/// velocity command switches a joint to velocity mode, a position command back to position mode;
-/// every command is held until the next one. Effort applies the torque (N·m) directly, bypassing
-/// the servo, and is also held.
+/// What a command sets. Position/velocity go through the joint's PID servo (docs/model.md §7.5);
+/// the first velocity command switches a joint to velocity mode, a position command back to
+/// position mode; every command is held until the next one. Effort applies the torque (N·m)
+/// directly, bypassing the servo, and is also held.
 enum class CommandMode : uint8_t { kPosition, kVelocity, kEffort };
 
 /// One joint command. `joint` is an index from BodyPlant::joint_index() (virtual joints included).
@@ -53,8 +53,9 @@ struct JointCommand {
   double value{0.0};  ///< rad, rad/s or N·m (m, m/s, N for prismatic joints)
 };
 
-/// One sensor sample (docs/model.md §7.5). Indexed like BodyPlant::joint_names(): the movable URDF joints in
-/// file order (locked ones included, at 0), then eye_version and eye_vergence if configured.
+/// One sensor sample (docs/model.md §7.5). Indexed like BodyPlant::joint_names(): the movable URDF
+/// joints in file order (locked ones included, at 0), then eye_version and eye_vergence if
+/// configured.
 struct JointState {
   int64_t window{-1};            ///< index of the window this sample ends
   int64_t sample_step{0};        ///< physics steps since t = 0 at which (q, q̇) were sampled

@@ -4,10 +4,12 @@
 // mode alike, so both run exactly the same code between the wire messages and the engine.
 //
 //   JointCommands{window k}: set points (by joint name, virtual joints included) applied at the
-//                            start of window k and held (docs/model.md §7.5); no command keeps the last ones.
+//                            start of window k and held (docs/model.md §7.5); no command keeps the
+//                            last ones.
 //   JointState{window k}:    every joint (movable URDF joints in file order, then eye_version and
 //                            eye_vergence) sampled after window_steps − lag physics steps of window
-//                            k (docs/model.md §7.5: T_k + 9 ms by default); sim_time_ns is that sample time.
+//                            k (docs/model.md §7.5: T_k + 9 ms by default); sim_time_ns is that
+//                            sample time.
 //
 // Model and State: the BodyPlant (built from the config and the URDF, immutable) is the model;
 // the BodyState (Simbody q, u, z and time, held commands and their modes, PID memories, last

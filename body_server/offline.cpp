@@ -20,8 +20,8 @@ constexpr char kUsage[] =
     "                   [--windows N] --out DIR\n"
     "  --commands  rows 'window,joint,mode,value' (mode: position|velocity|effort), held until\n"
     "              the next command for that joint\n"
-    "  --drive head-sine  neck_yaw follows the head twist of docs/model.md §6.1 (closed loop on the\n"
-    "              sampled neck_yaw angle); other joints from --commands or held\n"
+    "  --drive head-sine  neck_yaw follows the head twist of docs/model.md §6.1 (closed loop\n"
+    "              on the sampled neck_yaw angle); other joints from --commands or held\n"
     "  --windows   number of 10 ms windows (default 6000 = 60 s)\n"
     "  --urdf      overrides the config's 'urdf:'\n";
 
@@ -216,8 +216,8 @@ int RunBodyServerMain(int argc, char** argv) {
       while (next < commands.size() && commands[next].window == k) {
         batch.push_back(commands[next++].command);
       }
-      // docs/model.md §1.2: the head command of window k comes from the state sampled in window k−1,
-      // evaluated with the TF time argument T_{k−1}; window 0 holds the initial position.
+      // docs/model.md §1.2: the head command of window k comes from the state sampled in window
+      // k−1, evaluated with the TF time argument T_{k−1}; window 0 holds the initial position.
       if (head >= 0 && k > 0) {
         const double t_tf_s = static_cast<double>(k - 1) * h_s * plant->window_steps();
         batch.push_back({head, CommandMode::kVelocity,

@@ -22,8 +22,8 @@ struct TimedCommand {
 /// std::runtime_error "file:line: ..." naming the field, the value and what was expected.
 std::vector<TimedCommand> ReadCommandCsv(const std::filesystem::path& file, const BodyPlant& plant);
 
-/// The CLI (the head twist is tf::HeadTwistCommand of transfer_functions/vor_tfs.h, docs/model.md §6.1):
-/// `body_server --offline --urdf U --config C (--commands CSV | --drive head-sine
+/// The CLI (the head twist is tf::HeadTwistCommand of transfer_functions/vor_tfs.h, docs/model.md
+/// §6.1): `body_server --offline --urdf U --config C (--commands CSV | --drive head-sine
 /// [--commands EYES.csv]) [--windows N] --out DIR`. Returns the process exit code.
 int RunBodyServerMain(int argc, char** argv);
 

@@ -4,9 +4,9 @@
 // mode alike, so both run exactly the same code between the wire messages and the engine.
 //
 //   BrainInput{window k}:  devices[i] = {device name, one rate (Hz) per source}: the rates held
-//                          during window k (docs/model.md §6.5; devices not listed keep their last rates,
-//                          0 Hz initially); spikes[j] = {tick within the window 0..steps-1, pop,
-//                          index}: a parrot spike emitted in that step.
+//                          during window k (docs/model.md §6.5; devices not listed keep their last
+//                          rates, 0 Hz initially); spikes[j] = {tick within the window 0..steps-1,
+//                          pop, index}: a parrot spike emitted in that step.
 //   BrainOutput{window k}: per population, the spikes emitted in window k as parallel sequences
 //                          (tick = step within the window, 0..steps-1, the spike time being
 //                          (k·steps + tick + 1)·h); the read-outs sampled at the end of window k;

@@ -252,7 +252,8 @@ void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
         break;
       case ConnectRule::kMfWindow:
       case ConnectRule::kGocWindow: {
-        // c_i = round(n_post i / n_pre) with Python 2 rounding (half away from zero, docs/model.md §4.2).
+        // c_i = round(n_post i / n_pre) with Python 2 rounding (half away from zero, docs/model.md
+        // §4.2).
         const int c = static_cast<int>(std::round(static_cast<double>(n_post) * i / n_pre));
         const int lower_from = std::max(0, c - s.window.flank);
         const bool lower_nonempty = lower_from < c;
@@ -698,7 +699,8 @@ void Network::AdvanceWindow(StepObserver* observer) {
     RunWindowPart(0);
     step_ += spec_.steps_per_window;
   } else {
-    // One thread (or an observer, which sees each step complete): the order of docs/model.md §1.2, step by step.
+    // One thread (or an observer, which sees each step complete): the order of docs/model.md §1.2,
+    // step by step.
     for (int s = 0; s < spec_.steps_per_window; ++s) {
       const int n_threads = static_cast<int>(thread_events_.size());
       for (int t = 0; t < n_threads; ++t) EvolvePart(t, step_);

@@ -2,8 +2,8 @@
 // Poisson devices and population-rate read-outs, advanced in windows of steps_per_window steps.
 //
 // Per-window API (what the brain server / orchestrator calls, once per 10 ms cycle, one thread):
-//   1. SetPoissonRates(device, rates_Hz)   rates held for the whole window (docs/model.md §6.5); 0 Hz
-//   initially
+//   1. SetPoissonRates(device, rates_Hz)   rates held for the whole window (docs/model.md §6.5); 0
+//   Hz initially
 //      InjectSpike(pop, index, tick)       optional extra parrot spikes at tick in this window
 //   2. AdvanceWindow()                     steps_per_window steps of h (20 x 0.5 ms by default)
 //   3. window_spikes()                     the window's spikes (tick, pop, index, multiplicity),
@@ -11,8 +11,8 @@
 //      readouts()                          read-out values (mV) sampled at the end of the window
 // Per-step schedule (step k, interval (k h, (k+1) h]):
 //   a. Poisson sources draw N ~ Poisson(rate h) and inject into their relay chain
-//   b. every population integrates step k and tests its threshold (docs/model.md §3.5) -> spikes of tick k+1
-//   c. port-3 projections (IO->PC complex spike, PC->VN teaching) record their stamps
+//   b. every population integrates step k and tests its threshold (docs/model.md §3.5) -> spikes of
+//   tick k+1 c. port-3 projections (IO->PC complex spike, PC->VN teaching) record their stamps
 //      (spike tick + D - 1) into the plasticity of the post population and deliver (g_3 += n w)
 //   d. all other projections: plastic rows are updated by the rule (OnPreSpike) and every spike
 //      is delivered into the post ring at step k + D

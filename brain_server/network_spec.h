@@ -57,8 +57,8 @@ struct ProjectionSpec {
 };
 
 /// A bank of independent Poisson sources, one per neuron of `target` (a parrot population), each
-/// feeding a relay parrot (relay_delay_ms) that projects to its target neuron (delay_ms) (docs/model.md §4.1
-/// E1/E2, 6.5). Rate CSV columns are named "<name>_<index>".
+/// feeding a relay parrot (relay_delay_ms) that projects to its target neuron (delay_ms)
+/// (docs/model.md §4.1 E1/E2, 6.5). Rate CSV columns are named "<name>_<index>".
 struct PoissonSpec {
   std::string name;
   int target{0};
@@ -66,9 +66,10 @@ struct PoissonSpec {
   double delay_ms{1.0};
 };
 
-/// Population-rate read-out (docs/model.md §6.4): a current-based LIF (exponential current tau_rise, membrane
-/// tau_fall, capacitance C_m, never spikes) fed by neurons [from, to) of `source` with weight
-/// k_rate * unit_weight_pA and delay delay_ms. Its V (mV) is sampled at the end of each window.
+/// Population-rate read-out (docs/model.md §6.4): a current-based LIF (exponential current
+/// tau_rise, membrane tau_fall, capacitance C_m, never spikes) fed by neurons [from, to) of
+/// `source` with weight k_rate * unit_weight_pA and delay delay_ms. Its V (mV) is sampled at the
+/// end of each window.
 struct ReadoutSpec {
   std::string name;
   int source{0};

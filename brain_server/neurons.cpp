@@ -282,9 +282,10 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
   }
 }
 
-// Classification of one step (docs/model.md §3.5 step 1, quiet-cell rule of quiet_bound_): marks the active
-// neurons in `active` (1/0) and gives the quiet ones the exact leak propagator with conductances
-// set to 0. Element-wise and branch-free, so it vectorises; identical results in every clone.
+// Classification of one step (docs/model.md §3.5 step 1, quiet-cell rule of quiet_bound_): marks
+// the active neurons in `active` (1/0) and gives the quiet ones the exact leak propagator with
+// conductances set to 0. Element-wise and branch-free, so it vectorises; identical results in every
+// clone.
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
                optimize("fp-contract=off"))) void
 ClassifyAlpha(int n, double bound, double tau0, double tau1, double v_inf_leak, double leak,
@@ -337,8 +338,8 @@ int Compact(int n, const uint8_t* flag, int32_t* out) {
   return count;
 }
 
-// Steps 2-4 of docs/model.md §3.5 in one element-wise pass: input jumps of the exponential models, the
-// refractory clamp or the threshold test (fired[i] = 1 for a spike), the alpha jumps, and the
+// Steps 2-4 of docs/model.md §3.5 in one element-wise pass: input jumps of the exponential models,
+// the refractory clamp or the threshold test (fired[i] = 1 for a spike), the alpha jumps, and the
 // clearing of the input slots. Per neuron the operations and their order are those of the spec.
 struct ThresholdConsts {
   double v_th, v_reset, jump0, jump1;
@@ -423,9 +424,9 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   double* const in2 = alpha ? nullptr : input_.Slot(2, step);
   uint8_t* const flag = flag_.data();
 
-  // 1. Integrate (k h, (k+1) h] with no input inside the step (docs/model.md §3.5, 3.6). Quiet neurons
-  // (see quiet_bound_) take the exact leak propagator; the others are integrated with the sub-step
-  // exponential scheme, in place if all are active, else gathered into scratch arrays.
+  // 1. Integrate (k h, (k+1) h] with no input inside the step (docs/model.md §3.5, 3.6). Quiet
+  // neurons (see quiet_bound_) take the exact leak propagator; the others are integrated with the
+  // sub-step exponential scheme, in place if all are active, else gathered into scratch arrays.
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
   if (alpha) {
     ClassifyAlpha(n, quiet_bound_, p.tau_ex_ms, p.tau_in_ms, v_inf_leak, leak_decay_step_, v, g0,

@@ -1,4 +1,5 @@
-// Neuron models of the cerebellum (docs/model.md §3): parrots and three conductance-based LIF models.
+// Neuron models of the cerebellum (docs/model.md §3): parrots and three conductance-based LIF
+// models.
 //
 // Time is integer steps of h (ms). Step k is the interval (k h, (k+1) h]; a spike emitted in step k
 // has tick k+1 (time (k+1) h). State is SoA per population; every member is a plain vector or
@@ -71,8 +72,8 @@ struct LifParams {
   std::string Validate() const;
 };
 
-/// Defaults of a model (docs/model.md §3.2–§3.4): GrC/GoC values (V(0) = -65 mV) for iaf_cond_alpha, the
-/// PC values for iaf_cond_exp_cs, the VN values for iaf_cond_exp_cos.
+/// Defaults of a model (docs/model.md §3.2–§3.4): GrC/GoC values (V(0) = -65 mV) for
+/// iaf_cond_alpha, the PC values for iaf_cond_exp_cs, the VN values for iaf_cond_exp_cos.
 LifParams DefaultLifParams(NeuronModel model);
 
 /// Spikes of one population in one step: local indices and multiplicities, preallocated to the
@@ -116,7 +117,8 @@ class Population {
   Population(std::string name, NeuronModel model, int size, const LifParams& params, double h_ms,
              int substeps, int ring_slots);
 
-  /// Advances step k (docs/model.md §3.5) and appends the spikes of this step to `out` (cleared first).
+  /// Advances step k (docs/model.md §3.5) and appends the spikes of this step to `out` (cleared
+  /// first).
   void Evolve(int64_t step, StepSpikes& out);
 
   /// Resets the state to the initial conditions (docs/model.md §3.2-3.4) and clears the input ring.

@@ -65,9 +65,10 @@ inline void PrintNetworkSummary(const Network& net, std::ostream& out) {
 int RunOffline(const OfflineOptions& options, std::ostream& out, std::ostream& err);
 
 /// MF (100) and CF (200) Poisson rates of the open-loop VOR drive for window w (window_ms long):
-/// 0 Hz in window 0 (docs/model.md §1.2), else the transfer functions of cycle w-1 evaluated on the head
-/// state p_h = -0.8 sin 2 pi t, v_h = dp_h/dt at t = T_{w-1} + 9 ms (docs/model.md §7.5) with the eye at
-/// rest. Returns false (and leaves the spans untouched) unless the spans hold 100 and 200 rates.
+/// 0 Hz in window 0 (docs/model.md §1.2), else the transfer functions of cycle w-1 evaluated on the
+/// head state p_h = -0.8 sin 2 pi t, v_h = dp_h/dt at t = T_{w-1} + 9 ms (docs/model.md §7.5) with
+/// the eye at rest. Returns false (and leaves the spans untouched) unless the spans hold 100 and
+/// 200 rates.
 bool OpenLoopVorRates(int64_t w, double window_ms, std::span<double> mf_hz,
                       std::span<double> cf_hz);
 

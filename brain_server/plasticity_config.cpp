@@ -18,7 +18,8 @@ namespace {
 bool PlasticityAvailable() { return true; }
 
 void ReadPlasticityParams(const ConfigNode& node, bool present, NetworkSpec* spec) {
-  // Both sets are always read and validated (absent = the defaults of docs/model.md §5.1/§5.2), used or not.
+  // Both sets are always read and validated (absent = the defaults of docs/model.md §5.1/§5.2),
+  // used or not.
   {
     auto p = std::make_shared<PfPcParams>();
     if (present && node.Has("pf_pc")) {

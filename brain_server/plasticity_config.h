@@ -7,8 +7,9 @@
 namespace vorloop::brain {
 
 /// Reads the optional children `pf_pc` and `mf_vn` of `node` (the `plasticity` mapping, if
-/// `present`) into spec->pfpc / spec->mfvn whenever a projection uses that rule (defaults = docs/model.md
-/// values). Keys are the member names of PfPcParams / MfVnParams; h_ms comes from the simulation.
+/// `present`) into spec->pfpc / spec->mfvn whenever a projection uses that rule (defaults =
+/// docs/model.md values). Keys are the member names of PfPcParams / MfVnParams; h_ms comes from the
+/// simulation.
 void ReadPlasticityParams(const ConfigNode& node, bool present, NetworkSpec* spec);
 
 }  // namespace vorloop::brain

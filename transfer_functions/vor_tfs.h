@@ -2,9 +2,10 @@
 //
 // Every function here is deterministic, allocation-free, lock-free and does not throw: they are
 // called once per 10 ms cycle by the TF plugins (and may be called directly by tests and tools).
-// Parameter structs hold the constants of docs/model.md §6.x / Appendix A; their defaults are the spec
-// defaults, including the truncated constants 3.141592 and 3.14 of the original code (docs/model.md §0.3,
-// Q19), which are kept as separate parameters so that they are never replaced by an exact pi.
+// Parameter structs hold the constants of docs/model.md §6.x / Appendix A; their defaults are the
+// spec defaults, including the truncated constants 3.141592 and 3.14 of the original code
+// (docs/model.md §0.3, Q19), which are kept as separate parameters so that they are never replaced
+// by an exact pi.
 //
 // Units: robot side in rad, rad/s and s; rates in Hz. Frames: joint coordinates of `neck_yaw`
 // (p_h, v_h) and of the virtual joint `eye_version` (p_e, v_e), positive counter-clockwise seen
@@ -38,16 +39,18 @@ struct HeadTwistParams {
 };
 
 /// Desired head velocity v_d(t) = -cos(2 pi f t) * A * 2 * pi_amplitude * f, in rad/s.
-/// The cos argument uses the exact pi; the amplitude uses the truncated pi_amplitude (docs/model.md §6.1).
-/// For f = 1 Hz this is exactly the spec formula (the original code has no f in the amplitude,
-/// it is there so that other frequencies keep the velocity the derivative of the position).
+/// The cos argument uses the exact pi; the amplitude uses the truncated pi_amplitude (docs/model.md
+/// §6.1). For f = 1 Hz this is exactly the spec formula (the original code has no f in the
+/// amplitude, it is there so that other frequencies keep the velocity the derivative of the
+/// position).
 double DesiredHeadVelocity(double t_s, const HeadTwistParams& p);
 /// Desired head position p_d(t) = -sin(2 pi f t) * A, in rad.
 double DesiredHeadPosition(double t_s, const HeadTwistParams& p);
 
 /// Velocity target of neck_yaw, rad/s (docs/model.md §6.1):
 ///   v_d > 0: w = v_d (1 + g (p_d - p_h)),  else (including v_d = 0): w = v_d (1 - g (p_d - p_h)).
-/// `t_s` is the start of the just-finished cycle (docs/model.md §1.2), `p_h_rad` the sensed neck_yaw angle.
+/// `t_s` is the start of the just-finished cycle (docs/model.md §1.2), `p_h_rad` the sensed
+/// neck_yaw angle.
 double HeadTwistCommand(double t_s, double p_h_rad, const HeadTwistParams& p);
 
 // ---------------------------------------------------------------------------------------------
@@ -113,8 +116,9 @@ void CfRatesFromError(double e, const CfParams& p, std::span<double, kNumCf> rat
 // ---------------------------------------------------------------------------------------------
 // 6.4 Eye twist
 
-/// Parameters of the eye_version velocity command (docs/model.md §6.4). The read-out device that turns VN
-/// spikes into r_ag, r_an (tau_rise, tau_fall, C, weight, k_rate) belongs to the brain server.
+/// Parameters of the eye_version velocity command (docs/model.md §6.4). The read-out device that
+/// turns VN spikes into r_ag, r_an (tau_rise, tau_fall, C, weight, k_rate) belongs to the brain
+/// server.
 struct EyeParams {
   double normaliser_cells{100.0};   ///< the 100 of 1/(100*85)
   double normaliser_rate_hz{85.0};  ///< the 85 of 1/(100*85)
@@ -122,7 +126,8 @@ struct EyeParams {
   double pi_gain{3.141592};  ///< truncated pi of the gain (code value)
   double gain_factor{1.55};
   double clip_threshold_factor{1.55};  ///< the threshold uses 1.55 ...
-  double clip_value_factor{1.5};       ///< ... the replacement value 1.5 (reproduced, docs/model.md §9 Q18)
+  /// ... the replacement value 1.5 (reproduced, docs/model.md §9 Q18)
+  double clip_value_factor{1.5};
   double clip_margin{1.2};
   void Validate(const ConfigNode* where = nullptr) const;
   /// (1 / (cells * rate)) * A * 2 * pi * gain_factor = 9.166057e-4 rad/s per read-out unit.
@@ -135,7 +140,8 @@ struct EyeParams {
 
 /// Velocity target of eye_version, rad/s: w = (r_ag - r_an) / (100*85) * 0.8 * 2 * 3.141592 * 1.55;
 /// if |w| > threshold then w = sign(w) * clip value. r_ag, r_an: VN_agonist / VN_antagonist
-/// population read-outs (numerically mV, docs/model.md §6.4) sampled at the end of the brain window.
+/// population read-outs (numerically mV, docs/model.md §6.4) sampled at the end of the brain
+/// window.
 double EyeCommand(double r_ag, double r_an, const EyeParams& p);
 
 // ---------------------------------------------------------------------------------------------

@@ -54,7 +54,8 @@ double MfVnPlasticity::TeachingTrace(int32_t post, int64_t t_tick) const {
   const int64_t oldest = std::max<int64_t>(0, n - ring_capacity_);
   const size_t base = p * static_cast<size_t>(ring_capacity_);
   const int64_t mask = ring_capacity_ - 1;
-  // The latest snapshot strictly earlier than t (docs/model.md §5.2: K_post excludes zero-lag pairs).
+  // The latest snapshot strictly earlier than t (docs/model.md §5.2: K_post excludes zero-lag
+  // pairs).
   for (int64_t i = n - 1; i >= oldest; --i) {
     const size_t slot = base + static_cast<size_t>(i & mask);
     const int64_t tau = st_.ring_tick[slot];

@@ -5,8 +5,9 @@
 //
 // Time is integer ticks of h (default 0.5 ms). A spike emitted in neural step k has tick k+1 (time
 // (k+1)·h); a teaching stamp (τ_CS, τ_T) is the teaching spike's tick + 1 (spike time + 0.5 ms,
-// docs/model.md §5 preamble). Weights are NEST weight units (nS) and live in CSR order of the projection: row
-// = presynaptic neuron, entries = its targets (docs/model.md §4.1 order is the caller's business).
+// docs/model.md §5 preamble). Weights are NEST weight units (nS) and live in CSR order of the
+// projection: row = presynaptic neuron, entries = its targets (docs/model.md §4.1 order is the
+// caller's business).
 //
 // Calling contract (the brain's per-step schedule, docs/model.md §5 preamble): after neural step k,
 //   1. Record*() for every teaching event of step k (stamp tick k+2),
@@ -17,11 +18,12 @@
 //
 // Representation (why it is exact, see README.md): a trace that depends only on the presynaptic
 // train is kept once per presynaptic neuron; per synapse only w (and Δw_p for MF–VN). Kernel and
-// advance factors are tabulated per tick lag up to the history cut-off of docs/model.md §5.4 (beyond it a
-// trace is exactly zero). Teaching stamps live in one chronological log of all postsynaptic cells
-// (or, for projections with multapses, one ring per cell); LTD windows that can no longer receive
-// stamps are applied early, which bounds that storage by the cut-off. weights() may therefore show
-// a change before the literal rule would apply it; transmitted weights are identical.
+// advance factors are tabulated per tick lag up to the history cut-off of docs/model.md §5.4
+// (beyond it a trace is exactly zero). Teaching stamps live in one chronological log of all
+// postsynaptic cells (or, for projections with multapses, one ring per cell); LTD windows that can
+// no longer receive stamps are applied early, which bounds that storage by the cut-off. weights()
+// may therefore show a change before the literal rule would apply it; transmitted weights are
+// identical.
 //
 // Model and state: a rule object holds its model (parameters, topology, per-lag tables, pair map;
 // fixed at construction) and its mutable state, grouped in one struct (PfPcPlasticity::State,
@@ -72,16 +74,18 @@ struct PfPcParams {
   double a_minus{8.0e-5};  ///< LTD scale per complex spike [nS].
   double w_min_nS{0.0};    ///< lower clip.
   double w_max_nS{0.010};  ///< upper clip.
-  bool counts_multiplicity{false};  ///< docs/model.md §3.1 switch: a multiplicity-m event counts as m spikes.
+  /// docs/model.md §3.1 switch: a multiplicity-m event counts as m spikes.
+  bool counts_multiplicity{false};
   bool emulate_luts{
-      false};        ///< docs/model.md §5.4: floor-quantised exp table, 2^20 trig table, float kernels.
+      /// docs/model.md §5.4: floor-quantised exp table, 2^20 trig table, float kernels.
+      false};
   double h_ms{0.5};  ///< length of one tick.
   /// Throws std::invalid_argument naming the field, its value and the allowed range.
   void Validate() const;
 };
 
-/// Parameters of `stdp_cos_synapse` (synapse side, docs/model.md §5.2) and of the VN teaching trace (neuron
-/// side).
+/// Parameters of `stdp_cos_synapse` (synapse side, docs/model.md §5.2) and of the VN teaching trace
+/// (neuron side).
 struct MfVnParams {
   double n_s{2.0};         ///< synapse-side exponent (decay rate n_s/τ_s).
   double tau_s_ms{5.0};    ///< synapse-side width τ_s (MF before teaching); kernel zero at τ_s.
@@ -91,7 +95,8 @@ struct MfVnParams {
   double a_minus{1.0e-5};  ///< LTD scale [nS].
   double w_min_nS{0.0005};
   double w_max_nS{0.007};
-  bool mfvn_pre_side_ltd{true};  ///< docs/model.md §5.2 caveat / Q2: off = no MF-before-teaching LTD.
+  /// docs/model.md §5.2 caveat / Q2: off = no MF-before-teaching LTD.
+  bool mfvn_pre_side_ltd{true};
   bool counts_multiplicity{false};
   bool emulate_luts{false};
   double h_ms{0.5};

@@ -40,8 +40,8 @@ std::pair<float, float> LutSinCos(double angle_rad) {
 }
 
 // Largest lag (ticks) whose decay exponent rate·lag·h is ≤ 20; from lag+1 on a trace is exactly 0
-// (docs/model.md §5.4: the exp table returns 0 for arguments below −20). The exponent is evaluated exactly as
-// the table builders below evaluate it, so the cut-off and the tables agree.
+// (docs/model.md §5.4: the exp table returns 0 for arguments below −20). The exponent is evaluated
+// exactly as the table builders below evaluate it, so the cut-off and the tables agree.
 int64_t CutoffTicks(double rate_per_ms, double h_ms, bool emulate) {
   auto exponent = [&](int64_t lag) {
     const double x = rate_per_ms * (static_cast<double>(lag) * h_ms);
@@ -66,8 +66,8 @@ double Binomial(int n, int k) {
 //   advance row = (ρ, ρcos φ_1..ρcos φ_m, ρsin φ_1..ρsin φ_m):
 //       E ← ρE,  C_k ← ρ(C_k cos φ_k − S_k sin φ_k),  S_k ← ρ(S_k cos φ_k + C_k sin φ_k);
 //   readout row = F·(c_0ρ, c_kρcos φ_k, −c_kρ sin φ_k) so that a(t_last + Δ) = readout · x is the
-//   LTD activity F[c_0 E + Σ c_k C_k] of the state advanced by Δ (docs/model.md §5.1), folded into one
-//   11-term dot product.
+//   LTD activity F[c_0 E + Σ c_k C_k] of the state advanced by Δ (docs/model.md §5.1), folded into
+//   one 11-term dot product.
 LagTables BuildPfPcTables(const PfPcParams& p) {
   const int m = p.exponent / 2;
   const int dim = 1 + 2 * m;

@@ -1,5 +1,5 @@
-// Shared helpers of the body tests: small URDFs, config builders, the docs/model.md §1.2 window loop and a
-// 1 Hz sinusoid fit.
+// Shared helpers of the body tests: small URDFs, config builders, the docs/model.md §1.2 window
+// loop and a 1 Hz sinusoid fit.
 #pragma once
 
 #include <cmath>
@@ -70,8 +70,8 @@ inline std::unique_ptr<BodyPlant> MakeVorPlant(
   return BodyPlant::Build(ParseUrdfFile(c.urdf), c);
 }
 
-/// docs/model.md §1.2 loop: the commands of window n are computed by `tf(t_tf_s, last sample)` with the
-/// TF time argument t_tf = T_{n−1} (start of the window just simulated); window 0 has none.
+/// docs/model.md §1.2 loop: the commands of window n are computed by `tf(t_tf_s, last sample)` with
+/// the TF time argument t_tf = T_{n−1} (start of the window just simulated); window 0 has none.
 /// Returns the samples of all windows; throws if the plant rejects a command.
 inline std::vector<JointState> RunClosedLoop(
     const BodyPlant& plant, int64_t windows,

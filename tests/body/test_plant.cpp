@@ -1,6 +1,6 @@
 // The plant against closed forms: a damped rotor under constant torque and under the velocity
-// PID of docs/model.md §7.5, energy with the servo off, integrator consistency, hard stops, locked and
-// virtual joints, sampling lag, checkpoints and the allocation-free window step.
+// PID of docs/model.md §7.5, energy with the servo off, integrator consistency, hard stops, locked
+// and virtual joints, sampling lag, checkpoints and the allocation-free window step.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -58,10 +58,10 @@ TEST_P(RotorIntegrators, ConstantTorqueMatchesClosedForm) {
   }
 }
 
-// The velocity PID of docs/model.md §7.5 on the rotor, against an independent scalar implementation of the
-// same discrete loop (PID at the start of each 1 ms step, semi-implicit Euler), and against the
-// continuous P + damping closed form u → K_p·ω/(K_p + b)·(1 − e^{−(K_p + b)t/I}) with K_i = K_d =
-// 0.
+// The velocity PID of docs/model.md §7.5 on the rotor, against an independent scalar implementation
+// of the same discrete loop (PID at the start of each 1 ms step, semi-implicit Euler), and against
+// the continuous P + damping closed form u → K_p·ω/(K_p + b)·(1 − e^{−(K_p + b)t/I}) with K_i = K_d
+// = 0.
 class RotorSemiImplicit : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(RotorSemiImplicit, VelocityPidMatchesRecurrenceAndClosedForm) {

@@ -1,7 +1,7 @@
-// docs/model.md §7.7 / Appendix B.4: the reference behaviour of the VOR plant under the co-simulation
-// timing of docs/model.md §1.2 (commands computed from the sample of window n−1 with the TF time T_{n−1},
-// held over window n; samples at T_n + 9 ms). Fits use the steady state t ∈ [2 s, 6 s) and the
-// true sample times; the lag convention is that of docs/model.md §7.7.
+// docs/model.md §7.7 / Appendix B.4: the reference behaviour of the VOR plant under the
+// co-simulation timing of docs/model.md §1.2 (commands computed from the sample of window n−1 with
+// the TF time T_{n−1}, held over window n; samples at T_n + 9 ms). Fits use the steady state t ∈ [2
+// s, 6 s) and the true sample times; the lag convention is that of docs/model.md §7.7.
 #include <gtest/gtest.h>
 
 #include <tuple>
@@ -30,8 +30,8 @@ Series Column(const std::vector<JointState>& samples, int joint, bool velocity, 
   return s;
 }
 
-// (integrator, joint_state_lag_steps). Lag 1 is the default of docs/model.md §7.5; lag 0 is the allowed
-// simplification, and the one that reproduces the head numbers of 7.7 to three digits.
+// (integrator, joint_state_lag_steps). Lag 1 is the default of docs/model.md §7.5; lag 0 is the
+// allowed simplification, and the one that reproduces the head numbers of 7.7 to three digits.
 class VorPlantReference : public ::testing::TestWithParam<std::tuple<std::string, int>> {
  protected:
   std::unique_ptr<BodyPlant> MakePlant() const {
@@ -43,8 +43,8 @@ class VorPlantReference : public ::testing::TestWithParam<std::tuple<std::string
 };
 
 // B.4 first part: eye_version velocity command 5.0265·sin(2πt) with the head held at 0.
-// Expected (docs/model.md §7.7): gain ≈ 0.666 = K_p/(K_p + b) with K_i = 0.1 nearly inactive, lag ≈ 7°
-// (≈ 15 ms of command latency and hold = 5.4°, plus ≈ 1° of servo lag).
+// Expected (docs/model.md §7.7): gain ≈ 0.666 = K_p/(K_p + b) with K_i = 0.1 nearly inactive, lag ≈
+// 7° (≈ 15 ms of command latency and hold = 5.4°, plus ≈ 1° of servo lag).
 TEST_P(VorPlantReference, EyeVersionVelocityGainAndLag) {
   const auto plant = MakePlant();
   const int version = plant->joint_index("eye_version");
@@ -60,8 +60,8 @@ TEST_P(VorPlantReference, EyeVersionVelocityGainAndLag) {
   RecordProperty("gain", std::to_string(gain));
   RecordProperty("lag_deg", std::to_string(lag_deg));
   std::printf("[%s] eye_version gain %.4f, lag %.2f deg\n", Name().c_str(), gain, lag_deg);
-  // ±0.01: the value of docs/model.md §7.7 is a derived estimate (2/3 from the P+damping loop); the residual
-  // integral action and the discrete derivative move it by a few 1e-3.
+  // ±0.01: the value of docs/model.md §7.7 is a derived estimate (2/3 from the P+damping loop); the
+  // residual integral action and the discrete derivative move it by a few 1e-3.
   EXPECT_NEAR(gain, 0.666, 0.01);
   // ±1.5°: "≈ 7°" in docs/model.md §7.7 is 5.4° of latency plus "≈ 1°" of servo lag, rounded.
   EXPECT_NEAR(lag_deg, 7.0, 1.5);
@@ -91,11 +91,13 @@ TEST_P(VorPlantReference, HeadTwistAmplitudesAndInducedEyeVelocity) {
       "%.1f deg from head velocity\n",
       Name().c_str(), v_fit.amplitude, p_fit.amplitude, head_lag_deg, e_fit.amplitude,
       eye_vs_head_deg);
-  EXPECT_NEAR(v_fit.amplitude, 5.02, 0.03);    // docs/model.md §7.7 "≈ 5.02"; 0.6 % band
-  EXPECT_NEAR(p_fit.amplitude, 0.799, 0.005);  // docs/model.md §7.7 "≈ 0.799"; the position correction keeps it
-  EXPECT_NEAR(head_lag_deg, 7.0, 1.5);         // docs/model.md §7.7 "≈ 7°" (same latency budget as the eyes)
-  // docs/model.md §7.7: "≈ 0.10" (I_e·θ̈_h ≈ 0.32 N·m against K_p + b = 3 N·m·s/rad). With the 10 ms command
-  // hold the head acceleration comes in pulses at the window starts and the eye servo (time
+  EXPECT_NEAR(v_fit.amplitude, 5.02, 0.03);  // docs/model.md §7.7 "≈ 5.02"; 0.6 % band
+  // docs/model.md §7.7 "≈ 0.799"; the position correction keeps it
+  EXPECT_NEAR(p_fit.amplitude, 0.799, 0.005);
+  // docs/model.md §7.7 "≈ 7°" (same latency budget as the eyes)
+  EXPECT_NEAR(head_lag_deg, 7.0, 1.5);
+  // docs/model.md §7.7: "≈ 0.10" (I_e·θ̈_h ≈ 0.32 N·m against K_p + b = 3 N·m·s/rad). With the 10 ms
+  // command hold the head acceleration comes in pulses at the window starts and the eye servo (time
   // constant ≈ I_e/(K_p + b) ≈ 3 ms) mostly rejects each pulse within the window, so the sampled
   // amplitude depends on the sample instant: at T_n + 9 ms (lag 1, the default) it matches
   // docs/model.md §7.7; at the window end (lag 0) it is far smaller, and only bounded here.
@@ -104,7 +106,8 @@ TEST_P(VorPlantReference, HeadTwistAmplitudesAndInducedEyeVelocity) {
   } else {
     EXPECT_LT(e_fit.amplitude, 0.12);
   }
-  EXPECT_NEAR(std::abs(eye_vs_head_deg), 90.0, 20.0);  // docs/model.md §7.7 "≈ 90° out of phase"
+  // docs/model.md §7.7 "≈ 90° out of phase"
+  EXPECT_NEAR(std::abs(eye_vs_head_deg), 90.0, 20.0);
   // The gyro on the head sees the neck_yaw velocity about the (vertical) head z axis.
   for (const JointState& s : samples) {
     EXPECT_NEAR(s.w_WG_G_rad_s[2], s.velocity[head], 1e-9);

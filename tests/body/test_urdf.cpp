@@ -58,9 +58,9 @@ TEST(Urdf, ReadsTheVorHeadModel) {
   EXPECT_DOUBLE_EQ(left.upper, 0.942477796);
 }
 
-// docs/model.md §7.7: the reduced mass matrix M_hh = 0.0457245 kg·m². Checked through the dynamics: a
-// torque step on neck_yaw with the eyes free gives the head an initial acceleration τ/M_hh', where
-// M_hh' = M_hh − 2·I_e (the free eyes' inertia does not follow the head at first: Schur
+// docs/model.md §7.7: the reduced mass matrix M_hh = 0.0457245 kg·m². Checked through the dynamics:
+// a torque step on neck_yaw with the eyes free gives the head an initial acceleration τ/M_hh',
+// where M_hh' = M_hh − 2·I_e (the free eyes' inertia does not follow the head at first: Schur
 // complement of M = [[M_hh, I_e, I_e], [I_e, I_e, 0], [I_e, 0, I_e]]).
 TEST(Urdf, VorModelHasTheSpecMassMatrix) {
   const UrdfModel m = ParseUrdfFile(test::RepoPath("configs/body/icub_vor_head.urdf"));
@@ -78,8 +78,8 @@ locked_joints: [neck_pitch, neck_roll, eye_tilt]
   const double m_hh =
       (0.01 + 3 * 0.0185 * 0.0185) + (0.01 + 0.5 * 0.0023611) + 2 * (0.01 + 0.5 * 0.0035171);
   EXPECT_NEAR(m_hh, 0.0457245, 2e-7);  // docs/model.md §7.7 rounds d² to 5 significant digits
-  // One 1 ms semi-implicit Euler step from rest: u = h·τ/M_hh'; the inputs of docs/model.md §7.7 are
-  // rounded (d² to 5 digits), hence 1e-4 relative.
+  // One 1 ms semi-implicit Euler step from rest: u = h·τ/M_hh'; the inputs of docs/model.md §7.7
+  // are rounded (d² to 5 digits), hence 1e-4 relative.
   EXPECT_NEAR(js.velocity[head], 1e-3 * 1.0 / (m_hh - 2 * 0.01), 1e-4 * js.velocity[head]);
 }
 

@@ -1,7 +1,7 @@
-// bench_brain: the open-loop VOR drive on the default cerebellum (configs/brain/cerebellum.yaml) with plasticity on (not a
-// test). BM_OpenLoopVor/60 is the 60 s run of the performance target; /1 is the smoke run that
-// ctest executes with label "bench". The second argument is the thread count (Network::SetThreads);
-// the reported time is wall time.
+// bench_brain: the open-loop VOR drive on the default cerebellum (configs/brain/cerebellum.yaml)
+// with plasticity on (not a test). BM_OpenLoopVor/60 is the 60 s run of the performance target; /1
+// is the smoke run that ctest executes with label "bench". The second argument is the thread count
+// (Network::SetThreads); the reported time is wall time.
 //   build*/bin/bench_brain --benchmark_filter=OpenLoopVor/60
 #include <benchmark/benchmark.h>
 

@@ -1,5 +1,6 @@
-// Network-level tests: connectivity of the default network (docs/model.md §4.1–§4.3), devices (§6.4, §6.5),
-// delays and configuration errors. Full-network runs are in system_test.cpp (label slow).
+// Network-level tests: connectivity of the default network (docs/model.md §4.1–§4.3), devices
+// (§6.4, §6.5), delays and configuration errors. Full-network runs are in system_test.cpp (label
+// slow).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -167,7 +168,8 @@ TEST(Poisson, CountsArePoissonAndStreamsIndependent) {  // docs/model.md §6.5
     const double var = sum2 / n - mean * mean;
     EXPECT_NEAR(mean, mu, 4 * std::sqrt(mu / n)) << i;
     EXPECT_NEAR(var, mu, 0.05 * mu) << i;
-    if (i == 0) {  // P(N >= 2 | N >= 1) = 1 - mu / (e^mu - 1): 3.7 % at 600 Hz (docs/model.md §3.1)
+    // P(N >= 2 | N >= 1) = 1 - mu / (e^mu - 1): 3.7 % at 600 Hz (docs/model.md §3.1)
+    if (i == 0) {
       EXPECT_NEAR(double(multi) / nonzero, 1.0 - mu / (std::exp(mu) - 1.0), 0.004);
     }
   }

@@ -1,5 +1,5 @@
-// docs/model.md Appendix B.1 and 3.5/3.6: the engine's exponential integrator against an adaptive RK45
-// (Dormand-Prince, tol 1e-8) reference, for h = 0.5, 0.25 and 0.1 ms.
+// docs/model.md Appendix B.1 and 3.5/3.6: the engine's exponential integrator against an adaptive
+// RK45 (Dormand-Prince, tol 1e-8) reference, for h = 0.5, 0.25 and 0.1 ms.
 #include <gtest/gtest.h>
 
 #include <array>
@@ -109,8 +109,8 @@ TEST_P(PspTest, SingleEventPeaksMatchReferenceAndSpec) {
     EXPECT_TRUE(eng.spikes.empty());
     EXPECT_NEAR(pe.dv_mV, pr.dv_mV, 0.005 * pr.dv_mV);  // docs/model.md §3.6: < 0.5 %
     EXPECT_DOUBLE_EQ(pe.t_ms, pr.t_ms);
-    // The grid-sampled reference agrees with the fine-step values of docs/model.md Appendix B.1 (1 %, and the peak time
-    // within one grid step).
+    // The grid-sampled reference agrees with the fine-step values of docs/model.md Appendix B.1 (1
+    // %, and the peak time within one grid step).
     EXPECT_NEAR(pr.dv_mV, c.expected_peak_mV, 0.01 * c.expected_peak_mV + 0.002);
     EXPECT_NEAR(pr.t_ms, c.expected_time_ms, h + 1e-9);
   }
@@ -203,8 +203,8 @@ TEST(Neurons, RefractoryIsiIsThreeSteps) {  // B.1.7
 }
 
 TEST(Neurons, AlphaInputAfterThresholdExpInputBefore) {
-  // A jump at the end of step k never changes V at that grid point (docs/model.md §3.5 note): V after the
-  // step of arrival equals the V without the event.
+  // A jump at the end of step k never changes V at that grid point (docs/model.md §3.5 note): V
+  // after the step of arrival equals the V without the event.
   for (NeuronModel m : {NeuronModel::kIafCondAlpha, NeuronModel::kIafCondExpCs}) {
     const LifParams p = AtRest(m);
     const double w = m == NeuronModel::kIafCondAlpha ? 0.5 : 0.005;  // sub-threshold

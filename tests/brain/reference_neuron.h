@@ -1,6 +1,6 @@
-// High-accuracy reference for the LIF models of docs/model.md §3.2-3.5: adaptive Dormand-Prince RK45 between
-// grid points (tolerance 1e-8), input jumps and threshold tests at grid points in the order of
-// docs/model.md §3.5. Test code only.
+// High-accuracy reference for the LIF models of docs/model.md §3.2-3.5: adaptive Dormand-Prince
+// RK45 between grid points (tolerance 1e-8), input jumps and threshold tests at grid points in the
+// order of docs/model.md §3.5. Test code only.
 #pragma once
 
 #include <algorithm>

@@ -32,9 +32,14 @@ static vl_tf_status wp_step(void* instance, const vl_tf_step_io* io) {
 }
 static void wp_destroy(void* instance) { (void)instance; }
 
-static const vl_tf_plugin kTable = {VL_TF_ABI_VERSION, sizeof(vl_tf_plugin),
-                                    "org.vorloop.test.wrong_port_type", "0.1.0", wp_create,
-                                    wp_get_ports, wp_step, wp_destroy};
+static const vl_tf_plugin kTable = {VL_TF_ABI_VERSION,
+                                    sizeof(vl_tf_plugin),
+                                    "org.vorloop.test.wrong_port_type",
+                                    "0.1.0",
+                                    wp_create,
+                                    wp_get_ports,
+                                    wp_step,
+                                    wp_destroy};
 
 VL_TF_EXPORT const vl_tf_plugin* vl_tf_entry(uint32_t host_abi_version) {
   (void)host_abi_version;

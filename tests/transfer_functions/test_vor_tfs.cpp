@@ -78,7 +78,8 @@ TEST(MfRates, RestingHeadActivatesTheMiddleFieldsAt529Hz) {  // Appendix B.3
   EXPECT_LT(r[99], 1e-100);
 }
 
-TEST(MfRates, PopulationSumsMatchSpec) {  // docs/model.md §6.2 [DER]: 1504 interior, 1052 at 0.01, 752 at 0
+// docs/model.md §6.2 [DER]: 1504 interior, 1052 at 0.01, 752 at 0
+TEST(MfRates, PopulationSumsMatchSpec) {
   std::array<double, kNumMf> r{};
   const auto sum_pos = [&] { return std::accumulate(r.begin(), r.begin() + 50, 0.0); };
   const auto sum_vel = [&] { return std::accumulate(r.begin() + 50, r.end(), 0.0); };

@@ -13,9 +13,9 @@
 //          server one step sample {request, input} out and one result {reply, output} back
 //          (protocol v2), both servers in parallel. --servers 1: brain only (the same exchange
 //          as bare, through StepServer/Barrier). --rates: size of the brain input (default 300).
-// Targets (README.md, "Performance"): barrier median <= 1.3 x bare median, barrier p99 <= 500 us; every JSON
-// object says whether they were met ("pass").
-// Exit code: 0 = measured and printed (targets not checked), 1 = a target was missed (only with
+// Targets (README.md, "Performance"): barrier median <= 1.3 x bare median, barrier p99 <= 500 us;
+// every JSON object says whether they were met ("pass"). Exit code: 0 = measured and printed
+// (targets not checked), 1 = a target was missed (only with
 // --check-targets), 2 = the bench itself failed (nothing or not everything was measured).
 // Nobody spins: every wait is a WaitSet wait (2 shared cores).
 #include <unistd.h>

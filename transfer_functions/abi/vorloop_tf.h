@@ -124,7 +124,7 @@ typedef struct vl_tf_output {
 typedef struct vl_tf_step_io {
   uint64_t run_id; /* the run, to be copied into output messages that carry one */
   uint64_t window; /* index k of the window just simulated */
-  int64_t t_ns;    /* TF time argument: simulated start of window k, ns (docs/model.md §1.2 step 3) */
+  int64_t t_ns; /* TF time argument: simulated start of window k, ns (docs/model.md §1.2 step 3) */
   const vl_tf_input* inputs;
   size_t n_inputs;
   vl_tf_output* outputs;

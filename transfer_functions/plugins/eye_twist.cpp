@@ -1,4 +1,5 @@
-// TF plugin "eye_twist" (docs/model.md §6.4): VN population read-outs -> eye_version velocity target.
+// TF plugin "eye_twist" (docs/model.md §6.4): VN population read-outs -> eye_version velocity
+// target.
 //   input  brain_output : vorloop::msg::BrainOutput   (read-outs `agonist_readout`,
 //   `antagonist_readout`) output commands     : vorloop::msg::JointCommands (one JOINT_VELOCITY
 //   command for `joint`)

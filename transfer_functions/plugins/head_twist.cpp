@@ -17,7 +17,8 @@ class HeadTwistTf {
  public:
   static constexpr const char* kId = "org.vorloop.tf.head_twist";
   static constexpr const char* kVersion = "1.0.0";
-  // Each command is a function of t_ns and this window's neck_yaw position only (docs/model.md §6.1).
+  // Each command is a function of t_ns and this window's neck_yaw position only (docs/model.md
+  // §6.1).
   static constexpr bool kStateless = true;
 
   HeadTwistTf(const sdk::HostLog& log, std::string_view params, std::string_view origin)

@@ -17,8 +17,8 @@ class SensoryActivityTf {
  public:
   static constexpr const char* kId = "org.vorloop.tf.sensory_activity";
   static constexpr const char* kVersion = "1.0.0";
-  // Each window's rates depend on that window's joint state only (docs/model.md §6.2); rates_hz_ is scratch
-  // space, overwritten entirely by every step.
+  // Each window's rates depend on that window's joint state only (docs/model.md §6.2); rates_hz_ is
+  // scratch space, overwritten entirely by every step.
   static constexpr bool kStateless = true;
 
   SensoryActivityTf(const sdk::HostLog& log, std::string_view params, std::string_view origin)

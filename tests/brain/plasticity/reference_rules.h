@@ -1,8 +1,8 @@
-// Literal per-synapse algorithms of docs/model.md §5.1 (stdp_sin_synapse) and 5.2 (stdp_cos_synapse + VN
-// teaching trace), written as directly as docs/model.md §5.1/§5.2 state them: every synapse owns its trace, every
-// postsynaptic cell keeps its whole stamp history, exact double-precision exp/sin/cos, and the
-// docs/model.md §5.4 cut-off (a trace is reset to 0 when one update spans a decay exponent > 20). Test-only:
-// slow and allocating on purpose.
+// Literal per-synapse algorithms of docs/model.md §5.1 (stdp_sin_synapse) and 5.2 (stdp_cos_synapse
+// + VN teaching trace), written as directly as docs/model.md §5.1/§5.2 state them: every synapse
+// owns its trace, every postsynaptic cell keeps its whole stamp history, exact double-precision
+// exp/sin/cos, and the docs/model.md §5.4 cut-off (a trace is reset to 0 when one update spans a
+// decay exponent > 20). Test-only: slow and allocating on purpose.
 #pragma once
 
 #include <algorithm>

@@ -1,6 +1,6 @@
-// docs/model.md Appendix B.2 protocols for the two plasticity rules, the docs/model.md §5.4 cut-off and switches, and
-// the equality of the optimised implementation with the literal per-synapse algorithm
-// (reference_rules.h).
+// docs/model.md Appendix B.2 protocols for the two plasticity rules, the docs/model.md §5.4 cut-off
+// and switches, and the equality of the optimised implementation with the literal per-synapse
+// algorithm (reference_rules.h).
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
