@@ -8,7 +8,7 @@ build=${VL_BUILD_DIR:-$here/build}
 packages=(
   build-essential cmake git pkg-config
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools   # Fast DDS 2.9 + IDL generator
-  libssl-dev zlib1g-dev libsimbody-dev liburdfdom-dev libeigen3-dev libyaml-cpp-dev nlohmann-json3-dev
+  libssl-dev zlib1g-dev libzstd-dev liblz4-dev libsimbody-dev liburdfdom-dev libeigen3-dev libyaml-cpp-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-matplotlib python3-numpy                 # the plotting tool (tools/plot_run.py)
   default-jre-headless                                     # fastddsgen runs on Java

@@ -7,3 +7,4 @@ add_library(vorloop_test_alloc_counter STATIC alloc_counter.cpp)
 add_library(vorloop::test_alloc_counter ALIAS vorloop_test_alloc_counter)
 target_include_directories(vorloop_test_alloc_counter PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(vorloop_test_alloc_counter PRIVATE vorloop::build_flags)
+add_subdirectory(mcap)  # mcap_tests: the MCAP writer/reader
