@@ -24,8 +24,9 @@
 #include <vector>
 
 namespace vorloop::transport {
+class ChildProcess;
 class ServerLink;
-}
+}  // namespace vorloop::transport
 
 namespace vorloop::orchestrator {
 
@@ -75,6 +76,8 @@ class Link {
   virtual std::string config_sha256() const = 0;
   /// Where the participant runs, for messages ("in-process", "local pid 1234").
   virtual std::string where() const = 0;
+  /// The local process of this participant, if it has one (stopped and reaped by the LinkSet).
+  virtual transport::ChildProcess* process() { return nullptr; }
   /// Called once at the end of the run (after the DDS shutdown): final files such as weights.
   virtual void Finish() {}
 

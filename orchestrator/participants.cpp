@@ -197,10 +197,7 @@ std::string LinkSet::Stop(const std::string& reason) {
   std::vector<std::string> silent;
   if (barrier_) silent = barrier_->Shutdown(reason);
   for (auto& l : links_) {
-    transport::ChildProcess* p = nullptr;
-    if (auto* b = dynamic_cast<DdsLink<BrainRole>*>(l.get())) p = b->process();
-    if (auto* b = dynamic_cast<DdsLink<BodyRole>*>(l.get())) p = b->process();
-    if (p != nullptr) {
+    if (transport::ChildProcess* p = l->process(); p != nullptr) {
       // A server that confirmed the shutdown still writes its final files (weights): it gets
       // time to exit by itself. One that did not confirm (dead or hung) is stopped at once.
       const bool confirmed = std::find(silent.begin(), silent.end(), l->name()) == silent.end();

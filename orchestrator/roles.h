@@ -28,6 +28,7 @@ class TypedLink : public Link {
  public:
   /// The input of the next window (the TFs' merged outputs; observers may add requests).
   virtual In& input() = 0;
+  virtual const In& input() const = 0;
   /// The output of the last completed window.
   virtual const Out& output() const = 0;
 
@@ -109,7 +110,7 @@ class RoleLink : public TypedLink<typename Role::In, typename Role::Out> {
   }
   void FinishInput() override { merger_.Finish(&this->input()); }
   bool EncodeInput(std::vector<uint8_t>* cdr, std::string* why) const override {
-    return tf::EncodeCdr(const_cast<RoleLink*>(this)->input(), cdr, why);
+    return tf::EncodeCdr(this->input(), cdr, why);
   }
   bool DecodeInput(std::span<const uint8_t> cdr, std::string* why) override {
     return tf::DecodeCdr(cdr, &this->input(), why);
@@ -133,6 +134,7 @@ class InProcessLink final : public RoleLink<Role> {
         out_dir_(std::move(out_dir)) {}
 
   typename Role::In& input() override { return in_; }
+  const typename Role::In& input() const override { return in_; }
   const typename Role::Out& output() const override { return out_; }
   bool StepLocal(uint64_t window, uint64_t duration_ns, std::string* detail) override {
     in_.window(window);
@@ -189,9 +191,9 @@ class DdsLink final : public RoleLink<Role> {
         state_timeout_(state_timeout) {
     if (process_) client_->WatchProcess(process_.get());
   }
-  ~DdsLink() override { client_.reset(); }
 
   typename Role::In& input() override { return client_->next_input(); }
+  const typename Role::In& input() const override { return client_->next_input(); }
   const typename Role::Out& output() const override { return client_->output(); }
   transport::ServerLink* server_link() override { return client_.get(); }
   bool StepLocal(uint64_t, uint64_t, std::string* detail) override {
@@ -211,7 +213,7 @@ class DdsLink final : public RoleLink<Role> {
   std::string where() const override {
     return process_ ? "local pid " + std::to_string(process_->pid()) : "attached";
   }
-  transport::ChildProcess* process() { return process_.get(); }
+  transport::ChildProcess* process() override { return process_.get(); }
 
  private:
   std::unique_ptr<transport::ChildProcess> process_;

@@ -129,7 +129,8 @@ class Buffer {
   /// "Map<string, string>": uint32 byte length of the entries, then key/value strings.
   void PutStringMap(const KeyValueMap& m);
 
-  /// Starts a record (opcode, length placeholder); returns its start for EndRecord().
+  /// Starts a record: the opcode and a zero length, which EndRecord(start) overwrites with the
+  /// record's real length once its fields are written.
   std::size_t BeginRecord(uint8_t op) {
     const std::size_t at = size_;
     Put8(op);

@@ -40,30 +40,33 @@ uint32_t Crc32(std::span<const uint8_t> bytes) {
   return static_cast<uint32_t>(crc);
 }
 
-void WriteFileAtomically(const std::filesystem::path& path, std::span<const uint8_t> bytes) {
+void WriteFileAtomically(const std::filesystem::path& path,
+                         std::initializer_list<std::span<const uint8_t>> pieces) {
   const std::filesystem::path tmp = path.string() + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) SysFail(tmp, "open");
-  std::size_t off = 0;
-  while (off < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + off, bytes.size() - off);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const int e = errno;
-      ::close(fd);
-      errno = e;
-      SysFail(tmp, "write");
-    }
-    off += static_cast<std::size_t>(n);
-  }
-  if (::fsync(fd) != 0) {
+  const auto fail = [&](const char* what) {
     const int e = errno;
     ::close(fd);
     errno = e;
-    SysFail(tmp, "fsync");
+    SysFail(tmp, what);
+  };
+  for (const std::span<const uint8_t> bytes : pieces) {
+    std::size_t off = 0;
+    while (off < bytes.size()) {
+      const ssize_t n = ::write(fd, bytes.data() + off, bytes.size() - off);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) fail("write");
+      off += static_cast<std::size_t>(n);
+    }
   }
+  if (::fsync(fd) != 0) fail("fsync");
   if (::close(fd) != 0) SysFail(tmp, "close");
   if (::rename(tmp.c_str(), path.c_str()) != 0) SysFail(path, "rename");
+}
+
+void WriteFileAtomically(const std::filesystem::path& path, std::span<const uint8_t> bytes) {
+  WriteFileAtomically(path, {bytes});
 }
 
 void WriteStateFile(const std::filesystem::path& path, const StateHeader& h,
@@ -73,7 +76,9 @@ void WriteStateFile(const std::filesystem::path& path, const StateHeader& h,
                      {"config_sha256", h.config_sha256},       {"window", h.window},
                      {"software_version", h.software_version}, {"payload_bytes", payload.size()}}
           .dump();
-  std::vector<uint8_t> out(28 + header.size() + payload.size());
+  // The fixed fields and the JSON header are assembled; the payload is written from the caller's
+  // buffer (a brain state is several MB: no copy).
+  std::vector<uint8_t> out(28 + header.size());
   std::size_t at = 0;
   const uint32_t version = kStateFormatVersion;
   const auto hlen = static_cast<uint32_t>(header.size());
@@ -85,8 +90,7 @@ void WriteStateFile(const std::filesystem::path& path, const StateHeader& h,
   Put(&out, &at, header.data(), header.size());
   Put(&out, &at, &n, sizeof n);
   Put(&out, &at, &crc, sizeof crc);
-  Put(&out, &at, payload.data(), payload.size());
-  WriteFileAtomically(path, out);
+  WriteFileAtomically(path, {std::span<const uint8_t>(out), payload});
 }
 
 StateFile ReadStateFile(const std::filesystem::path& path) {

@@ -19,6 +19,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <initializer_list>
 #include <span>
 #include <string>
 #include <vector>
@@ -56,5 +57,8 @@ StateFile ReadStateFile(const std::filesystem::path& path);
 
 /// Writes `bytes` to `path` atomically (temporary file, fsync, rename); throws naming the file.
 void WriteFileAtomically(const std::filesystem::path& path, std::span<const uint8_t> bytes);
+/// The same for a file made of several pieces, written in order (no copy into one buffer).
+void WriteFileAtomically(const std::filesystem::path& path,
+                         std::initializer_list<std::span<const uint8_t>> pieces);
 
 }  // namespace vorloop::state

@@ -146,6 +146,7 @@ class ServerClient final : public ServerLink {
   /// The input of the next window; fill it before Barrier::Step (run_id and window are set by
   /// the barrier). It keeps its contents between windows.
   In& next_input() { return step_.input(); }
+  const In& next_input() const { return step_.input(); }
   /// The output of the last completed window (valid after a successful Barrier::Step).
   const Out& output() const { return result_.output(); }
 
