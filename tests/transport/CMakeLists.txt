@@ -66,4 +66,12 @@ if(VL_BUILD_BENCHMARKS)
                    "-DARGS=--profile shm --windows 200 --block 100" "-DEXPECT=\"barrier_step\":"
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke.cmake)
   set_tests_properties(bench_barrier_smoke PROPERTIES LABELS "bench" TIMEOUT 60)
+  # The floor under the barrier without DDS: UDP loopback, eventfd and futex ping-pong between
+  # two processes (docs/transport.md, "Floor").
+  add_executable(bench_floor bench_floor.cpp)
+  target_link_libraries(bench_floor PRIVATE vorloop::build_flags)
+  add_test(NAME bench_floor_smoke
+           COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:bench_floor> "-DARGS=--rounds 500"
+                   "-DEXPECT=\"mechanism\": \"futex\"" -P ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke.cmake)
+  set_tests_properties(bench_floor_smoke PROPERTIES LABELS "bench" TIMEOUT 60)
 endif()
