@@ -32,6 +32,7 @@ std::vector<std::string> ServerArgs::ToArgs() const {
   if (seed) a.insert(a.end(), {"--seed", std::to_string(*seed)});
   if (!urdf.empty()) a.insert(a.end(), {"--urdf", urdf.string()});
   if (!out_dir.empty()) a.insert(a.end(), {"--out", out_dir.string()});
+  if (!security_dir.empty()) a.insert(a.end(), {"--security", security_dir.string()});
   return a;
 }
 
@@ -53,6 +54,9 @@ std::string ParseServerArgs(const std::vector<std::string>& args, ServerArgs* ou
       a.profiles_xml = v;
     } else if (flag == "--participant-profile") {
       a.participant_profile = v;
+    } else if (flag == "--security") {
+      if (v.empty()) return "--security needs a directory (made by scripts/make_security.sh)";
+      a.security_dir = v;
     } else if (flag == "--config") {
       a.config = v;
     } else if (flag == "--seed") {
@@ -80,6 +84,7 @@ std::string ParseServerArgs(const std::vector<std::string>& args, ServerArgs* ou
 const char* ServerArgsUsage() {
   return "  --serve --name NAME --run-id N --domain D --profiles FILE --participant-profile P\n"
          "          --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S]\n"
+         "          [--security DIR]\n"
          "      serve windows for an orchestrator over Fast DDS (normally started by\n"
          "      `orchestrator run`, not by hand)\n";
 }

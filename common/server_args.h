@@ -4,7 +4,7 @@
 // it with ParseServerArgs(), so the two can never disagree on a flag.
 //
 //   --serve --name NAME --run-id N --domain D --profiles FILE --participant-profile P
-//   --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S]
+//   --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S] [--security DIR]
 #pragma once
 
 #include <cstdint>
@@ -26,6 +26,7 @@ struct ServerArgs {
   std::filesystem::path urdf;     // body only: overrides the config's URDF
   std::filesystem::path out_dir;  // where the server writes its final files (may be empty)
   int64_t idle_timeout_s{60};     // exit if no request arrives for this long (backstop)
+  std::filesystem::path security_dir;  // DDS-Security material ("" = off; identity = name)
 
   std::vector<std::string> ToArgs() const;
 };

@@ -92,6 +92,16 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
     if (!fs::is_regular_file(c.dds_profiles_xml))
       t.Fail("profiles_xml", "file '" + c.dds_profiles_xml.string() + "' does not exist");
     t.Read("domain_id", &c.domain_id, -1, 232);
+    if (t.Has("security")) {
+      std::string sec;
+      t.Read("security", &sec);
+      if (sec.empty())
+        t.Fail("security", "is empty: expected the directory made by scripts/make_security.sh");
+      c.dds_security_dir = Resolve(dir, sec);
+      if (!fs::is_directory(c.dds_security_dir))
+        t.Fail("security", "directory '" + c.dds_security_dir.string() +
+                               "' does not exist (make it with scripts/make_security.sh)");
+    }
     t.Read("barrier_timeout_ms", &c.barrier_timeout_ms, 10, 600000);
     t.Read("startup_timeout_ms", &c.startup_timeout_ms, 100, 600000);
     t.RequireAllKeysUsed();

@@ -23,7 +23,7 @@ namespace fs = std::filesystem;
 
 constexpr const char* kUsage =
     "usage: orchestrator run CONFIG [--out DIR] [--seed N] [--trials N] [--in-process]\n"
-    "                           [--checkpoint-every N] [--no-figures] [--quiet]\n"
+    "                           [--checkpoint-every N] [--secure DIR] [--no-figures] [--quiet]\n"
     "       orchestrator resume DIR [--checkpoint trial-K] [--quiet]\n"
     "       orchestrator --version\n"
     "  run     Runs the experiment CONFIG (e.g. configs/experiments/rvor.yaml): launches its\n"
@@ -35,6 +35,9 @@ constexpr const char* kUsage =
     "          --in-process        every participant inside this process (no DDS)\n"
     "          --checkpoint-every N  the complete state every N trials, in "
     "DIR/checkpoints/trial-K\n"
+    "          --secure DIR        DDS-Security (authentication, access control, encryption) with\n"
+    "                              the material of scripts/make_security.sh DIR "
+    "(docs/security.md)\n"
     "  resume  Continues the run in DIR from its newest checkpoint (or --checkpoint trial-K) with\n"
     "          the same config, seed and options, into the same directory, and finishes it.\n";
 
@@ -52,6 +55,7 @@ struct Invocation {
   bool in_process{false}, figures{true}, quiet{false};
   int checkpoint_every{0};
   fs::path out_dir;
+  fs::path secure_dir;     // DDS-Security material ("" = the config's transport.security)
   std::string checkpoint;  // resume only
 };
 
@@ -62,6 +66,7 @@ nlohmann::json ToJson(const Invocation& v) {
                       {"checkpoint_every", v.checkpoint_every}};
   if (v.seed) j["seed"] = *v.seed;
   if (v.trials) j["trials"] = *v.trials;
+  if (!v.secure_dir.empty()) j["secure"] = v.secure_dir.string();
   return j;
 }
 
@@ -80,6 +85,14 @@ int Run(const Invocation& inv, bool resume) {
   if (inv.in_process)
     for (auto& p : config.participants) p.launcher = p.link = "in-process";
   if (!inv.figures) config.draw_figures = false;
+  if (!inv.secure_dir.empty()) {
+    if (!fs::is_directory(inv.secure_dir)) {
+      std::cerr << "error: --secure " << inv.secure_dir.string()
+                << ": not a directory (make it with scripts/make_security.sh DIR)\n";
+      return 2;
+    }
+    config.dds_security_dir = fs::absolute(inv.secure_dir);
+  }
   fs::path out_dir = inv.out_dir;
   if (out_dir.empty())
     out_dir = fs::path("runs") / (config.name + "-seed" + std::to_string(config.seed));
@@ -150,6 +163,7 @@ int Resume(const std::vector<std::string>& args) {
     inv.config = j.at("config").get<std::string>();
     if (j.contains("seed")) inv.seed = j["seed"].get<uint64_t>();
     if (j.contains("trials")) inv.trials = j["trials"].get<int>();
+    if (j.contains("secure")) inv.secure_dir = j["secure"].get<std::string>();
     inv.in_process = j.at("in_process").get<bool>();
     inv.figures = j.at("figures").get<bool>();
     inv.checkpoint_every = j.at("checkpoint_every").get<int>();
@@ -219,6 +233,14 @@ int main(int argc, char** argv) {
         return 2;
       }
       inv.checkpoint_every = t;
+    } else if (a == "--secure") {
+      const std::string* v = value("a directory made by scripts/make_security.sh");
+      if (!v) return 2;
+      if (v->empty()) {
+        std::cerr << "error: --secure needs a non-empty directory\n";
+        return 2;
+      }
+      inv.secure_dir = fs::absolute(*v);
     } else if (a == "--in-process") {
       inv.in_process = true;
     } else if (a == "--no-figures") {

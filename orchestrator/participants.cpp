@@ -73,10 +73,13 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
     tc.domain_id = c.domain_id >= 0 ? c.domain_id : transport::DomainIdFromPid();
     tc.profiles_xml = c.dds_profiles_xml;
     tc.participant_profile = c.dds_profile;
+    tc.security_dir = c.dds_security_dir;
+    tc.security_identity = "orchestrator";
     common.run_id = o.run_id;
     common.domain_id = tc.domain_id;
     common.profiles_xml = tc.profiles_xml;
     common.participant_profile = tc.participant_profile;
+    common.security_dir = tc.security_dir;
     // Backstop only (DDS notices a lost orchestrator first): longer than any legitimate silence,
     // i.e. another server's start-up plus a barrier timeout.
     common.idle_timeout_s =

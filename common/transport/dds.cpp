@@ -1,5 +1,7 @@
 #include "common/transport/dds.h"
 
+#include "common/transport/security.h"
+
 #include <limits>
 #include <mutex>
 
@@ -58,10 +60,17 @@ Participant::Participant(const TransportConfig& cfg, std::string_view name) : cf
          cfg.profiles_xml.string() + "' (expected e.g. 'shm' or 'udp_loopback')");
   }
   qos.name(std::string(name));
+  if (!cfg.security_dir.empty()) ApplySecurity(cfg.security_dir, cfg.security_identity, &qos);
   participant_ = factory->create_participant(static_cast<dds::DomainId_t>(cfg.domain_id), qos);
   if (participant_ == nullptr) {
     Fail("could not create DDS participant '" + std::string(name) + "' on domain " +
-         std::to_string(cfg.domain_id) + " with profile '" + cfg.participant_profile + "'");
+         std::to_string(cfg.domain_id) + " with profile '" + cfg.participant_profile + "'" +
+         (cfg.security_dir.empty()
+              ? std::string()
+              : " and DDS-Security identity '" + cfg.security_identity + "' of '" +
+                    cfg.security_dir.string() +
+                    "' (Fast DDS refuses a governance or permissions file whose signature, "
+                    "subject or validity does not match; see its log above)"));
   }
   publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);

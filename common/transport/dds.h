@@ -59,6 +59,10 @@ struct TransportConfig {
   std::string latched_reader_profile{"vl_latched"};
   std::string state_writer_profile{"vl_state"};  // vl/<server>/state_* (saved state, chunked)
   std::string state_reader_profile{"vl_state"};
+  // DDS-Security (common/transport/security.h): "" = off; else the directory made by
+  // scripts/make_security.sh and the participant's identity in it ("orchestrator", "brain", ...).
+  std::filesystem::path security_dir;
+  std::string security_identity;
 };
 
 /// Converts a DDS duration to nanoseconds and back (saturating at DDS's "infinite").

@@ -9,6 +9,8 @@ TransportConfig TransportConfigFor(const ServerArgs& args) {
   tc.domain_id = args.domain_id;
   tc.profiles_xml = args.profiles_xml;
   tc.participant_profile = args.participant_profile;
+  tc.security_dir = args.security_dir;
+  tc.security_identity = args.name;
   return tc;
 }
 

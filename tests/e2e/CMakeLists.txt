@@ -1,7 +1,12 @@
 # End-to-end tests: the orchestrator binary with real server processes over real Fast DDS.
 vorloop_add_tf_plugin(vl_tf_test_wrong_port_type SOURCES wrong_port_type_plugin.c)
 
-foreach(t closed_loop learning checkpoint)
+# A DDS participant outside the run that tries to read and write its topics (test_security.cpp).
+add_executable(vl_test_rogue_participant rogue_participant.cpp)
+target_link_libraries(vl_test_rogue_participant PRIVATE vorloop::transport vorloop::build_flags
+                                                        nlohmann_json::nlohmann_json)
+
+foreach(t closed_loop learning checkpoint security)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
@@ -16,7 +21,8 @@ foreach(t closed_loop learning checkpoint)
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/e2e_${t}_lock.cmake)
   file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/e2e_${t}_lock.cmake
        "set_tests_properties(\${e2e_${t}_tests_TESTS} PROPERTIES RESOURCE_LOCK e2e)\n")
-  add_dependencies(e2e_${t}_tests orchestrator vl_tf_test_wrong_port_type vl_tf_test_c_echo_bad_abi)
+  add_dependencies(e2e_${t}_tests orchestrator vl_tf_test_wrong_port_type vl_tf_test_c_echo_bad_abi
+                   vl_test_rogue_participant)
   target_compile_definitions(e2e_${t}_tests PRIVATE
     VL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
     VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
