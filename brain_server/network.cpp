@@ -241,7 +241,10 @@ void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
   auto add_range = [&proj](int from, int to) {
     for (int j = from; j < to; ++j) proj.post.push_back(j);
   };
-  for (int i = 0; i < n_pre; ++i) {
+  if (s.rule == ConnectRule::kFixedIndegree) {
+    BuildFixedIndegree(proj, n_pre, n_post, stream_id);
+  }
+  for (int i = 0; i < n_pre && s.rule != ConnectRule::kFixedIndegree; ++i) {
     switch (s.rule) {
       case ConnectRule::kOneToOne:
         if (n_pre != n_post) Invalid("projection '" + s.name + "': one_to_one needs equal sizes");
@@ -250,6 +253,8 @@ void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
       case ConnectRule::kAllToAll:
         add_range(0, n_post);
         break;
+      case ConnectRule::kFixedIndegree:
+        break;  // built above
       case ConnectRule::kMfWindow:
       case ConnectRule::kGocWindow: {
         // c_i = round(n_post i / n_pre) with Python 2 rounding (half away from zero, docs/model.md
@@ -303,6 +308,101 @@ void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
   if (s.plasticity != PlasticityKind::kNone && (!w_const || !d_const)) {
     Invalid("projection '" + s.name +
             "': plastic projections need a constant initial weight and delay");
+  }
+  // The live weights of a plastic projection are the rule's (initialised from the constant
+  // weight_lo_nS); a second per-synapse copy here would cost 8 bytes per synapse.
+  if (s.plasticity != PlasticityKind::kNone) {
+    proj.weight_nS.clear();
+    proj.weight_nS.shrink_to_fit();
+  }
+}
+
+void Network::BuildFixedIndegree(Projection& proj, int n_pre, int n_post, uint64_t stream_id) {
+  const ProjectionSpec& s = proj.spec;
+  const int k = s.indegree;
+  if (k < 1 || k > n_pre) {
+    Invalid("projection '" + s.name + "': indegree " + std::to_string(k) + " is not in [1, " +
+            std::to_string(n_pre) + "] (the pre population size; no multapses)");
+  }
+  const int64_t n_syn = static_cast<int64_t>(k) * n_post;
+  if (n_syn > INT32_MAX) {
+    Invalid("projection '" + s.name + "': " + std::to_string(n_syn) +
+            " synapses exceed the CSR index range (2^31 - 1)");
+  }
+  // Post neuron j draws its k pre neurons from this projection's kIndegree stream. If k <= n_pre /
+  // 2 (the scaled networks: 2000 of 20000 or 200000) by rejection: uniform draws, a pre neuron
+  // already taken for j is drawn again; the "taken" bitmap (n_pre bits) stays in the L1/L2 cache
+  // and at most half of the draws are rejected. Otherwise as the first k entries of a partial
+  // Fisher-Yates shuffle of `perm`, which is not restored between post neurons (any arrangement
+  // gives a uniform k-subset). The draws are made twice from the same seed (count the row
+  // lengths, then fill the rows) so that no n_post * k scratch array is needed; filling in
+  // increasing j keeps every row's targets increasing (CSR order, as for the other rules).
+  const bool rejection = 2 * static_cast<int64_t>(k) <= n_pre;
+  std::vector<int32_t> perm(rejection ? 0 : static_cast<size_t>(n_pre));
+  std::vector<uint64_t> taken(rejection ? (static_cast<size_t>(n_pre) + 63) / 64 : 0, 0);
+  std::vector<int32_t> chosen(static_cast<size_t>(k));
+  auto draw_all = [&](auto&& visit) {
+    for (size_t i = 0; i < perm.size(); ++i) perm[i] = static_cast<int32_t>(i);
+    Xoshiro256pp rng(StreamSeed(spec_.seed, StreamPurpose::kIndegree, stream_id));
+    for (int j = 0; j < n_post; ++j) {
+      if (rejection) {
+        for (int i = 0; i < k; ++i) {
+          uint64_t r;
+          do {
+            r = rng.Below(static_cast<uint64_t>(n_pre));
+          } while ((taken[r >> 6] >> (r & 63)) & 1);
+          taken[r >> 6] |= uint64_t{1} << (r & 63);
+          chosen[static_cast<size_t>(i)] = static_cast<int32_t>(r);
+        }
+        for (int32_t pre : chosen) {
+          taken[static_cast<size_t>(pre) >> 6] = 0;
+          visit(pre, j);
+        }
+      } else {
+        for (int i = 0; i < k; ++i) {
+          const auto r = static_cast<size_t>(i) + rng.Below(static_cast<uint64_t>(n_pre - i));
+          std::swap(perm[static_cast<size_t>(i)], perm[r]);
+          visit(perm[static_cast<size_t>(i)], j);
+        }
+      }
+    }
+  };
+  // Pass 1 counts the row lengths. Pass 2 cannot write each synapse straight into its row: those
+  // writes hit random cache lines of the n_post * k array (measured: 2 s of the 100x network's
+  // start-up). It appends (pre mod 512, post) packed in 32 bits to the bucket of its block of 512
+  // rows (few write streams), then each bucket, small enough for the cache, is spread into its
+  // rows in order; both steps keep the increasing post order of every row.
+  constexpr int kRowBits = 9;
+  if (n_post > (1 << (32 - kRowBits))) {
+    Invalid("projection '" + s.name + "': fixed_indegree supports at most " +
+            std::to_string(1 << (32 - kRowBits)) + " post neurons");
+  }
+  std::vector<int32_t> row(static_cast<size_t>(n_pre) + 1, 0);
+  draw_all([&row](int32_t pre, int) { ++row[static_cast<size_t>(pre) + 1]; });
+  for (int i = 0; i < n_pre; ++i) row[static_cast<size_t>(i) + 1] += row[static_cast<size_t>(i)];
+  const int n_buckets = (n_pre + (1 << kRowBits) - 1) >> kRowBits;
+  std::vector<int32_t> bucket_fill(static_cast<size_t>(n_buckets));
+  for (int b = 0; b < n_buckets; ++b) {
+    bucket_fill[static_cast<size_t>(b)] = row[static_cast<size_t>(b) << kRowBits];
+  }
+  std::vector<uint32_t> packed(static_cast<size_t>(n_syn));
+  draw_all([&bucket_fill, &packed](int32_t pre, int j) {
+    const auto b = static_cast<size_t>(pre) >> kRowBits;
+    packed[static_cast<size_t>(bucket_fill[b]++)] =
+        (static_cast<uint32_t>(j) << kRowBits) |
+        (static_cast<uint32_t>(pre) & ((1u << kRowBits) - 1));
+  });
+  proj.row_begin = row;
+  proj.post.assign(static_cast<size_t>(n_syn), 0);
+  for (int b = 0; b < n_buckets; ++b) {
+    const int32_t first_row = b << kRowBits;
+    const int32_t begin = row[static_cast<size_t>(first_row)];
+    const int32_t end = row[static_cast<size_t>(std::min(n_pre, first_row + (1 << kRowBits)))];
+    for (int32_t e = begin; e < end; ++e) {
+      const uint32_t x = packed[static_cast<size_t>(e)];
+      const auto pre = static_cast<size_t>(first_row) + (x & ((1u << kRowBits) - 1));
+      proj.post[static_cast<size_t>(row[pre]++)] = static_cast<int32_t>(x >> kRowBits);
+    }
   }
 }
 
@@ -820,9 +920,9 @@ void Network::DeliverInto(int post, int64_t k, int64_t* events) {
     for (int s = 0; s < sp.count; ++s) {
       const int32_t pre = sp.index[static_cast<size_t>(s)];
       const uint16_t m = sp.multiplicity[static_cast<size_t>(s)];
-      const double* w = pr.weight_nS.data() + pr.row_begin[static_cast<size_t>(pre)];
-      if (pr.pfpc) w = pr.pfpc->OnPreSpike(pre, tick, m).data();
-      if (pr.mfvn) w = pr.mfvn->OnPreSpike(pre, tick, m).data();
+      const double* w = pr.pfpc   ? pr.pfpc->OnPreSpike(pre, tick, m).data()
+                        : pr.mfvn ? pr.mfvn->OnPreSpike(pre, tick, m).data()
+                                  : pr.weight_nS.data() + pr.row_begin[static_cast<size_t>(pre)];
       *events += DeliverSpike(pr, pre, m, k, w);
     }
   }

@@ -61,8 +61,9 @@ struct Projection {
   ProjectionSpec spec;
   std::vector<int32_t> row_begin;  ///< size n_pre + 1
   std::vector<int32_t> post;       ///< target local indices
-  std::vector<double>
-      weight_nS;  ///< static weights (plastic: initial weights; live ones in the rule)
+  /// Static weights; empty for a plastic projection (its live weights are the rule's, see
+  /// Network::weights).
+  std::vector<double> weight_nS;
   std::vector<int16_t> delay_steps;
   int max_delay_steps{1};
   bool constant_delay{true};
@@ -221,6 +222,8 @@ class Network {
 
  private:
   void BuildProjection(Projection& proj, uint64_t stream_id);
+  /// Rows of a kFixedIndegree projection (row_begin and post; see the rule in network_spec.h).
+  void BuildFixedIndegree(Projection& proj, int n_pre, int n_post, uint64_t stream_id);
   struct Pool;
   /// Per-thread counter on its own cache line.
   struct alignas(64) EventCounter {

@@ -128,11 +128,20 @@ NetworkSpec ReadNetworkSpec(const ConfigNode& root) {
     pr.pre = PopulationIndex(spec, n, "pre");
     pr.post = PopulationIndex(spec, n, "post");
     std::string rule = "one_to_one";
-    n.ReadChoice("connect", &rule, {"one_to_one", "all_to_all", "mf_window", "goc_window"});
+    n.ReadChoice("connect", &rule,
+                 {"one_to_one", "all_to_all", "mf_window", "goc_window", "fixed_indegree"});
     pr.rule = rule == "one_to_one"   ? ConnectRule::kOneToOne
               : rule == "all_to_all" ? ConnectRule::kAllToAll
               : rule == "mf_window"  ? ConnectRule::kMfWindow
-                                     : ConnectRule::kGocWindow;
+              : rule == "goc_window" ? ConnectRule::kGocWindow
+                                     : ConnectRule::kFixedIndegree;
+    const int n_pre = spec.populations[static_cast<size_t>(pr.pre)].size;
+    if (pr.rule == ConnectRule::kFixedIndegree) {
+      // Without multapses a post neuron can receive each pre neuron once.
+      pr.indegree = static_cast<int>(n.RequireInt("indegree", 1, n_pre));
+    } else if (n.Has("indegree")) {
+      n.Fail("indegree", "only for connect: fixed_indegree (connect is '" + rule + "')");
+    }
     if (n.Has("window")) {
       const ConfigNode w = n.Child("window");
       w.Read("block", &pr.window.block, 1, 1000000);

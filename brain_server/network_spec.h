@@ -29,6 +29,10 @@ enum class ConnectRule {
   kAllToAll,   ///< every pre -> every post
   kMfWindow,   ///< MF i -> GrC block B_i = [c_i, c_i + block) (docs/model.md §4.2)
   kGocWindow,  ///< GoC i -> GrC flanks L_i and U_i (docs/model.md §4.2)
+  /// every post neuron receives exactly `indegree` distinct pre neurons, drawn uniformly without
+  /// replacement (NEST's fixed_indegree with allow_multapses = false); with indegree = n_pre the
+  /// topology equals all_to_all
+  kFixedIndegree,
 };
 
 /// Geometry of the MF->GrC / GoC->GrC windows (docs/model.md §4.2): c_i = round(n_post i / n_pre),
@@ -48,6 +52,7 @@ struct ProjectionSpec {
   int post{0};  ///< population index
   ConnectRule rule{ConnectRule::kOneToOne};
   WindowSpec window;
+  int indegree{0};  ///< kFixedIndegree only: pre neurons per post neuron, in [1, n_pre]
   Channel channel{Channel::kEx};
   double weight_lo_nS{0.0};  ///< weight ~ U[lo, hi) nS; constant if lo == hi (always >= 0)
   double weight_hi_nS{0.0};

@@ -365,14 +365,22 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
     if (!opt.drive.empty()) {
       mf_dev = net.FindPoisson("mf");
       cf_dev = net.FindPoisson("cf");
-      if (mf_dev < 0 || cf_dev < 0 || net.poisson(mf_dev).rate_Hz.size() != tf::kNumMf ||
-          net.poisson(cf_dev).rate_Hz.size() != tf::kNumCf) {
+      // The scaled networks (cerebellum_x*.yaml) have f times as many sources: channel m of the
+      // transfer function drives sources [m f, (m + 1) f).
+      const size_t n_mf = mf_dev < 0 ? 0 : net.poisson(mf_dev).rate_Hz.size();
+      const size_t n_cf = cf_dev < 0 ? 0 : net.poisson(cf_dev).rate_Hz.size();
+      if (mf_dev < 0 || cf_dev < 0 || n_mf == 0 || n_mf % tf::kNumMf != 0 || n_cf == 0 ||
+          n_cf % tf::kNumCf != 0 || n_mf / tf::kNumMf != n_cf / tf::kNumCf) {
         throw InputError(opt.config.string() +
-                         ": --drive open-loop-vor needs Poisson devices 'mf' (100 sources) and "
-                         "'cf' (200 sources)");
+                         ": --drive open-loop-vor needs Poisson devices 'mf' (100 f sources) and "
+                         "'cf' (200 f sources) for one integer f >= 1; found " +
+                         std::to_string(n_mf) + " and " + std::to_string(n_cf));
       }
     }
 
+    // Per-window rates of the drive for all sources (allocated once, before the window loop).
+    std::vector<double> mf_all(mf_dev < 0 ? 0 : net.poisson(mf_dev).rate_Hz.size());
+    std::vector<double> cf_all(cf_dev < 0 ? 0 : net.poisson(cf_dev).rate_Hz.size());
     int64_t n_windows = 0;
     if (opt.duration_s) {
       n_windows = static_cast<int64_t>(std::llround(*opt.duration_s * 1000.0 / window_ms));
@@ -447,8 +455,11 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
         std::array<double, 100> mf{};
         std::array<double, 200> cf{};
         OpenLoopVorRates(w, window_ms, mf, cf);
-        net.SetPoissonRates(mf_dev, mf);
-        net.SetPoissonRates(cf_dev, cf);
+        const size_t f = mf_all.size() / mf.size();
+        for (size_t i = 0; i < mf_all.size(); ++i) mf_all[i] = mf[i / f];
+        for (size_t i = 0; i < cf_all.size(); ++i) cf_all[i] = cf[i / f];
+        net.SetPoissonRates(mf_dev, mf_all);
+        net.SetPoissonRates(cf_dev, cf_all);
       }
       const int64_t last_tick = net.current_step() + spec.steps_per_window;
       while (inj_next < injected.size() && injected[inj_next].tick <= last_tick) {

@@ -16,7 +16,9 @@
 
 namespace vorloop::brain {
 
-enum class StreamPurpose : uint64_t { kConnectivity = 1, kPoisson = 2 };
+/// kIndegree: the pre-neuron draws of a fixed_indegree projection (its own stream, so that the
+/// weight and delay draws of kConnectivity are those of the same topology built by another rule).
+enum class StreamPurpose : uint64_t { kConnectivity = 1, kPoisson = 2, kIndegree = 3 };
 
 /// SplitMix64 step (Steele, Lea, Flood 2014): advances *state and returns the next output.
 inline uint64_t SplitMix64(uint64_t* state) {
@@ -59,6 +61,18 @@ class Xoshiro256pp {
   double Uniform() { return static_cast<double>(Next() >> 11) * 0x1.0p-53; }
   /// Uniform on [lo, hi).
   double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
+  /// Uniform integer in [0, n), n >= 1, exactly uniform (Lemire 2019: multiply-shift with
+  /// rejection of the biased low products).
+  uint64_t Below(uint64_t n) {
+    unsigned __int128 m = static_cast<unsigned __int128>(Next()) * n;
+    if (static_cast<uint64_t>(m) < n) {
+      const uint64_t threshold = (0 - n) % n;
+      while (static_cast<uint64_t>(m) < threshold) {
+        m = static_cast<unsigned __int128>(Next()) * n;
+      }
+    }
+    return static_cast<uint64_t>(m >> 64);
+  }
   static constexpr int kStateWords = 4;
   /// The engine state s_0..s_3 (kStateWords words): a stream continues exactly from it.
   const uint64_t* state() const { return s_; }

@@ -87,7 +87,11 @@ void ValidateInitialWeight(const char* type, double w_init_nS, double w_min_nS, 
 
 bool BuildPairMap(const CsrTopology& topo, int n_pre, int n_post, std::vector<int32_t>* pair) {
   const int64_t pairs = static_cast<int64_t>(n_pre) * n_post;
-  if (pairs > (int64_t{1} << 26)) return false;
+  // The map costs 4 bytes per (pre, post) pair: only worth it when the projection is dense (at
+  // least one synapse per 8 pairs). A fixed_indegree projection from a large pool (e.g. 2000 of
+  // 20000 granule cells per Purkinje cell) takes the per-cell rings instead.
+  const auto n_syn = static_cast<int64_t>(topo.post.size());
+  if (pairs > (int64_t{1} << 26) || pairs > 8 * n_syn) return false;
   pair->assign(static_cast<size_t>(pairs), -1);
   for (int32_t i = 0; i < n_pre; ++i) {
     const size_t row = static_cast<size_t>(i) * static_cast<size_t>(n_post);

@@ -73,7 +73,8 @@ LagTables BuildCosTables(double n, double tau_ms, double h_ms, bool emulate);
                       const std::string& expected);
 void ValidateTopology(const char* type, const CsrTopology& topo, int n_post);
 void ValidateInitialWeight(const char* type, double w_init_nS, double w_min_nS, double w_max_nS);
-/// Dense map (pre, post) → synapse index; false if the projection has multapses or too many pairs.
+/// Dense map (pre, post) → synapse index; false if the projection has multapses, too many pairs
+/// (> 2^26) or fewer than one synapse per 8 pairs.
 bool BuildPairMap(const CsrTopology& topo, int n_pre, int n_post, std::vector<int32_t>* pair);
 /// Ring capacity for one postsynaptic cell: every stamp that an open window can still need lies in
 /// the last cutoff+1 ticks (README "Closing windows early"), and a ring entry holds one distinct

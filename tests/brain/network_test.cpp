@@ -142,6 +142,84 @@ devices:
 )");
 }
 
+NetworkSpec FixedIndegreeSpec(int n_pre, int n_post, int indegree, uint64_t seed) {
+  return SpecFromYaml(
+      "simulation: {seed: " + std::to_string(seed) +
+      "}\npopulations:\n  - {name: A, model: parrot, size: " + std::to_string(n_pre) +
+      "}\n  - {name: B, model: iaf_cond_exp_cs, size: " + std::to_string(n_post) +
+      "}\nprojections:\n  - {name: p, pre: A, post: B, connect: fixed_indegree, "
+      "indegree: " +
+      std::to_string(indegree) +
+      ", weight_uniform_nS: [0.1, 0.2], delay_uniform_ms: [1.0, 5.0]}\n");
+}
+
+// Every post neuron gets exactly `indegree` distinct pre neurons, rows are in CSR order, the
+// draws are uniform (each pre neuron's out-degree is Binomial(n_post, k / n_pre)), they depend on
+// the seed only, and indegree = n_pre is all_to_all (same weights and delays: the pre draws have
+// their own stream).
+TEST(Connectivity, FixedIndegree) {
+  for (const auto& [n_pre, k] : std::vector<std::pair<int, int>>{{2000, 50}, {300, 200}}) {
+    const int n_post = 400;
+    Network net(FixedIndegreeSpec(n_pre, n_post, k, 1));
+    const Projection& pr = net.projection(0);
+    ASSERT_EQ(pr.Count(), int64_t{k} * n_post);
+    std::vector<std::set<int>> in(static_cast<size_t>(n_post));
+    double sum = 0, sum2 = 0;
+    for (int i = 0; i < n_pre; ++i) {
+      const int32_t b = pr.row_begin[static_cast<size_t>(i)];
+      const int32_t e = pr.row_begin[static_cast<size_t>(i) + 1];
+      for (int32_t s = b; s < e; ++s) {
+        const int32_t post = pr.post[static_cast<size_t>(s)];
+        if (s > b) {
+          ASSERT_LT(pr.post[static_cast<size_t>(s) - 1], post);  // increasing targets
+        }
+        ASSERT_TRUE(in[static_cast<size_t>(post)].insert(i).second);  // no multapse
+      }
+      sum += e - b;
+      sum2 += static_cast<double>(e - b) * (e - b);
+    }
+    for (const auto& pres : in) ASSERT_EQ(pres.size(), static_cast<size_t>(k));
+    const double p = static_cast<double>(k) / n_pre;
+    const double mean = sum / n_pre, var = sum2 / n_pre - mean * mean;
+    EXPECT_DOUBLE_EQ(mean, n_post * p);
+    const double binomial_var = n_post * p * (1 - p);
+    EXPECT_NEAR(var, binomial_var, 0.25 * binomial_var) << n_pre << " " << k;
+    Network same(FixedIndegreeSpec(n_pre, n_post, k, 1));
+    EXPECT_EQ(same.projection(0).post, pr.post);
+    Network other(FixedIndegreeSpec(n_pre, n_post, k, 2));
+    EXPECT_NE(other.projection(0).post, pr.post);
+  }
+  NetworkSpec all = FixedIndegreeSpec(30, 20, 30, 1);
+  Network full(all);
+  all.projections[0].rule = ConnectRule::kAllToAll;
+  Network reference(all);
+  EXPECT_EQ(full.projection(0).row_begin, reference.projection(0).row_begin);
+  EXPECT_EQ(full.projection(0).post, reference.projection(0).post);
+  EXPECT_EQ(full.projection(0).weight_nS, reference.projection(0).weight_nS);
+  EXPECT_EQ(full.projection(0).delay_steps, reference.projection(0).delay_steps);
+}
+
+// The scaled configs keep the in-degrees of the default network and grow linearly.
+TEST(Connectivity, ScaledConfigCounts) {
+  const NetworkSpec spec =
+      LoadNetworkSpec(std::string(VL_SOURCE_DIR) + "/configs/brain/cerebellum_x10.yaml");
+  Network net(spec);
+  EXPECT_EQ(net.num_neurons(), 28000);
+  const std::map<std::string, int64_t> expected = {
+      {"mf_goc", 1000},  {"mf_grc", 19980}, {"pf_pc", 4000000},      {"io_pc", 2000},
+      {"mf_vn", 200000}, {"pc_vn", 2000},   {"pc_vn_teaching", 2000}};
+  for (const auto& [name, count] : expected) {
+    const int j = ProjectionIndex(net, name);
+    ASSERT_GE(j, 0) << name;
+    EXPECT_EQ(net.projection(j).Count(), count) << name;
+  }
+  // GoC -> GrC windows: 80 targets per GoC except the clipped ones at both ends.
+  const int goc = ProjectionIndex(net, "goc_grc");
+  EXPECT_GT(net.projection(goc).Count(), 1000 * 80 - 200);
+  EXPECT_LE(net.projection(goc).Count(), 1000 * 80);
+  EXPECT_NEAR(static_cast<double>(net.num_synapses()), 4.3e6, 0.01e6);
+}
+
 TEST(Poisson, CountsArePoissonAndStreamsIndependent) {  // docs/model.md §6.5
   Network net(PoissonOnly());
   const std::vector<double> rates{600.0, 600.0, 100.0, 0.0};
@@ -285,6 +363,16 @@ TEST(Config, ErrorsNameFileLineKeyValueAndRange) {
   EXPECT_NE(e.find("h_ms"), std::string::npos) << e;
   e = ErrorOf(base + "devices:\n  readouts:\n    - {name: r, source: A, from: 0, to: 9}\n");
   EXPECT_NE(e.find("to"), std::string::npos) << e;
+  e = ErrorOf(base +
+              "projections:\n  - {name: p, pre: A, post: A, connect: fixed_indegree, indegree: 4, "
+              "weight_nS: 1, delay_ms: 1}\n");
+  EXPECT_NE(e.find("test.yaml:4"), std::string::npos) << e;
+  EXPECT_NE(e.find("indegree"), std::string::npos) << e;
+  EXPECT_NE(e.find("4"), std::string::npos) << e;
+  e = ErrorOf(base +
+              "projections:\n  - {name: p, pre: A, post: A, connect: all_to_all, indegree: 2, "
+              "weight_nS: 1, delay_ms: 1}\n");
+  EXPECT_NE(e.find("only for connect: fixed_indegree"), std::string::npos) << e;
   e = ErrorOf(base + "extra: 1\n");
   EXPECT_NE(e.find("extra"), std::string::npos) << e;
   EXPECT_EQ(ErrorOf(base), "");

@@ -103,6 +103,60 @@ devices:
   fs::remove_all(dir);
 }
 
+// --drive open-loop-vor on a network with f times the sources: channel m drives [m f, (m + 1) f),
+// so with the drive of the default network the MF rates of the x10 network repeat in blocks of 10;
+// sizes that are not 100 f / 200 f are refused.
+TEST(Offline, OpenLoopDriveOnScaledSources) {
+  const fs::path dir = TempDir("scaled");
+  const std::string devices = R"(
+devices:
+  poisson:
+    - {name: mf, target: MF}
+    - {name: cf, target: IO}
+)";
+  WriteFile(dir / "x10.yaml",
+            "populations:\n  - {name: MF, model: parrot, size: 1000}\n"
+            "  - {name: IO, model: parrot, size: 2000}\n" +
+                devices);
+  std::string err;
+  ASSERT_EQ(RunCli({"--offline", "--config", (dir / "x10.yaml").string(), "--out",
+                    (dir / "out").string(), "--drive", "open-loop-vor", "--duration-s", "2"},
+                   &err),
+            0)
+      << err;
+  // Spike counts per MF: the ten sources of a block share one rate, different blocks differ.
+  std::vector<int> count(1000, 0);
+  std::istringstream csv(ReadFile(dir / "out/spikes.csv"));
+  std::string line;
+  std::getline(csv, line);  // header
+  while (std::getline(csv, line)) {
+    const auto a = line.find(',');
+    const auto b = line.find(',', a + 1);
+    if (line.substr(a + 1, b - a - 1) == "MF")
+      ++count[static_cast<size_t>(std::stoi(line.substr(b + 1)))];
+  }
+  int total = 0, max_block = 0, min_block = 1 << 30;
+  for (int m = 0; m < 100; ++m) {
+    int block = 0;
+    for (int i = 0; i < 10; ++i) block += count[static_cast<size_t>(m * 10 + i)];
+    total += block;
+    max_block = std::max(max_block, block);
+    min_block = std::min(min_block, block);
+  }
+  EXPECT_GT(total, 0);
+  EXPECT_GT(max_block, 2 * min_block + 10);  // the tuning of the transfer function is visible
+  WriteFile(dir / "bad.yaml",
+            "populations:\n  - {name: MF, model: parrot, size: 1000}\n"
+            "  - {name: IO, model: parrot, size: 200}\n" +
+                devices);
+  EXPECT_EQ(RunCli({"--offline", "--config", (dir / "bad.yaml").string(), "--out",
+                    (dir / "bad").string(), "--drive", "open-loop-vor"},
+                   &err),
+            2);
+  EXPECT_NE(err.find("found 1000 and 200"), std::string::npos) << err;
+  fs::remove_all(dir);
+}
+
 TEST(Offline, BadInputsGiveClearErrors) {
   const fs::path dir = TempDir("bad");
   const std::string cfg = (kSource / "configs/brain/single_neuron.yaml").string();

@@ -21,6 +21,9 @@ NetworkSpec CerebellumSpec() {
 uint64_t RasterHash(Network& net, int windows, bool drive) {
   uint64_t h = 1469598103934665603ULL;
   std::vector<double> mf(100), cf(200);
+  // Scaled networks (cerebellum_x*.yaml): MF/IO i takes the rate of channel i * 100 / n_MF.
+  std::vector<double> mf_all(net.poisson(net.FindPoisson("mf")).rate_Hz.size());
+  std::vector<double> cf_all(net.poisson(net.FindPoisson("cf")).rate_Hz.size());
   for (int w = 0; w < windows; ++w) {
     if (drive) {
       // Deterministic moving bump of MF rates and a CF ramp (an open-loop-like drive).
@@ -31,8 +34,10 @@ uint64_t RasterHash(Network& net, int windows, bool drive) {
         mf[50 + i] = 600.0 * std::exp(-(1 - x - mu) * (1 - x - mu) / (2 * 0.02 * 0.02));
       }
       for (int i = 0; i < 200; ++i) cf[i] = (i < 100) == (w % 100 < 50) ? 25.0 : 1.0;
-      net.SetPoissonRates(net.FindPoisson("mf"), mf);
-      net.SetPoissonRates(net.FindPoisson("cf"), cf);
+      for (size_t i = 0; i < mf_all.size(); ++i) mf_all[i] = mf[i * 100 / mf_all.size()];
+      for (size_t i = 0; i < cf_all.size(); ++i) cf_all[i] = cf[i * 200 / cf_all.size()];
+      net.SetPoissonRates(net.FindPoisson("mf"), mf_all);
+      net.SetPoissonRates(net.FindPoisson("cf"), cf_all);
     }
     net.AdvanceWindow();
     for (const SpikeRecord& s : net.window_spikes()) {
@@ -62,6 +67,32 @@ TEST(Determinism, SameSeedSameRasterDifferentSeedDifferent) {
   spec.seed = 2;
   Network c(spec);
   EXPECT_NE(ha, RasterHash(c, 100, true));
+}
+
+// The 10x network (fixed in-degree, the plasticity rules on their per-cell-ring path) gives the
+// same raster, read-outs, plastic weights and event count on 1 and 2 threads.
+TEST(Determinism, ScaledNetworkThreadCountDoesNotChangeResults) {
+  const NetworkSpec spec =
+      LoadNetworkSpec(std::string(VL_SOURCE_DIR) + "/configs/brain/cerebellum_x10.yaml");
+  Network serial(spec);
+  Network pooled(spec);
+  pooled.SetThreads(2);
+  const uint64_t h1 = RasterHash(serial, 20, true);
+  EXPECT_EQ(h1, RasterHash(pooled, 20, true));
+  EXPECT_GT(serial.spike_count(spec.FindPopulation("PC")), 0);
+  EXPECT_GT(serial.synaptic_events(), 0);
+  EXPECT_EQ(serial.synaptic_events(), pooled.synaptic_events());
+  for (int j = 0; j < serial.num_projections(); ++j) {
+    const Projection& pr = serial.projection(j);
+    if (pr.pfpc) {
+      EXPECT_FALSE(pr.pfpc->uses_stamp_log());  // 2000 of 20000: sparse
+    }
+    if (pr.mfvn) {
+      EXPECT_FALSE(pr.mfvn->uses_stamp_log());
+    }
+    const auto a = serial.weights(j), b = pooled.weights(j);
+    EXPECT_TRUE(std::equal(a.begin(), a.end(), b.begin(), b.end())) << pr.spec.name;
+  }
 }
 
 // The thread count changes nothing (Network::SetThreads): same raster, read-outs, plastic weights
