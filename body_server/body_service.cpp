@@ -16,6 +16,7 @@ BodyService::BodyService(const std::filesystem::path& config,
   const UrdfModel urdf = ParseUrdfFile(cfg.urdf);
   // The hash covers both files: equal hashes mean the same plant and the same servos.
   config_sha256_ = Sha256OfString(Sha256OfFile(config) + Sha256OfFile(cfg.urdf));
+  root_link_ = urdf.links.at(static_cast<std::size_t>(urdf.root_link)).name;
   plant_ = BodyPlant::Build(urdf, cfg);
   state_ = plant_->MakeInitialState();
   sample_ = plant_->MakeJointState();

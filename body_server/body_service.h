@@ -61,11 +61,14 @@ class BodyService {
   int64_t window_ns() const { return plant_->physics_step_ns() * plant_->window_steps(); }
 
   const std::string& config_sha256() const { return config_sha256_; }
+  /// The URDF's root link (the link with no parent joint): the frame of the joint states.
+  const std::string& root_link() const { return root_link_; }
   const BodyPlant& plant() const { return *plant_; }
   const JointState& last_sample() const { return sample_; }
 
  private:
   std::string config_sha256_;
+  std::string root_link_;
   std::unique_ptr<BodyPlant> plant_;
   BodyState state_;
   JointState sample_;

@@ -14,11 +14,12 @@ int RunBodyServe(const ServerArgs& args, std::ostream& err) {
     BodyService service(args.config, args.urdf);
     transport::Participant participant(transport::TransportConfigFor(args), "vorloop " + args.name);
 
-    // ROS 2 view of the same samples (topic /icub/joints), stamped with simulated time.
-    auto ros_joints =
-        participant.MakeWriter<sensor_msgs::msg::JointState>(transport::topics::kRos2Joints);
+    // ROS 2 view of the same samples (topic /icub/joints, default partition), stamped with
+    // simulated time. Observer profile: its keep-last write never waits for a slow reader.
+    auto ros_joints = participant.MakeWriter<sensor_msgs::msg::JointState>(
+        transport::topics::kRos2Joints, participant.config().observer_writer_profile);
     sensor_msgs::msg::JointState ros;
-    ros.header().frame_id("");
+    ros.header().frame_id(service.root_link());
     ros.name(service.plant().joint_names());
 
     transport::StepServerOptions opts =
@@ -41,7 +42,7 @@ int RunBodyServe(const ServerArgs& args, std::ostream& err) {
           ros.position().assign(q.position.begin(), q.position.end());
           ros.velocity().assign(q.velocity.begin(), q.velocity.end());
           ros.effort().assign(q.effort.begin(), q.effort.end());
-          ros_joints->Write(ros);  // best effort for observers; the run does not depend on it
+          ros_joints->Write(ros);  // never blocks (keep-last); the run does not depend on it
           return s;
         });
     const transport::ServeResult r = server.Serve();

@@ -26,14 +26,14 @@ endfunction()
 
 set(VL_MSGS_SOURCES)
 vl_fastddsgen(vorloop_msgs.idl vorloop)
-# -typeros2 renames the registered DDS types to ROS 2's (sensor_msgs::msg::dds_::JointState_);
-# the C++ classes keep their plain names (sensor_msgs::msg::JointState).
-vl_fastddsgen(ros2/sensor_msgs_JointState.idl ros2 -typeros2)
+# -typeros2 renames the registered DDS types to ROS 2's (sensor_msgs::msg::dds_::JointState_,
+# rosgraph_msgs::msg::dds_::Clock_); the C++ classes keep their plain names.
+vl_fastddsgen(ros2/ros2_msgs.idl ros2 -typeros2)
 
 add_library(vorloop_msgs STATIC ${VL_MSGS_SOURCES})
 add_library(vorloop::msgs ALIAS vorloop_msgs)
 # Include as "vorloop/vorloop_msgs.h", "vorloop/vorloop_msgsPubSubTypes.h",
-# "ros2/sensor_msgs_JointStatePubSubTypes.h". Generated code is not ours: no -Werror on it, and
+# "ros2/ros2_msgsPubSubTypes.h". Generated code is not ours: no -Werror on it, and
 # its directory is a SYSTEM include so its warnings do not reach the rooms that include it.
 target_include_directories(vorloop_msgs SYSTEM PUBLIC ${VL_MSGS_GEN_DIR})
 target_link_libraries(vorloop_msgs PUBLIC fastrtps fastcdr)

@@ -23,6 +23,7 @@
 
 #include "common/sha256.h"
 #include "common/state/state_io.h"
+#include "common/transport/dds.h"
 #include "common/transport/histogram.h"
 #include "orchestrator/checkpoint.h"
 #include "orchestrator/experiments/experiments.h"
@@ -207,6 +208,14 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     }
     links = std::make_unique<LinkSet>(
         config, LaunchOptions{run_id, config.seed, options.bin_dir, options.out_dir, resume});
+    if (links->domain_id() >= 0) {  // where outside tools find the run (docs/interop.md)
+      summary["dds"] = {{"domain_id", links->domain_id()},
+                        {"participant_profile", config.dds_profile},
+                        {"partition", transport::RunPartition(run_id)},
+                        {"run_id", run_id}};
+      progress << "dds: domain " << links->domain_id() << ", profile " << config.dds_profile
+               << ", run partition " << transport::RunPartition(run_id) << "\n";
+    }
     for (std::size_t i = 0; i < links->links().size(); ++i) {
       summary["participants"][i]["config_sha256"] = links->links()[i]->config_sha256();
       summary["participants"][i]["where"] = links->links()[i]->where();

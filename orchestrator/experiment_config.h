@@ -51,7 +51,7 @@ struct ExperimentConfig {
 
   std::string dds_profile{"shm"};  // participant profile: shm | udp_loopback (docs/transport.md)
   std::filesystem::path dds_profiles_xml;
-  int domain_id{-1};  // -1: derived from the orchestrator's pid (1..232)
+  int domain_id{-1};  // -1: derived from the orchestrator's pid (1..101)
   int64_t barrier_timeout_ms{5000};
   int64_t startup_timeout_ms{20000};
 

@@ -1,5 +1,6 @@
 // orchestrator: runs an experiment (three processes over Fast DDS by default) and writes its
 // results; resumes a run from a checkpoint.
+#include <algorithm>
 #include <charconv>
 #include <filesystem>
 #include <fstream>
@@ -11,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/config.h"
+#include "common/transport/transport_config.h"
 #include "orchestrator/checkpoint.h"
 #include "orchestrator/closed_loop.h"
 #include "orchestrator/experiment_config.h"
@@ -23,7 +25,7 @@ namespace fs = std::filesystem;
 
 constexpr const char* kUsage =
     "usage: orchestrator run CONFIG [--out DIR] [--seed N] [--trials N] [--in-process]\n"
-    "                           [--checkpoint-every N] [--no-figures] [--quiet]\n"
+    "                           [--checkpoint-every N] [--no-figures] [--quiet] [--domain N]\n"
     "       orchestrator resume DIR [--checkpoint trial-K] [--quiet]\n"
     "       orchestrator --version\n"
     "  run     Runs the experiment CONFIG (e.g. configs/experiments/rvor.yaml): launches its\n"
@@ -35,6 +37,7 @@ constexpr const char* kUsage =
     "          --in-process        every participant inside this process (no DDS)\n"
     "          --checkpoint-every N  the complete state every N trials, in "
     "DIR/checkpoints/trial-K\n"
+    "          --domain N          DDS domain 0..232 (default: the config's, else 1 + pid % 101)\n"
     "  resume  Continues the run in DIR from its newest checkpoint (or --checkpoint trial-K) with\n"
     "          the same config, seed and options, into the same directory, and finishes it.\n";
 
@@ -49,6 +52,7 @@ struct Invocation {
   fs::path config;
   std::optional<uint64_t> seed;
   std::optional<int> trials;
+  std::optional<int> domain;
   bool in_process{false}, figures{true}, quiet{false};
   int checkpoint_every{0};
   fs::path out_dir;
@@ -62,6 +66,7 @@ nlohmann::json ToJson(const Invocation& v) {
                       {"checkpoint_every", v.checkpoint_every}};
   if (v.seed) j["seed"] = *v.seed;
   if (v.trials) j["trials"] = *v.trials;
+  if (v.domain) j["domain"] = *v.domain;
   return j;
 }
 
@@ -80,6 +85,11 @@ int Run(const Invocation& inv, bool resume) {
   if (inv.in_process)
     for (auto& p : config.participants) p.launcher = p.link = "in-process";
   if (!inv.figures) config.draw_figures = false;
+  // The domain is fixed here so that the start-up line can name it (tools join it).
+  if (inv.domain) config.domain_id = *inv.domain;
+  const bool any_dds = std::any_of(config.participants.begin(), config.participants.end(),
+                                   [](const auto& p) { return p.link == "dds"; });
+  if (any_dds && config.domain_id < 0) config.domain_id = vorloop::transport::DomainIdFromPid();
   fs::path out_dir = inv.out_dir;
   if (out_dir.empty())
     out_dir = fs::path("runs") / (config.name + "-seed" + std::to_string(config.seed));
@@ -113,6 +123,8 @@ int Run(const Invocation& inv, bool resume) {
   std::cerr << "orchestrator: " << config.name << ", seed " << config.seed << ", " << config.trials
             << " trials, participants";
   for (const auto& p : config.participants) std::cerr << " " << p.name << " (" << p.launcher << ")";
+  if (any_dds)
+    std::cerr << ", DDS domain " << config.domain_id << " profile " << config.dds_profile;
   std::cerr << ", output " << options.out_dir.string() << "\n";
   vorloop::orchestrator::RunOutcome outcome;
   try {
@@ -150,6 +162,7 @@ int Resume(const std::vector<std::string>& args) {
     inv.config = j.at("config").get<std::string>();
     if (j.contains("seed")) inv.seed = j["seed"].get<uint64_t>();
     if (j.contains("trials")) inv.trials = j["trials"].get<int>();
+    if (j.contains("domain")) inv.domain = j["domain"].get<int>();
     inv.in_process = j.at("in_process").get<bool>();
     inv.figures = j.at("figures").get<bool>();
     inv.checkpoint_every = j.at("checkpoint_every").get<int>();
@@ -219,6 +232,16 @@ int main(int argc, char** argv) {
         return 2;
       }
       inv.checkpoint_every = t;
+    } else if (a == "--domain") {
+      const std::string* v = value("a DDS domain id 0..232");
+      if (!v) return 2;
+      int d = 0;
+      if (!ParseNumber(*v, &d) || d < 0 || d > 232) {
+        std::cerr << "error: --domain needs a DDS domain id 0..232 (ROS 2 advises <= 101), got '"
+                  << *v << "'\n";
+        return 2;
+      }
+      inv.domain = d;
     } else if (a == "--in-process") {
       inv.in_process = true;
     } else if (a == "--no-figures") {

@@ -82,6 +82,10 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
     common.idle_timeout_s =
         std::max<int64_t>(10, (c.startup_timeout_ms + 2 * c.barrier_timeout_ms) / 1000 + 5);
     participant_ = std::make_unique<transport::Participant>(tc, "vorloop orchestrator");
+    domain_id_ = tc.domain_id;
+    clock_writer_ = participant_->MakeWriter<rosgraph_msgs::msg::Clock>(
+        transport::topics::kRos2Clock, tc.observer_writer_profile);
+    clock_ = std::make_unique<rosgraph_msgs::msg::Clock>();
   }
   // A state transfer of a few MB takes milliseconds; the barrier timeout bounds it generously.
   const auto state_timeout =
@@ -132,6 +136,7 @@ LinkSet::LinkSet(std::vector<std::unique_ptr<Link>> local_links) : links_(std::m
 
 LinkSet::~LinkSet() {
   barrier_.reset();
+  clock_writer_.reset();
   links_.clear();  // the DDS clients before the participant they belong to
   participant_.reset();
 }
@@ -187,6 +192,12 @@ LinkStepResult LinkSet::Step(uint64_t window) {
   }
   r.round_trip = Clock::now() - t0;
   ++next_window_;
+  if (clock_writer_) {  // simulated time at the end of the window; never blocks (keep-last)
+    const uint64_t t_ns = (window + 1) * window_ns_;
+    clock_->clock().sec(static_cast<int32_t>(t_ns / 1'000'000'000));
+    clock_->clock().nanosec(static_cast<uint32_t>(t_ns % 1'000'000'000));
+    clock_writer_->Write(*clock_);
+  }
   return r;
 }
 

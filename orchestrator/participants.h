@@ -25,7 +25,12 @@
 namespace vorloop::transport {
 class Barrier;
 class Participant;
+template <class Msg>
+class Writer;
 }  // namespace vorloop::transport
+namespace rosgraph_msgs::msg {
+class Clock;
+}  // namespace rosgraph_msgs::msg
 
 namespace vorloop::orchestrator {
 
@@ -74,6 +79,8 @@ class LinkSet {
   std::string Stop(const std::string& reason);
   /// Per-stage barrier timings as a JSON object ("{}" without DDS links).
   std::string TimingsJson() const;
+  /// The DDS domain of the run, -1 without DDS links.
+  int domain_id() const { return domain_id_; }
 
  private:
   std::vector<std::unique_ptr<Link>> links_;
@@ -81,6 +88,10 @@ class LinkSet {
   std::vector<Link*> local_;  // stepped in this thread
   std::unique_ptr<transport::Participant> participant_;
   std::unique_ptr<transport::Barrier> barrier_;  // over the DDS links, if any
+  // rt/clock (ROS 2 /clock): the simulated time after every completed window, for outside tools.
+  std::unique_ptr<transport::Writer<rosgraph_msgs::msg::Clock>> clock_writer_;
+  std::unique_ptr<rosgraph_msgs::msg::Clock> clock_;
+  int domain_id_{-1};
   uint64_t window_ns_{10'000'000};
   uint64_t next_window_{0};
   bool stopped_{false};

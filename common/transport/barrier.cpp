@@ -38,11 +38,15 @@ const char* ToString(msg::StepStatus s) {
 ServerLink::ServerLink(Participant& p, std::string name, uint64_t run_id)
     : participant_(p), name_(std::move(name)), run_id_(run_id) {
   const TransportConfig& cfg = p.config();
-  hello_reader_ = p.MakeReader<msg::ServerHello>(topics::Hello(name_), cfg.latched_reader_profile);
-  state_writer_ =
-      p.MakeWriter<msg::StateRequest>(topics::StateRequest(name_), cfg.state_writer_profile);
+  // Every endpoint in the run's partition: other runs on the domain and outside tools that do
+  // not join it never match them (docs/transport.md, "Partitions").
+  const std::string partition = RunPartition(run_id_);
+  hello_reader_ =
+      p.MakeReader<msg::ServerHello>(topics::Hello(name_), cfg.latched_reader_profile, partition);
+  state_writer_ = p.MakeWriter<msg::StateRequest>(topics::StateRequest(name_),
+                                                  cfg.state_writer_profile, partition);
   state_reader_ =
-      p.MakeReader<msg::StateReply>(topics::StateReply(name_), cfg.state_reader_profile);
+      p.MakeReader<msg::StateReply>(topics::StateReply(name_), cfg.state_reader_profile, partition);
   state_waitset_.attach_condition(state_reader_->condition());
   state_waitset_.attach_condition(state_writer_->condition());
 }
@@ -256,7 +260,8 @@ void ServerLink::LoadState(uint64_t window, std::span<const uint8_t> bytes,
 Barrier::Barrier(std::vector<ServerLink*> links, BarrierOptions opts)
     : links_(std::move(links)), opts_(opts) {
   if (links_.empty()) throw DdsError("Barrier: needs at least one server");
-  shutdown_ = links_[0]->participant_.MakeWriter<msg::Shutdown>(topics::kShutdown);
+  shutdown_ = links_[0]->participant_.MakeWriter<msg::Shutdown>(topics::kShutdown, {},
+                                                                RunPartition(links_[0]->run_id_));
   timings_.wait.resize(links_.size());
   timings_.compute.resize(links_.size());
   for (ServerLink* l : links_) {

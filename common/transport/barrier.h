@@ -138,8 +138,8 @@ class ServerClient final : public ServerLink {
  public:
   ServerClient(Participant& p, std::string name, uint64_t run_id)
       : ServerLink(p, name, run_id),
-        steps_(p.MakeWriter<StepOf<In>>(topics::Input(name))),
-        results_(p.MakeReader<ResultOf<Out>>(topics::Output(name))) {
+        steps_(p.MakeWriter<StepOf<In>>(topics::Input(name), {}, RunPartition(run_id))),
+        results_(p.MakeReader<ResultOf<Out>>(topics::Output(name), {}, RunPartition(run_id))) {
     step_.request().server(name);
   }
 

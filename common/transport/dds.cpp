@@ -36,6 +36,8 @@ void LoadProfiles(const std::filesystem::path& xml) {
 
 }  // namespace
 
+std::string RunPartition(uint64_t run_id) { return "vorloop.run." + std::to_string(run_id); }
+
 Duration ToDdsDuration(std::chrono::nanoseconds d) {
   if (d <= std::chrono::nanoseconds::zero()) return Duration(0, 0);
   const int64_t ns = d.count();
@@ -62,14 +64,6 @@ Participant::Participant(const TransportConfig& cfg, std::string_view name) : cf
   if (participant_ == nullptr) {
     Fail("could not create DDS participant '" + std::string(name) + "' on domain " +
          std::to_string(cfg.domain_id) + " with profile '" + cfg.participant_profile + "'");
-  }
-  publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
-  subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
-  if (publisher_ == nullptr || subscriber_ == nullptr) {
-    participant_->delete_contained_entities();
-    factory->delete_participant(participant_);
-    Fail("could not create the DDS publisher/subscriber of participant '" + std::string(name) +
-         "'");
   }
 }
 
@@ -100,14 +94,44 @@ dds::Topic* Participant::GetTopic(std::string_view topic, dds::TypeSupport type)
   return t;
 }
 
-dds::DataWriter* Participant::CreateWriter(dds::Topic* topic, std::string_view profile) {
+dds::Publisher* Participant::PublisherFor(std::string_view partition) {
+  const auto it = publishers_.find(partition);
+  if (it != publishers_.end()) return it->second;
+  dds::PublisherQos qos = dds::PUBLISHER_QOS_DEFAULT;
+  if (!partition.empty()) qos.partition().push_back(std::string(partition).c_str());
+  dds::Publisher* pub = participant_->create_publisher(qos);
+  if (pub == nullptr) {
+    Fail("could not create a DDS publisher in partition '" + std::string(partition) +
+         "' of participant '" + participant_->get_qos().name().to_string() + "'");
+  }
+  publishers_.emplace(std::string(partition), pub);
+  return pub;
+}
+
+dds::Subscriber* Participant::SubscriberFor(std::string_view partition) {
+  const auto it = subscribers_.find(partition);
+  if (it != subscribers_.end()) return it->second;
+  dds::SubscriberQos qos = dds::SUBSCRIBER_QOS_DEFAULT;
+  if (!partition.empty()) qos.partition().push_back(std::string(partition).c_str());
+  dds::Subscriber* sub = participant_->create_subscriber(qos);
+  if (sub == nullptr) {
+    Fail("could not create a DDS subscriber in partition '" + std::string(partition) +
+         "' of participant '" + participant_->get_qos().name().to_string() + "'");
+  }
+  subscribers_.emplace(std::string(partition), sub);
+  return sub;
+}
+
+dds::DataWriter* Participant::CreateWriter(dds::Topic* topic, std::string_view profile,
+                                           std::string_view partition) {
   const std::string p(profile.empty() ? cfg_.writer_profile : profile);
+  dds::Publisher* publisher = PublisherFor(partition);
   dds::DataWriterQos qos;
-  if (publisher_->get_datawriter_qos_from_profile(p, qos) != ReturnCode::RETCODE_OK) {
+  if (publisher->get_datawriter_qos_from_profile(p, qos) != ReturnCode::RETCODE_OK) {
     Fail("DDS data_writer profile '" + p + "' (topic '" + topic->get_name() +
          "') is not defined in '" + cfg_.profiles_xml.string() + "'");
   }
-  dds::DataWriter* w = publisher_->create_datawriter(topic, qos);
+  dds::DataWriter* w = publisher->create_datawriter(topic, qos);
   if (w == nullptr) {
     Fail("could not create DDS writer on topic '" + topic->get_name() + "' with profile '" + p +
          "' (inconsistent QoS? see the Fast DDS error above)");
@@ -115,14 +139,16 @@ dds::DataWriter* Participant::CreateWriter(dds::Topic* topic, std::string_view p
   return w;
 }
 
-dds::DataReader* Participant::CreateReader(dds::Topic* topic, std::string_view profile) {
+dds::DataReader* Participant::CreateReader(dds::Topic* topic, std::string_view profile,
+                                           std::string_view partition) {
   const std::string p(profile.empty() ? cfg_.reader_profile : profile);
+  dds::Subscriber* subscriber = SubscriberFor(partition);
   dds::DataReaderQos qos;
-  if (subscriber_->get_datareader_qos_from_profile(p, qos) != ReturnCode::RETCODE_OK) {
+  if (subscriber->get_datareader_qos_from_profile(p, qos) != ReturnCode::RETCODE_OK) {
     Fail("DDS data_reader profile '" + p + "' (topic '" + topic->get_name() +
          "') is not defined in '" + cfg_.profiles_xml.string() + "'");
   }
-  dds::DataReader* r = subscriber_->create_datareader(topic, qos);
+  dds::DataReader* r = subscriber->create_datareader(topic, qos);
   if (r == nullptr) {
     Fail("could not create DDS reader on topic '" + topic->get_name() + "' with profile '" + p +
          "' (inconsistent QoS? see the Fast DDS error above)");
@@ -130,7 +156,11 @@ dds::DataReader* Participant::CreateReader(dds::Topic* topic, std::string_view p
   return r;
 }
 
-void Participant::DeleteWriter(dds::DataWriter* w) { publisher_->delete_datawriter(w); }
-void Participant::DeleteReader(dds::DataReader* r) { subscriber_->delete_datareader(r); }
+void Participant::DeleteWriter(dds::DataWriter* w) {
+  const_cast<dds::Publisher*>(w->get_publisher())->delete_datawriter(w);
+}
+void Participant::DeleteReader(dds::DataReader* r) {
+  const_cast<dds::Subscriber*>(r->get_subscriber())->delete_datareader(r);
+}
 
 }  // namespace vorloop::transport

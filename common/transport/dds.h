@@ -50,7 +50,7 @@ class DdsError : public std::runtime_error {
 
 /// Where and how a process joins the DDS domain.
 struct TransportConfig {
-  int domain_id{0};                    // 0..232 (higher ids overflow the RTPS port formula)
+  int domain_id{0};  // 0..232 (higher ids overflow the RTPS port formula; ROS 2 advises <= 101)
   std::filesystem::path profiles_xml;  // Fast DDS XML profiles (configs/dds/vorloop_profiles.xml)
   std::string participant_profile{"shm"};  // <participant profile_name=...> in profiles_xml
   std::string writer_profile{"vl_reliable"};
@@ -59,7 +59,14 @@ struct TransportConfig {
   std::string latched_reader_profile{"vl_latched"};
   std::string state_writer_profile{"vl_state"};  // vl/<server>/state_* (saved state, chunked)
   std::string state_reader_profile{"vl_state"};
+  // Topics for outside tools (rt/icub/joints, rt/clock): writes never block the loop.
+  std::string observer_writer_profile{"vl_observer"};
 };
+
+/// The DDS partition of run `run_id`: "vorloop.run.<run_id>" (decimal). Every lockstep endpoint of
+/// the run (vl/... topics) is in it; tools that want to watch those topics join it
+/// (docs/interop.md).
+std::string RunPartition(uint64_t run_id);
 
 /// Converts a DDS duration to nanoseconds and back (saturating at DDS's "infinite").
 Duration ToDdsDuration(std::chrono::nanoseconds d);
@@ -89,16 +96,22 @@ class Participant {
   Participant& operator=(const Participant&) = delete;
 
   /// Typed writer/reader on `topic` with a <data_writer>/<data_reader> profile of the XML file
-  /// (an empty profile name selects cfg.writer_profile / cfg.reader_profile).
+  /// (an empty profile name selects cfg.writer_profile / cfg.reader_profile), in DDS partition
+  /// `partition` (empty = the default partition, where ROS 2 and other tools look).
+  /// The lockstep endpoints (vl/...) live in the run's partition, RunPartition(run_id): only
+  /// endpoints of the same run match them, so a reader of another run or an outside tool can
+  /// neither receive their samples nor apply back-pressure to their reliable writers.
   template <class Msg>
-  std::unique_ptr<Writer<Msg>> MakeWriter(std::string_view topic, std::string_view profile = {}) {
+  std::unique_ptr<Writer<Msg>> MakeWriter(std::string_view topic, std::string_view profile = {},
+                                          std::string_view partition = {}) {
     dds::Topic* t = GetTopic(topic, TypeSupportFor<Msg>());
-    return std::unique_ptr<Writer<Msg>>(new Writer<Msg>(this, CreateWriter(t, profile)));
+    return std::unique_ptr<Writer<Msg>>(new Writer<Msg>(this, CreateWriter(t, profile, partition)));
   }
   template <class Msg>
-  std::unique_ptr<Reader<Msg>> MakeReader(std::string_view topic, std::string_view profile = {}) {
+  std::unique_ptr<Reader<Msg>> MakeReader(std::string_view topic, std::string_view profile = {},
+                                          std::string_view partition = {}) {
     dds::Topic* t = GetTopic(topic, TypeSupportFor<Msg>());
-    return std::unique_ptr<Reader<Msg>>(new Reader<Msg>(this, CreateReader(t, profile)));
+    return std::unique_ptr<Reader<Msg>>(new Reader<Msg>(this, CreateReader(t, profile, partition)));
   }
 
   const TransportConfig& config() const { return cfg_; }
@@ -129,15 +142,20 @@ class Participant {
     return ts;
   }
   dds::Topic* GetTopic(std::string_view topic, dds::TypeSupport type);
-  dds::DataWriter* CreateWriter(dds::Topic* topic, std::string_view profile);
-  dds::DataReader* CreateReader(dds::Topic* topic, std::string_view profile);
+  dds::DataWriter* CreateWriter(dds::Topic* topic, std::string_view profile,
+                                std::string_view partition);
+  dds::DataReader* CreateReader(dds::Topic* topic, std::string_view profile,
+                                std::string_view partition);
+  // One Publisher and one Subscriber per partition ("" = default), created on first use.
+  dds::Publisher* PublisherFor(std::string_view partition);
+  dds::Subscriber* SubscriberFor(std::string_view partition);
   void DeleteWriter(dds::DataWriter* w);
   void DeleteReader(dds::DataReader* r);
 
   TransportConfig cfg_;
   dds::DomainParticipant* participant_{nullptr};
-  dds::Publisher* publisher_{nullptr};
-  dds::Subscriber* subscriber_{nullptr};
+  std::map<std::string, dds::Publisher*, std::less<>> publishers_;
+  std::map<std::string, dds::Subscriber*, std::less<>> subscribers_;
   std::map<std::string, dds::Topic*, std::less<>> topics_;
   std::set<std::string, std::less<>> types_;
 };

@@ -2,7 +2,7 @@
 // and each payload type to the lockstep envelope that carries it (protocol v2).
 #pragma once
 
-#include "ros2/sensor_msgs_JointStatePubSubTypes.h"
+#include "ros2/ros2_msgsPubSubTypes.h"
 #include "vorloop/vorloop_msgsPubSubTypes.h"
 
 namespace vorloop::transport {
@@ -30,6 +30,7 @@ VL_MSG_TRAITS(vorloop::msg::BrainStepResult);
 VL_MSG_TRAITS(vorloop::msg::BodyStep);
 VL_MSG_TRAITS(vorloop::msg::BodyStepResult);
 VL_MSG_TRAITS(sensor_msgs::msg::JointState);
+VL_MSG_TRAITS(rosgraph_msgs::msg::Clock);
 #undef VL_MSG_TRAITS
 
 /// The envelopes of a server with input type In and output type Out: Step<In> = {request, input}

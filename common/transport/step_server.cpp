@@ -55,15 +55,18 @@ StepServerBase::StepServerBase(Participant& participant, StepServerOptions opts)
     : participant_(participant), opts_(std::move(opts)) {
   if (opts_.server.empty()) throw DdsError("StepServer: the server name must not be empty");
   const TransportConfig& cfg = participant_.config();
+  // Every endpoint in the run's partition: other runs on the domain and outside tools that do
+  // not join it never match them (docs/transport.md, "Partitions").
+  const std::string partition = RunPartition(opts_.run_id);
   hello_ = participant_.MakeWriter<msg::ServerHello>(topics::Hello(opts_.server),
-                                                     cfg.latched_writer_profile);
-  shutdown_ = participant_.MakeReader<msg::Shutdown>(topics::kShutdown);
+                                                     cfg.latched_writer_profile, partition);
+  shutdown_ = participant_.MakeReader<msg::Shutdown>(topics::kShutdown, {}, partition);
   shutdown_->WakeOn(true, false);
   waitset_.attach_condition(shutdown_->condition());
   state_requests_ = participant_.MakeReader<msg::StateRequest>(topics::StateRequest(opts_.server),
-                                                               cfg.state_reader_profile);
+                                                               cfg.state_reader_profile, partition);
   state_replies_ = participant_.MakeWriter<msg::StateReply>(topics::StateReply(opts_.server),
-                                                            cfg.state_writer_profile);
+                                                            cfg.state_writer_profile, partition);
   state_requests_->WakeOn(true, false);
   waitset_.attach_condition(state_requests_->condition());
 }

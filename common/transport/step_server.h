@@ -164,8 +164,10 @@ class StepServer final : public StepServerBase {
   StepServer(Participant& participant, StepServerOptions opts, Handler handler)
       : StepServerBase(participant, opts),
         handler_(std::move(handler)),
-        steps_(participant.MakeReader<StepOf<In>>(topics::Input(opts.server))),
-        results_(participant.MakeWriter<ResultOf<Out>>(topics::Output(opts.server))) {
+        steps_(participant.MakeReader<StepOf<In>>(topics::Input(opts.server), {},
+                                                  RunPartition(opts.run_id))),
+        results_(participant.MakeWriter<ResultOf<Out>>(topics::Output(opts.server), {},
+                                                       RunPartition(opts.run_id))) {
     AttachSteps(steps_->condition());
   }
   ~StepServer() override = default;

@@ -1,6 +1,8 @@
 // DDS topic names of the lockstep protocol (docs/transport.md, "Topics").
 // Every server has its own topics, prefixed "vl/<server>/", so that a recorder can tell the
 // streams apart by topic name alone and the orchestrator can address one server without filters.
+// The vl/ topics are in the run's partition (dds.h RunPartition); the rt/ topics (ROS 2 names)
+// are in the default partition, for outside tools.
 #pragma once
 
 #include <string>
@@ -25,7 +27,11 @@ inline std::string StateReply(std::string_view server) {
 }
 /// Shared by all servers; Shutdown.server selects the addressee ("" = everybody).
 inline constexpr std::string_view kShutdown = "vl/shutdown";
-/// ROS 2 topic /icub/joints (the "rt/" prefix is ROS 2's mapping of topics to DDS).
+/// ROS 2 topic /icub/joints (the "rt/" prefix is ROS 2's mapping of topics to DDS), default
+/// partition, sensor_msgs/msg/JointState from the body server.
 inline constexpr std::string_view kRos2Joints = "rt/icub/joints";
+/// ROS 2 topic /clock, default partition, rosgraph_msgs/msg/Clock from the orchestrator: the
+/// simulated time at the end of every window.
+inline constexpr std::string_view kRos2Clock = "rt/clock";
 
 }  // namespace vorloop::transport::topics

@@ -22,6 +22,6 @@ TransportConfig ReadTransportConfig(const ConfigNode& node, TransportConfig defa
   return cfg;
 }
 
-int DomainIdFromPid() { return 1 + static_cast<int>(::getpid() % 232); }
+int DomainIdFromPid() { return 1 + static_cast<int>(::getpid() % 101); }
 
 }  // namespace vorloop::transport

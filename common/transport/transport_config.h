@@ -17,8 +17,9 @@ namespace vorloop::transport {
 /// Throws vorloop::ConfigError naming file, line, key and value.
 TransportConfig ReadTransportConfig(const ConfigNode& node, TransportConfig defaults = {});
 
-/// A domain id in [1, 232] derived from the process id, for tests that must not cross-talk
-/// with parallel tests (ctest -j) or other users of domain 0.
+/// A domain id in [1, 101] derived from the process id (ROS 2 advises ids <= 101 on Linux: higher
+/// ones reach the ephemeral port range). Collisions are harmless: every run (and every test's
+/// run id) has its own DDS partition, so runs on one domain ignore each other.
 int DomainIdFromPid();
 
 }  // namespace vorloop::transport

@@ -22,6 +22,15 @@
                   <= 256 KiB): like vl_reliable, with room for 64 chunks (16 MiB) in flight and
                   history memory allocated per sample and reused (DYNAMIC_REUSABLE), so that the
                   chunk buffers are not preallocated for every endpoint.
+    vl_observer   topics for outside tools (rt/icub/joints, rt/clock, default partition): reliable
+                  keep-last 100 (1 s of windows), so that a reliable ROS 2 or Cyclone reader that
+                  keeps up gets every window, while a reader that stops acknowledging only loses
+                  the oldest samples: a keep-last write replaces the oldest sample instead of
+                  waiting, so it never blocks the loop (docs/interop.md).
+  The lockstep topics (vl/...) are in the run's partition "vorloop.run.<run_id>" (set in code,
+  dds.h RunPartition): a reader outside the run never matches them, so it can neither receive
+  their samples nor hold back their reliable keep-all writers, and runs on one domain ignore
+  each other.
   Keep-all histories need max_samples >= max_samples_per_instance * max_instances and
   allocated_samples <= max_samples, or create_datawriter/create_datareader returns null.
 -->
@@ -57,7 +66,8 @@
           <discovery_config>
             <!-- a participant that stops announcing itself is dropped after 3 s -->
             <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
-            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+            <!-- 100 ms: a tool that joins late is answered within 100 ms (docs/interop.md) -->
+            <leaseAnnouncement><sec>0</sec><nanosec>100000000</nanosec></leaseAnnouncement>
           </discovery_config>
         </builtin>
         <userTransports>
@@ -72,7 +82,8 @@
         <builtin>
           <discovery_config>
             <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
-            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+            <!-- 100 ms: a tool that joins late is answered within 100 ms (docs/interop.md) -->
+            <leaseAnnouncement><sec>0</sec><nanosec>100000000</nanosec></leaseAnnouncement>
           </discovery_config>
           <!-- own unicast metatraffic locator on loopback: no multicast locator is created -->
           <metatrafficUnicastLocatorList>
@@ -140,6 +151,48 @@
         </liveliness>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_reader>
+
+    <data_writer profile_name="vl_observer">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>100</depth></historyQos>
+        <resourceLimitsQos>
+          <max_samples>100</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>100</max_samples_per_instance>
+          <allocated_samples>100</allocated_samples>
+        </resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability>
+          <kind>RELIABLE</kind>
+          <!-- keep-last never waits for room; this only bounds a wait Fast DDS might add -->
+          <max_blocking_time><sec>0</sec><nanosec>1000000</nanosec></max_blocking_time>
+        </reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+      </times>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_writer>
+
+    <!-- what a tool of ours uses to watch those topics (liveliness left at DDS's default, as
+         ROS 2 does: a reader that asked for a 1 s lease would not match these writers) -->
+    <data_reader profile_name="vl_observer">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>100</depth></historyQos>
+        <resourceLimitsQos>
+          <max_samples>100</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>100</max_samples_per_instance>
+          <allocated_samples>16</allocated_samples>
+        </resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
     </data_reader>
 
     <data_writer profile_name="vl_state">

@@ -21,7 +21,7 @@ participants:
 transport:                  # the DDS links
   participant_profile: shm  # shm | udp_loopback (configs/dds/vorloop_profiles.xml)
   profiles_xml: ../dds/vorloop_profiles.xml
-  domain_id: -1             # -1: derived from the orchestrator's pid
+  domain_id: -1             # -1: 1 + orchestrator pid % 101 (or --domain N); runs may share one
   barrier_timeout_ms: 5000  # a server that does not answer a window within this is reported
   startup_timeout_ms: 20000
 

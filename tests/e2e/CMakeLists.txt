@@ -23,3 +23,45 @@ foreach(t closed_loop learning checkpoint)
     VL_WRONG_PORT_PLUGIN="$<TARGET_FILE:vl_tf_test_wrong_port_type>"
     VL_BAD_ABI_PLUGIN="$<TARGET_FILE:vl_tf_test_c_echo_bad_abi>")
 endforeach()
+
+# The interop test's outside tool: a Cyclone DDS C program whose types Cyclone's idlc generates
+# from our IDL (the ROS 2 types renamed to ROS 2's DDS names, as rosidl does). Debian packages
+# cyclonedds-dev and cyclonedds-tools (scripts/bootstrap.sh installs them, so CI always has them);
+# without them the test is not built and configure says so.
+find_package(CycloneDDS CONFIG QUIET)
+find_program(VL_IDLC idlc)
+if(CycloneDDS_FOUND AND VL_IDLC)
+  set(gen ${CMAKE_CURRENT_BINARY_DIR}/cyclone_gen)
+  add_custom_command(
+    OUTPUT ${gen}/ros2_msgs_dds.idl
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${gen}
+    COMMAND ${CMAKE_COMMAND} -DIN=${PROJECT_SOURCE_DIR}/idl/ros2/ros2_msgs.idl
+            -DOUT=${gen}/ros2_msgs_dds.idl -P ${CMAKE_CURRENT_SOURCE_DIR}/ros2_dds_names.cmake
+    DEPENDS ${PROJECT_SOURCE_DIR}/idl/ros2/ros2_msgs.idl ${CMAKE_CURRENT_SOURCE_DIR}/ros2_dds_names.cmake
+    VERBATIM)
+  add_custom_command(
+    OUTPUT ${gen}/ros2_msgs_dds.c ${gen}/ros2_msgs_dds.h
+    COMMAND ${VL_IDLC} -x final -o ${gen} ${gen}/ros2_msgs_dds.idl
+    DEPENDS ${gen}/ros2_msgs_dds.idl
+    COMMENT "idlc (Cyclone) ros2_msgs_dds.idl" VERBATIM)
+  add_custom_command(
+    OUTPUT ${gen}/vorloop_msgs.c ${gen}/vorloop_msgs.h
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${gen}
+    COMMAND ${VL_IDLC} -o ${gen} ${PROJECT_SOURCE_DIR}/idl/vorloop_msgs.idl
+    DEPENDS ${PROJECT_SOURCE_DIR}/idl/vorloop_msgs.idl
+    COMMENT "idlc (Cyclone) vorloop_msgs.idl" VERBATIM)
+  add_executable(vl_cyclone_observer cyclone_observer.c ${gen}/ros2_msgs_dds.c ${gen}/vorloop_msgs.c)
+  target_include_directories(vl_cyclone_observer PRIVATE ${gen})
+  target_link_libraries(vl_cyclone_observer PRIVATE CycloneDDS::ddsc)
+
+  vl_add_gtest(e2e_interop_tests SOURCES test_interop.cpp LIBS vorloop::transport nlohmann_json::nlohmann_json
+               LABELS "e2e" TIMEOUT 420)
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/e2e_interop_lock.cmake)
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/e2e_interop_lock.cmake
+       "set_tests_properties(\${e2e_interop_tests_TESTS} PROPERTIES RESOURCE_LOCK e2e)\n")
+  add_dependencies(e2e_interop_tests orchestrator vl_cyclone_observer)
+  target_compile_definitions(e2e_interop_tests PRIVATE
+    VL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}" VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+else()
+  message(STATUS "Cyclone DDS (cyclonedds-dev, cyclonedds-tools) not found: e2e_interop_tests not built")
+endif()

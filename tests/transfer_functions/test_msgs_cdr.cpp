@@ -149,8 +149,7 @@ TEST(MsgsCdr, ReadsReadoutsBehindPopulationSpikes) {
   const std::array<std::string_view, 2> missing = {"vn_agonist", "nope"};
   EXPECT_EQ(sdk::ReadReadouts(bytes, missing, values), 1);
   // Every prefix that ends before the last read-out value is malformed; the ones that keep all the
-  // read-outs succeed (fields after readout_values, e.g. a trailing @appendable member, are not
-  // read).
+  // read-outs succeed (fields after readout_values, e.g. `steps`, are not read).
   std::size_t shortest_ok = bytes.size();
   for (std::size_t n = 0; n <= bytes.size(); ++n) {
     std::array<double, 2> v{};

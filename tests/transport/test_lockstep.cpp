@@ -158,7 +158,7 @@ TEST_P(LockstepTest, RoundTripOfEveryMessageType) {
   auto brain_proc = StartPeer("serve", "brain", "brain");
   auto body_proc = StartPeer("serve", "body", "body");
   vt::Participant& p = Orchestrator();
-  auto ros = p.MakeReader<sensor_msgs::msg::JointState>(vt::topics::kRos2Joints);
+  auto ros = p.MakeReader<sensor_msgs::msg::JointState>(vt::topics::kRos2Joints, "vl_observer");
   EXPECT_EQ(vt::DdsTypeName<sensor_msgs::msg::JointState>(), "sensor_msgs::msg::dds_::JointState_");
   EXPECT_EQ(std::string(ros->raw()->get_topicdescription()->get_type_name()),
             "sensor_msgs::msg::dds_::JointState_");
@@ -208,6 +208,40 @@ TEST_P(LockstepTest, RoundTripOfEveryMessageType) {
   EXPECT_TRUE(d->ok()) << d->Describe();
 }
 
+// Every lockstep endpoint is in the run's partition: endpoints of another run, or of a tool in the
+// default partition, on the same topics and domain never match (so they can neither inject
+// samples nor hold back the run's reliable writers), while the run itself proceeds.
+TEST_P(LockstepTest, EndpointsOutsideTheRunPartitionNeverMatch) {
+  vt::Participant& p = Orchestrator();
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
+  auto tool_result = p.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"));
+  auto tool_step = p.MakeWriter<msg::BrainStep>(vt::topics::Input("brain"));
+  auto other_result = p.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"), {},
+                                                         vt::RunPartition(run_id_ + 1));
+  auto other_hello = p.MakeReader<msg::ServerHello>(vt::topics::Hello("brain"), "vl_latched",
+                                                    vt::RunPartition(run_id_ + 1));
+  vt::Barrier barrier({&brain});
+  auto proc = StartPeer("serve", "brain", "brain");
+  const vt::BarrierResult ready = barrier.WaitReady();
+  ASSERT_TRUE(ready.ok) << ready.detail;
+  for (uint64_t k = 0; k < 5; ++k) {
+    FillBrainInput(k, &brain.next_input());
+    const vt::BarrierResult r = barrier.Step(k);
+    ASSERT_TRUE(r.ok) << r.detail;
+  }
+  EXPECT_EQ(tool_result->matched_writers(), 0);
+  EXPECT_EQ(tool_step->matched_readers(), 0);
+  EXPECT_EQ(other_result->matched_writers(), 0);
+  EXPECT_EQ(other_hello->matched_writers(), 0);
+  msg::BrainStepResult ignored;
+  EXPECT_FALSE(tool_result->Take(&ignored));
+  EXPECT_FALSE(other_result->Take(&ignored));
+  EXPECT_TRUE(barrier.Shutdown("test done").empty());
+  const auto st = proc->WaitFor(5s);
+  ASSERT_TRUE(st);
+  EXPECT_TRUE(st->ok()) << st->Describe();
+}
+
 // Raw steps for the wrong window, run or server are refused (nothing is simulated, the result's
 // output is empty); a repeated past window is refused too. The server then still serves the
 // expected window normally.
@@ -217,8 +251,10 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
   vt::Participant& p = Orchestrator();
   vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
   // The test's own endpoints on the same topics: the orchestrator would never send these steps.
-  auto raw_step = p.MakeWriter<msg::BrainStep>(vt::topics::Input("brain"));
-  auto raw_result = p.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"));
+  auto raw_step =
+      p.MakeWriter<msg::BrainStep>(vt::topics::Input("brain"), {}, vt::RunPartition(run_id_));
+  auto raw_result = p.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"), {},
+                                                       vt::RunPartition(run_id_));
   vt::Barrier barrier({&brain});
   auto proc = StartPeer("serve", "brain", "brain");
   ASSERT_TRUE(barrier.WaitReady().ok);
@@ -298,9 +334,12 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
 TEST_P(LockstepTest, EachStepIsAnsweredWithTheOutputOfItsOwnInput) {
   auto proc = StartPeer("serve", "brain", "brain");
   vt::Participant& p = Orchestrator();
-  auto hello = p.MakeReader<msg::ServerHello>(vt::topics::Hello("brain"), "vl_latched");
-  auto raw_step = p.MakeWriter<msg::BrainStep>(vt::topics::Input("brain"));
-  auto raw_result = p.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"));
+  auto hello = p.MakeReader<msg::ServerHello>(vt::topics::Hello("brain"), "vl_latched",
+                                              vt::RunPartition(run_id_));
+  auto raw_step =
+      p.MakeWriter<msg::BrainStep>(vt::topics::Input("brain"), {}, vt::RunPartition(run_id_));
+  auto raw_result = p.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"), {},
+                                                       vt::RunPartition(run_id_));
   msg::ServerHello h;
   ASSERT_TRUE(hello->WaitTake(&h, 20s)) << "no hello";
   const auto t0 = Clock::now();
@@ -531,6 +570,16 @@ TEST(Participant, ProfilesFromXmlAreApplied) {
               eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE);
     auto sr = p.MakeReader<msg::StateRequest>("vl/qos/state_request", "vl_state");
     EXPECT_EQ(sr->raw()->get_qos().reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
+    // Observer topics: keep-last (a write never waits for a slow reader), and a tool that
+    // starts late is answered within 100 ms.
+    auto ow = p.MakeWriter<sensor_msgs::msg::JointState>("rt/qos/joints", "vl_observer");
+    EXPECT_EQ(ow->raw()->get_qos().history().kind, vt::dds::KEEP_LAST_HISTORY_QOS);
+    EXPECT_EQ(ow->raw()->get_qos().history().depth, 100);
+    EXPECT_EQ(ow->raw()->get_qos().reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
+    EXPECT_EQ(pq.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod.seconds,
+              0);
+    EXPECT_EQ(pq.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod.nanosec,
+              100'000'000u);
   }
 }
 

@@ -172,7 +172,8 @@ int ServeBrain(const Args& a, vt::Participant& p) {
 int ServeBody(const Args& a, vt::Participant& p) {
   const std::chrono::microseconds work(a.GetInt("work-us", 0, 10'000'000, "0"));
   const int64_t fail_at = a.GetInt("fail-at-window", -1, INT64_MAX, "-1");
-  auto ros = p.MakeWriter<sensor_msgs::msg::JointState>(vt::topics::kRos2Joints);
+  auto ros = p.MakeWriter<sensor_msgs::msg::JointState>(vt::topics::kRos2Joints,
+                                                        p.config().observer_writer_profile);
   sensor_msgs::msg::JointState ros_state;
   vt::StepServer<msg::JointCommands, msg::JointState> server(
       p, ServerOptions(a, "body"),

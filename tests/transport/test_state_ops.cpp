@@ -361,8 +361,10 @@ TEST_P(StateOpsTest, RejectedLoadIsReportedAndTheServerServesOn) {
 TEST_P(StateOpsTest, BadStateRequestsAreRefused) {
   vt::Participant& p = Orchestrator();
   Body body(p, "body", run_id_);
-  auto raw = p.MakeWriter<msg::StateRequest>(vt::topics::StateRequest("body"), "vl_state");
-  auto replies = p.MakeReader<msg::StateReply>(vt::topics::StateReply("body"), "vl_state");
+  auto raw = p.MakeWriter<msg::StateRequest>(vt::topics::StateRequest("body"), "vl_state",
+                                             vt::RunPartition(run_id_));
+  auto replies = p.MakeReader<msg::StateReply>(vt::topics::StateReply("body"), "vl_state",
+                                               vt::RunPartition(run_id_));
   vt::Barrier barrier({&body});
   InTestServer server(cfg_, "body", run_id_, true, 1000);
   ASSERT_TRUE(barrier.WaitReady().ok);

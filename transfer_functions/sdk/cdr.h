@@ -4,7 +4,8 @@
 // Layout rules implemented: a 4-byte encapsulation header {0x00, 0x00|0x01 (BE|LE), 0x00, 0x00};
 // primitives aligned to min(size, 8) counted from the end of that header; string = uint32 length
 // including the terminating NUL, the characters, the NUL; sequence = uint32 count, then elements;
-// enum = uint32; struct = its members in order (no header, also for @appendable in XCDR1).
+// enum = uint32; struct = its members in order, no header (every type of idl/ is @final, which is
+// what XCDR1 encodes without a header; see idl/vorloop_msgs.idl).
 //
 // Errors are sticky: the first out-of-bounds read or write sets ok() to false, later calls return
 // zeros and do nothing, and error() tells what failed. Nothing throws or allocates.
