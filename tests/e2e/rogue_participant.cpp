@@ -39,10 +39,17 @@ struct Count {
   std::string error;
 };
 
+// The run's lockstep topics live in its partition "vorloop.run.<run id>"; the rogue joins every
+// such partition with a wildcard (a worst case: it need not know the run id). rt/ topics are in
+// the default partition.
+std::string PartitionFor(const std::string& topic) {
+  return topic.rfind("vl/", 0) == 0 ? "vorloop.run.*" : "";
+}
+
 template <class Msg>
 std::unique_ptr<vt::Reader<Msg>> TryReader(vt::Participant& p, const std::string& topic, Count* c) {
   try {
-    auto r = p.MakeReader<Msg>(topic);
+    auto r = p.MakeReader<Msg>(topic, {}, PartitionFor(topic));
     c->created = true;
     return r;
   } catch (const std::exception& e) {
@@ -54,7 +61,7 @@ std::unique_ptr<vt::Reader<Msg>> TryReader(vt::Participant& p, const std::string
 template <class Msg>
 std::unique_ptr<vt::Writer<Msg>> TryWriter(vt::Participant& p, const std::string& topic, Count* c) {
   try {
-    auto w = p.MakeWriter<Msg>(topic);
+    auto w = p.MakeWriter<Msg>(topic, {}, PartitionFor(topic));
     c->created = true;
     return w;
   } catch (const std::exception& e) {
