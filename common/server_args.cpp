@@ -32,6 +32,7 @@ std::vector<std::string> ServerArgs::ToArgs() const {
   if (seed) a.insert(a.end(), {"--seed", std::to_string(*seed)});
   if (!urdf.empty()) a.insert(a.end(), {"--urdf", urdf.string()});
   if (!out_dir.empty()) a.insert(a.end(), {"--out", out_dir.string()});
+  if (peer_lease_ms > 0) a.insert(a.end(), {"--peer-lease-ms", std::to_string(peer_lease_ms)});
   return a;
 }
 
@@ -66,6 +67,9 @@ std::string ParseServerArgs(const std::vector<std::string>& args, ServerArgs* ou
     } else if (flag == "--idle-timeout-s") {
       if (!ParseNumber(v, &a.idle_timeout_s) || a.idle_timeout_s < 1)
         return "--idle-timeout-s '" + v + "' is not a positive integer";
+    } else if (flag == "--peer-lease-ms") {
+      if (!ParseNumber(v, &a.peer_lease_ms) || a.peer_lease_ms < 1)
+        return "--peer-lease-ms '" + v + "' is not a positive integer";
     } else {
       return "unknown flag '" + flag + "' in serve mode";
     }
@@ -80,6 +84,7 @@ std::string ParseServerArgs(const std::vector<std::string>& args, ServerArgs* ou
 const char* ServerArgsUsage() {
   return "  --serve --name NAME --run-id N --domain D --profiles FILE --participant-profile P\n"
          "          --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S]\n"
+         "          [--peer-lease-ms MS]\n"
          "      serve windows for an orchestrator over Fast DDS (normally started by\n"
          "      `orchestrator run`, not by hand)\n";
 }

@@ -5,6 +5,7 @@
 //
 //   --serve --name NAME --run-id N --domain D --profiles FILE --participant-profile P
 //   --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S]
+//   [--peer-lease-ms MS]
 #pragma once
 
 #include <cstdint>
@@ -26,6 +27,9 @@ struct ServerArgs {
   std::filesystem::path urdf;     // body only: overrides the config's URDF
   std::filesystem::path out_dir;  // where the server writes its final files (may be empty)
   int64_t idle_timeout_s{60};     // exit if no request arrives for this long (backstop)
+  /// How long a silent peer still counts as present (TransportConfig::peer_lease); 0 = the
+  /// profiles' leases. The orchestrator passes its barrier timeout plus a margin.
+  int64_t peer_lease_ms{0};
 
   std::vector<std::string> ToArgs() const;
 };

@@ -12,6 +12,7 @@
 // recorded comes from the observers of the experiment's kind (orchestrator/experiments/).
 #include "orchestrator/closed_loop.h"
 
+#include <signal.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -41,6 +42,18 @@ using Clock = std::chrono::steady_clock;
 uint64_t NewRunId() {
   std::random_device rd;
   return (static_cast<uint64_t>(rd()) << 32) ^ rd() ^ static_cast<uint64_t>(::getpid());
+}
+
+const char* SignalName(int sig) {
+  switch (sig) {
+    case SIGINT:
+      return "SIGINT";
+    case SIGTERM:
+      return "SIGTERM";
+    case SIGHUP:
+      return "SIGHUP";
+  }
+  return "a signal";
 }
 
 nlohmann::json HistogramJson(const transport::LogHistogram& h) {
@@ -128,9 +141,10 @@ std::string TfConfigHash(const ExperimentConfig& c) {
 void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
                 uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
                 int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
-                LoopTimings* timings, int64_t* next_window) {
+                LoopTimings* timings, int64_t* next_window, const std::atomic<int>* stop) {
   for (uint64_t k = first; k < last; ++k) {
     *next_window = static_cast<int64_t>(k);
+    if (stop != nullptr && stop->load() != 0) throw RunInterrupted(stop->load(), k);
     for (const auto& o : obs) o->BeforeWindow(k);  // 0
     const LinkStepResult step = links.Step(k);     // 1
     if (!step.ok) throw std::runtime_error(step.detail);
@@ -150,6 +164,11 @@ void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<
   }
   *next_window = static_cast<int64_t>(last);
 }
+
+RunInterrupted::RunInterrupted(int signal, uint64_t window)
+    : std::runtime_error(std::string("interrupted by ") + SignalName(signal) + " before window " +
+                         std::to_string(window)),
+      signal_(signal) {}
 
 std::string RunSha256(const ExperimentConfig& config) {
   return Sha256OfString(Sha256OfFile(config.file) + "\nseed=" + std::to_string(config.seed) +
@@ -267,10 +286,22 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
 
     ctx->loop_start = Clock::now();
     RunWindows(*links, tfs, observers, run_id, first, static_cast<uint64_t>(n_windows),
-               config.windows_per_trial, config.window_ns, checkpoint, &timings, &k);
+               config.windows_per_trial, config.window_ns, checkpoint, &timings, &k,
+               options.stop_signal);
     outcome.completed = true;
     outcome.windows_done = n_windows;
     summary["status"] = "completed";
+  } catch (const RunInterrupted& e) {
+    // Between two windows: every file is complete up to window k-1.
+    outcome.completed = false;
+    outcome.windows_done = k;
+    outcome.error = e.what();
+    outcome.signal = e.signal();
+    summary["status"] = "interrupted";
+    summary["interrupted_window"] = k;
+    summary["signal"] = SignalName(e.signal());
+    summary["error"] = outcome.error;
+    progress << "run " << outcome.error << "; stopping the participants\n" << std::flush;
   } catch (const std::exception& e) {
     outcome.completed = false;
     outcome.windows_done = k;
@@ -285,7 +316,9 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   if (links) {
     try {
       const std::string stop_report =
-          links->Stop(outcome.completed ? "run completed" : "run aborted: " + outcome.error);
+          links->Stop(outcome.completed     ? "run completed"
+                      : outcome.signal != 0 ? "run " + outcome.error
+                                            : "run aborted: " + outcome.error);
       if (!stop_report.empty()) summary["shutdown"] = stop_report;
       summary["stage_us"] = nlohmann::json::parse(links->TimingsJson());
     } catch (const std::exception& e) {

@@ -2,11 +2,13 @@
 // a checkpoint on.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <memory>
 #include <ostream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -23,12 +25,26 @@ struct RunOptions {
   bool progress{true};              // a line per trial on the progress stream
   int checkpoint_every{0};          // trials between checkpoints (0 = none)
   std::string resume_from;          // a checkpoint in out_dir/checkpoints ("" = a new run)
+  /// Set (by a signal handler, any thread) to the signal that asks the run to stop; read between
+  /// windows. nullptr = never stopped.
+  const std::atomic<int>* stop_signal{nullptr};
 };
 
 struct RunOutcome {
   bool completed{false};
   int64_t windows_done{0};  // the last window + 1 (counted from 0, also for a resumed run)
   std::string error;        // complete message if !completed
+  int signal{0};            // the signal that interrupted the run (summary status "interrupted")
+};
+
+/// Thrown by RunWindows when a stop was requested before window `window`.
+class RunInterrupted : public std::runtime_error {
+ public:
+  RunInterrupted(int signal, uint64_t window);
+  int signal() const { return signal_; }
+
+ private:
+  int signal_;
 };
 
 class LinkSet;
@@ -39,14 +55,15 @@ class RunObserver;
 /// all links stepped, TFs, observers after, trial ends. `at_trial_end(trial, next_window)` runs
 /// after the observers' AfterTrial (the checkpoint). Throws std::runtime_error naming the
 /// participant or plugin and the window on the first failure; *next_window is then the window
-/// that failed.
+/// that failed. If `*stop` becomes non-zero, the loop ends before the next window by throwing
+/// RunInterrupted (the windows before it are complete: their observers have run).
 struct LoopTimings {
   transport::LogHistogram tf, overhead, round_trip;
 };
 void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
                 uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
                 int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
-                LoopTimings* timings, int64_t* next_window);
+                LoopTimings* timings, int64_t* next_window, const std::atomic<int>* stop = nullptr);
 
 /// The hash a checkpoint must match to be resumed by `config`: the experiment config's text,
 /// the seed and the trial count (launchers may differ: results do not depend on them).

@@ -1,5 +1,9 @@
 // orchestrator: runs an experiment (three processes over Fast DDS by default) and writes its
 // results; resumes a run from a checkpoint.
+#include <signal.h>
+#include <unistd.h>
+
+#include <atomic>
 #include <charconv>
 #include <filesystem>
 #include <fstream>
@@ -37,6 +41,39 @@ constexpr const char* kUsage =
     "DIR/checkpoints/trial-K\n"
     "  resume  Continues the run in DIR from its newest checkpoint (or --checkpoint trial-K) with\n"
     "          the same config, seed and options, into the same directory, and finishes it.\n";
+
+// SIGINT/SIGTERM: the first asks the loop to stop at the next barrier (then everything is
+// flushed, summary.json says "interrupted" and the servers are shut down cleanly); a second one
+// ends the process at once (the kernel then kills the servers: PR_SET_PDEATHSIG).
+std::atomic<int> g_stop_signal{0};
+
+void WriteStderr(const char* text) {
+  std::size_t n = 0;
+  while (text[n] != '\0') ++n;
+  [[maybe_unused]] const ssize_t w = ::write(STDERR_FILENO, text, n);
+}
+
+extern "C" void OnStopSignal(int sig) {  // async-signal-safe only
+  int expected = 0;
+  if (g_stop_signal.compare_exchange_strong(expected, sig)) {
+    WriteStderr(sig == SIGINT
+                    ? "orchestrator: SIGINT: stopping at the next barrier (again to force)\n"
+                    : "orchestrator: SIGTERM: stopping at the next barrier (again to force)\n");
+    return;
+  }
+  WriteStderr("orchestrator: second signal: forced exit, the run directory is incomplete\n");
+  ::_exit(128 + sig);
+}
+
+void InstallStopHandlers() {
+  static_assert(std::atomic<int>::is_always_lock_free, "the handler needs a lock-free atomic");
+  struct sigaction sa {};
+  sa.sa_handler = OnStopSignal;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESTART;
+  ::sigaction(SIGINT, &sa, nullptr);
+  ::sigaction(SIGTERM, &sa, nullptr);
+}
 
 template <class T>
 bool ParseNumber(const std::string& s, T* v) {
@@ -90,6 +127,7 @@ int Run(const Invocation& inv, bool resume) {
   options.plot_tool = fs::path(VL_SOURCE_DIR) / "tools" / "plot_run.py";
   options.progress = !inv.quiet;
   options.checkpoint_every = inv.checkpoint_every;
+  options.stop_signal = &g_stop_signal;
   if (resume) {
     options.resume_from =
         inv.checkpoint.empty()
@@ -114,6 +152,7 @@ int Run(const Invocation& inv, bool resume) {
             << " trials, participants";
   for (const auto& p : config.participants) std::cerr << " " << p.name << " (" << p.launcher << ")";
   std::cerr << ", output " << options.out_dir.string() << "\n";
+  InstallStopHandlers();
   vorloop::orchestrator::RunOutcome outcome;
   try {
     outcome = vorloop::orchestrator::RunExperiment(config, options, std::cerr);
@@ -121,8 +160,13 @@ int Run(const Invocation& inv, bool resume) {
     std::cerr << "orchestrator: " << e.what() << "\n";
     return 1;
   }
-  std::cerr << "orchestrator: " << (outcome.completed ? "completed" : "ABORTED") << "; results in "
-            << options.out_dir.string() << " (summary.json, trials.csv, figures/)\n";
+  std::cerr << "orchestrator: "
+            << (outcome.completed     ? "completed"
+                : outcome.signal != 0 ? "INTERRUPTED"
+                                      : "ABORTED")
+            << "; results in " << options.out_dir.string()
+            << " (summary.json, trials.csv, figures/)\n";
+  if (outcome.signal != 0) return 128 + outcome.signal;  // the shell's convention for a signal
   return outcome.completed ? 0 : 1;
 }
 

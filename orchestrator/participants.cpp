@@ -6,6 +6,7 @@
 
 #include "common/server_args.h"
 #include "common/transport/barrier.h"
+#include "common/transport/shm_cleanup.h"
 #include "common/transport/transport_config.h"
 #include "orchestrator/roles.h"
 
@@ -34,6 +35,9 @@ std::unique_ptr<transport::ChildProcess> LaunchLocal(const ParticipantSpec& spec
   child.stdout_file = o.out_dir / (spec.name + "_server.stdout.log");
   child.stderr_file = o.out_dir / (spec.name + "_server.log");
   child.append_output = o.append_logs;
+  // A terminal's Ctrl-C signals the whole foreground group; the orchestrator then stops its
+  // servers itself, cleanly (their final files and log lines), so they must not get it too.
+  child.own_process_group = true;
   return std::make_unique<transport::ChildProcess>(child);
 }
 
@@ -81,6 +85,13 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
     // i.e. another server's start-up plus a barrier timeout.
     common.idle_timeout_s =
         std::max<int64_t>(10, (c.startup_timeout_ms + 2 * c.barrier_timeout_ms) / 1000 + 5);
+    // A peer (server or orchestrator) frozen for less than the barrier timeout must be waited
+    // for, not declared gone by DDS: every participant and writer lease of the run is longer
+    // than the timeout. Local processes are watched through pidfds, so their deaths are still
+    // noticed at once; only a remote peer's is noticed after the lease.
+    tc.peer_lease = std::chrono::milliseconds(PeerLeaseMs(c.barrier_timeout_ms));
+    common.peer_lease_ms = tc.peer_lease.count();
+    domain_id_ = tc.domain_id;
     participant_ = std::make_unique<transport::Participant>(tc, "vorloop orchestrator");
   }
   // A state transfer of a few MB takes milliseconds; the barrier timeout bounds it generously.
@@ -132,8 +143,15 @@ LinkSet::LinkSet(std::vector<std::unique_ptr<Link>> local_links) : links_(std::m
 
 LinkSet::~LinkSet() {
   barrier_.reset();
-  links_.clear();  // the DDS clients before the participant they belong to
+  links_.clear();  // the DDS clients before the participant they belong to (reaps the servers)
   participant_.reset();
+  // A server that was killed left its shared memory behind; we are the last user of the run's
+  // domain now (our participant is gone too).
+  if (server_killed_ && domain_id_ >= 0) transport::RemoveDeadShmFiles(domain_id_);
+}
+
+int64_t PeerLeaseMs(int64_t barrier_timeout_ms) {
+  return barrier_timeout_ms + std::max<int64_t>(2000, barrier_timeout_ms / 2);
 }
 
 Link* LinkSet::Find(const std::string& name) const {
@@ -207,6 +225,7 @@ std::string LinkSet::Stop(const std::string& reason) {
       if (!confirmed || !st->ok())
         report += l->name() + (confirmed ? "" : " (did not confirm the shutdown)") + ": " +
                   st->Describe() + "\n";
+      server_killed_ = server_killed_ || st->signaled;
     }
     try {
       l->Finish();

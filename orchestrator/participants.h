@@ -84,6 +84,12 @@ class LinkSet {
   uint64_t window_ns_{10'000'000};
   uint64_t next_window_{0};
   bool stopped_{false};
+  int domain_id_{-1};          // of the DDS participants, -1 without DDS links
+  bool server_killed_{false};  // a server process ended by a signal (see ~LinkSet)
 };
+
+/// The DDS lease (participant and liveliness, ms) of a run with this barrier timeout: longer than
+/// the timeout, so that a peer frozen for less than the timeout is waited for.
+int64_t PeerLeaseMs(int64_t barrier_timeout_ms);
 
 }  // namespace vorloop::orchestrator

@@ -7,6 +7,7 @@ add_library(vorloop_transport STATIC
   histogram.cpp
   step_server.cpp
   server_process.cpp
+  shm_cleanup.cpp
   transport_config.cpp)
 add_library(vorloop::transport ALIAS vorloop_transport)
 target_include_directories(vorloop_transport PUBLIC ${PROJECT_SOURCE_DIR})

@@ -259,9 +259,15 @@ Barrier::Barrier(std::vector<ServerLink*> links, BarrierOptions opts)
   shutdown_ = links_[0]->participant_.MakeWriter<msg::Shutdown>(topics::kShutdown);
   timings_.wait.resize(links_.size());
   timings_.compute.resize(links_.size());
-  for (ServerLink* l : links_) {
+  exited_at_ns_ = std::make_unique<std::atomic<int64_t>[]>(links_.size());
+  for (size_t i = 0; i < links_.size(); ++i) {
+    ServerLink* l = links_[i];
+    exited_at_ns_[i].store(0);
     waitset_.attach_condition(l->result_condition());
-    if (l->process_ != nullptr) pidfds_.push_back(l->process_->pidfd());
+    if (l->process_ != nullptr) {
+      pidfds_.push_back(l->process_->pidfd());
+      pidfd_link_.push_back(i);
+    }
   }
   waitset_.attach_condition(process_exited_);
   if (!pidfds_.empty()) {
@@ -294,6 +300,9 @@ void Barrier::WatchProcesses() {
     for (size_t i = 1; i < fds.size(); ++i) {
       if (fds[i].revents != 0) {
         fds[i].fd = -1;  // poll ignores negative fds: report each exit once
+        exited_at_ns_[pidfd_link_[i - 1]].store(
+            std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
+                .count());
         process_exited_.set_trigger_value(true);
       }
     }
@@ -301,20 +310,34 @@ void Barrier::WatchProcesses() {
 }
 
 void Barrier::Sleep(Clock::time_point deadline) {
+  const auto before = Clock::now();
   dds::ConditionSeq active;
-  waitset_.wait(active, ToDdsDuration(deadline - Clock::now()));
+  waitset_.wait(active, ToDdsDuration(deadline - before));
   if (process_exited_.get_trigger_value()) process_exited_.set_trigger_value(false);
+  NoteStall(std::max(before, deadline));
 }
 
-std::string Barrier::CheckAlive(size_t i) {
+// Called with the latest time this thread should have been running again. A wake-up much later
+// than that means this whole process did not run (SIGSTOP, swapped out, a starved machine).
+void Barrier::NoteStall(Clock::time_point planned) {
+  const auto now = Clock::now();
+  if (now - planned < kStallSlack) return;
+  self_stall_ += now - planned;
+  // Our own receive threads were frozen too: give them time to deliver what arrived meanwhile.
+  stall_grace_until_ = now + kStallGrace;
+}
+
+std::string Barrier::CheckAlive(size_t i, std::string* server) {
   ServerLink& l = *links_[i];
+  *server = l.name_;
   const std::string window = std::to_string(next_window_);
   if (l.process_ != nullptr) {
-    if (const auto st = l.process_->Poll()) {
-      return "server '" + l.name_ + "' (pid " + std::to_string(l.process_->pid()) +
-             ") died during window " + window + ": " + st->Describe() +
-             "; last status: " + l.LastStatusText();
-    }
+    if (l.process_->Poll()) return DeathReport(server);
+    // A local process that still runs is late at worst, whatever DDS says (a frozen process
+    // also stops asserting liveliness): it is reported at the reply timeout with its state.
+    static_cast<void>(l.result_matched_writers());  // read: re-arms the WaitSet
+    static_cast<void>(l.result_alive_writers());
+    return {};
   }
   const int matched = l.result_matched_writers();
   const int alive = l.result_alive_writers();
@@ -326,9 +349,56 @@ std::string Barrier::CheckAlive(size_t i) {
   }
   if (l.seen_alive_ && alive == 0) {
     return "server '" + l.name_ + "' lost DDS liveliness during window " + window +
-           "; last status: " + l.LastStatusText();
+           " (no sign of life within its lease)" + "; last status: " + l.LastStatusText();
   }
   return {};
+}
+
+// The first server process that exited (the watcher thread's time stamps order them: a server
+// that exits because another one died must not be blamed), then the others that exited too.
+std::string Barrier::DeathReport(std::string* server) {
+  size_t first = links_.size();
+  int64_t first_ns = INT64_MAX;
+  for (size_t i = 0; i < links_.size(); ++i) {
+    ChildProcess* p = links_[i]->process_;
+    if (p == nullptr || !p->Poll()) continue;
+    const int64_t at = exited_at_ns_[i].load();
+    const int64_t key = at != 0 ? at : INT64_MAX - 1;  // seen by Poll before the watcher
+    if (first == links_.size() || key < first_ns) {
+      first = i;
+      first_ns = key;
+    }
+  }
+  if (first == links_.size()) return {};
+  const ServerLink& l = *links_[first];
+  *server = l.name_;
+  std::string s = "server '" + l.name_ + "' (pid " + std::to_string(l.process_->pid()) +
+                  ") died during window " + std::to_string(next_window_) + ": " +
+                  l.process_->Poll()->Describe() + "; last status: " + l.LastStatusText();
+  for (size_t i = 0; i < links_.size(); ++i) {
+    ChildProcess* p = links_[i]->process_;
+    if (i == first || p == nullptr || !p->Poll()) continue;
+    s += "; after it, server '" + links_[i]->name_ + "' (pid " + std::to_string(p->pid()) + ") " +
+         p->Poll()->Describe() + " (see its log)";
+  }
+  return s;
+}
+
+// The reply timeout has passed for server l: what is known about why.
+std::string Barrier::LateReport(const ServerLink& l, uint64_t window) const {
+  std::string s = "server '" + l.name_ + "'";
+  if (l.process_ != nullptr) s += " (pid " + std::to_string(l.process_->pid()) + ")";
+  s += " did not complete window " + std::to_string(window) + " within " + Ms(opts_.reply_timeout);
+  if (l.process_ != nullptr) {
+    const std::string state = l.process_->RunState();
+    if (!state.empty()) s += ": its process is " + state;
+  }
+  s += "; last status: " + l.LastStatusText();
+  if (self_stall_ > std::chrono::nanoseconds::zero()) {
+    s += "; note: the orchestrator itself did not run for " + Ms(self_stall_) +
+         " of this window (stopped or starved), so part of the delay is its own";
+  }
+  return s;
 }
 
 BarrierResult Barrier::WaitReady() {
@@ -432,6 +502,8 @@ BarrierResult Barrier::Send(uint64_t window) {
                         : "expected window " + std::to_string(next_window_))};
   }
   send_start_ = Clock::now();
+  self_stall_ = std::chrono::nanoseconds::zero();
+  stall_grace_until_ = {};
   const auto duration_ns = static_cast<uint64_t>(opts_.window_duration.count());
   for (ServerLink* l : links_) {
     l->done_at_ = {};
@@ -462,6 +534,7 @@ BarrierResult Barrier::Wait(uint64_t window) {
   const auto wait_start = Clock::now();
   // The reply timeout counts from the end of Send: the caller's own work in between is part of it.
   const auto deadline = sent_at_ + opts_.reply_timeout;
+  NoteStall(deadline);  // the caller's work outlasted the timeout: that delay is ours
   const auto fail = [this](BarrierResult r) {
     failed_ = true;
     in_flight_ = false;
@@ -492,17 +565,21 @@ BarrierResult Barrier::Wait(uint64_t window) {
         ++done;
         continue;
       }
-      std::string dead = CheckAlive(i);
-      if (!dead.empty()) return fail({false, window, l.name_, std::move(dead)});
+      std::string server;
+      std::string dead = CheckAlive(i, &server);
+      if (!dead.empty()) return fail({false, window, std::move(server), std::move(dead)});
     }
     if (done == links_.size()) break;
-    if (Clock::now() >= deadline) {
+    const auto now = Clock::now();
+    if (now >= deadline) {
+      // After a stall of this process, its receive threads deliver late: wait for them a little.
+      if (now < stall_grace_until_) {
+        Sleep(stall_grace_until_);
+        continue;
+      }
       for (ServerLink* l : links_) {
         if (l->done_at_ != Clock::time_point{}) continue;
-        return fail({false, window, l->name_,
-                     "server '" + l->name_ + "' did not complete window " + std::to_string(window) +
-                         " within " + Ms(opts_.reply_timeout) +
-                         "; last status: " + l->LastStatusText()});
+        return fail({false, window, l->name_, LateReport(*l, window)});
       }
     }
     Sleep(deadline);

@@ -22,6 +22,7 @@
 // touches nothing else.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <memory>
@@ -245,8 +246,20 @@ class Barrier {
   std::string TimingsJson() const;
 
  private:
-  // Checks server i's process and DDS state; returns a failure detail or "".
-  std::string CheckAlive(size_t i);
+  // Checks server i's process and DDS state; returns a failure detail or "" (and in *server the
+  // server to blame, which is not always i: see DeathReport).
+  std::string CheckAlive(size_t i, std::string* server);
+  // If a watched server process exited: the report naming the first one that exited, and in
+  // *server its name; else "".
+  std::string DeathReport(std::string* server);
+  // The reply timeout message for server l: its process state, and the orchestrator's own stall.
+  std::string LateReport(const ServerLink& l, uint64_t window) const;
+  // Records a stall of this process if it runs again much later than `planned` (see Wait).
+  void NoteStall(std::chrono::steady_clock::time_point planned);
+  // A wake-up this much later than planned is a stall of this process, not scheduling noise.
+  static constexpr std::chrono::milliseconds kStallSlack{200};
+  // After a stall, the reply timeout is extended by this (our receive threads were frozen too).
+  static constexpr std::chrono::milliseconds kStallGrace{1000};
   /// Sleeps in the WaitSet until a result, a discovery change, a process exit or `deadline`.
   void Sleep(std::chrono::steady_clock::time_point deadline);
   void ClearStatuses();  // reads the discovery statuses so that the WaitSet does not stay awake
@@ -262,6 +275,14 @@ class Barrier {
   dds::WaitSet waitset_;
   dds::GuardCondition process_exited_;
   std::vector<int> pidfds_;
+  std::vector<size_t> pidfd_link_;  // the link of each pidfd
+  // Per link: when the watcher saw its process exit (steady_clock ns since epoch), 0 = not yet.
+  // Written by the watcher thread, read by the owner.
+  std::unique_ptr<std::atomic<int64_t>[]> exited_at_ns_;
+  // This window: how long this process did not run (see NoteStall), and until when the reply
+  // timeout is extended because of it.
+  std::chrono::nanoseconds self_stall_{0};
+  std::chrono::steady_clock::time_point stall_grace_until_{};
   int stop_fd_{-1};  // eventfd that ends the watcher thread
   std::thread watcher_;
   BarrierTimings timings_;

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 
@@ -102,6 +103,7 @@ ChildProcess::ChildProcess(const ChildSpec& spec) : name_(spec.executable.filena
       if (::prctl(PR_SET_PDEATHSIG, SIGKILL) != 0) ChildFail(pipe_fds[1], errno);
       if (::getppid() != parent) ChildFail(pipe_fds[1], ESRCH);  // parent already gone
     }
+    if (spec.own_process_group && ::setpgid(0, 0) != 0) ChildFail(pipe_fds[1], errno);
     if (out_fd >= 0 && ::dup2(out_fd, STDOUT_FILENO) < 0) ChildFail(pipe_fds[1], errno);
     if (err_fd >= 0 && ::dup2(err_fd, STDERR_FILENO) < 0) ChildFail(pipe_fds[1], errno);
     ::execve(argv[0], argv.data(), envp.data());
@@ -165,6 +167,37 @@ std::optional<ExitStatus> ChildProcess::WaitFor(std::chrono::nanoseconds timeout
     pollfd p{pidfd_, POLLIN, 0};
     ::poll(&p, 1, static_cast<int>(std::min<int64_t>(left.count() + 1, 60'000)));
   }
+}
+
+std::string ChildProcess::RunState() const {
+  if (status_) return "";
+  char path[64];
+  std::snprintf(path, sizeof path, "/proc/%d/stat", static_cast<int>(pid_));
+  const int fd = ::open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return "";
+  char buf[512];
+  const ssize_t n = ::read(fd, buf, sizeof buf - 1);
+  ::close(fd);
+  if (n <= 0) return "";
+  buf[n] = '\0';
+  // "pid (comm) S ...": comm may contain spaces and parentheses, the state follows the last ')'.
+  const char* close = std::strrchr(buf, ')');
+  if (close == nullptr || close[1] != ' ' || close[2] == '\0') return "";
+  switch (close[2]) {
+    case 'T':
+    case 't':
+      return "stopped (SIGSTOP or a debugger)";
+    case 'R':
+      return "running";
+    case 'S':
+    case 'I':
+      return "sleeping";
+    case 'D':
+      return "in uninterruptible sleep (D)";
+    case 'Z':
+      return "exited (not yet reaped)";
+  }
+  return std::string("in state ") + close[2];
 }
 
 void ChildProcess::Signal(int sig) {

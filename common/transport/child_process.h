@@ -37,6 +37,9 @@ struct ChildSpec {
   /// The child gets SIGKILL if the thread that started it dies (PR_SET_PDEATHSIG): a crashed
   /// orchestrator leaves no orphans on this host, whatever DDS notices.
   bool kill_with_parent{true};
+  /// The child leads a process group of its own (setpgid): a terminal's Ctrl-C, which signals
+  /// the whole foreground group, then reaches only the parent, which stops the child cleanly.
+  bool own_process_group{false};
 };
 
 class ChildProcess {
@@ -58,6 +61,10 @@ class ChildProcess {
   std::optional<ExitStatus> Poll();
   /// Waits up to `timeout` for the child to exit.
   std::optional<ExitStatus> WaitFor(std::chrono::nanoseconds timeout);
+  /// What the kernel says the running child is doing (/proc/<pid>/stat), for reports:
+  /// "stopped (SIGSTOP or a debugger)", "running", "sleeping", "in uninterruptible sleep (D)",
+  /// or "" if it has exited or cannot be read.
+  std::string RunState() const;
   /// Sends `sig` if the child has not been reaped yet.
   void Signal(int sig);
   /// SIGTERM, wait up to `grace`, then SIGKILL and wait. Returns the final status.

@@ -58,6 +58,14 @@ Participant::Participant(const TransportConfig& cfg, std::string_view name) : cf
          cfg.profiles_xml.string() + "' (expected e.g. 'shm' or 'udp_loopback')");
   }
   qos.name(std::string(name));
+  if (cfg.peer_lease.count() > 0) {
+    auto& discovery = qos.wire_protocol().builtin.discovery_config;
+    discovery.leaseDuration = ToDdsDuration(cfg.peer_lease);
+    // Announce at least 4 times per lease, but not more often than the profile does.
+    const Duration quarter = ToDdsDuration(cfg.peer_lease / 4);
+    if (quarter < discovery.leaseDuration_announcementperiod)
+      discovery.leaseDuration_announcementperiod = quarter;
+  }
   participant_ = factory->create_participant(static_cast<dds::DomainId_t>(cfg.domain_id), qos);
   if (participant_ == nullptr) {
     Fail("could not create DDS participant '" + std::string(name) + "' on domain " +
@@ -107,6 +115,12 @@ dds::DataWriter* Participant::CreateWriter(dds::Topic* topic, std::string_view p
     Fail("DDS data_writer profile '" + p + "' (topic '" + topic->get_name() +
          "') is not defined in '" + cfg_.profiles_xml.string() + "'");
   }
+  if (cfg_.peer_lease.count() > 0) {
+    qos.liveliness().lease_duration = ToDdsDuration(cfg_.peer_lease);
+    const Duration quarter = ToDdsDuration(cfg_.peer_lease / 4);
+    if (quarter < qos.liveliness().announcement_period)
+      qos.liveliness().announcement_period = quarter;
+  }
   dds::DataWriter* w = publisher_->create_datawriter(topic, qos);
   if (w == nullptr) {
     Fail("could not create DDS writer on topic '" + topic->get_name() + "' with profile '" + p +
@@ -122,6 +136,10 @@ dds::DataReader* Participant::CreateReader(dds::Topic* topic, std::string_view p
     Fail("DDS data_reader profile '" + p + "' (topic '" + topic->get_name() +
          "') is not defined in '" + cfg_.profiles_xml.string() + "'");
   }
+  // A reader requests no lease (any offered lease is compatible); it still notices a writer that
+  // stays silent for the writer's own lease.
+  if (cfg_.peer_lease.count() > 0)
+    qos.liveliness().lease_duration = eprosima::fastrtps::c_TimeInfinite;
   dds::DataReader* r = subscriber_->create_datareader(topic, qos);
   if (r == nullptr) {
     Fail("could not create DDS reader on topic '" + topic->get_name() + "' with profile '" + p +

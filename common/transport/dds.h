@@ -59,6 +59,12 @@ struct TransportConfig {
   std::string latched_reader_profile{"vl_latched"};
   std::string state_writer_profile{"vl_state"};  // vl/<server>/state_* (saved state, chunked)
   std::string state_reader_profile{"vl_state"};
+  /// How long a silent peer still counts as present (0 = the profiles' leases). If set, it
+  /// replaces the participant lease (discovery) and every writer's liveliness lease, and every
+  /// reader accepts any writer lease: a process that is frozen (SIGSTOP, swapped out, a debugger)
+  /// for less than this is not declared gone by its peers. The orchestrator sets it from
+  /// barrier_timeout_ms, in its own participant and in its servers' (--peer-lease-ms).
+  std::chrono::milliseconds peer_lease{0};
 };
 
 /// Converts a DDS duration to nanoseconds and back (saturating at DDS's "infinite").

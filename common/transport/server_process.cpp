@@ -9,6 +9,7 @@ TransportConfig TransportConfigFor(const ServerArgs& args) {
   tc.domain_id = args.domain_id;
   tc.profiles_xml = args.profiles_xml;
   tc.participant_profile = args.participant_profile;
+  tc.peer_lease = std::chrono::milliseconds(args.peer_lease_ms);
   return tc;
 }
 

@@ -1,7 +1,7 @@
 # End-to-end tests: the orchestrator binary with real server processes over real Fast DDS.
 vorloop_add_tf_plugin(vl_tf_test_wrong_port_type SOURCES wrong_port_type_plugin.c)
 
-foreach(t closed_loop learning checkpoint)
+foreach(t closed_loop learning checkpoint faults)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
