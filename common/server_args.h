@@ -4,7 +4,8 @@
 // it with ParseServerArgs(), so the two can never disagree on a flag.
 //
 //   --serve --name NAME --run-id N --domain D --profiles FILE --participant-profile P
-//   --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S] [--security DIR]
+//   --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S]
+//   [--peer-lease-ms MS] [--security DIR]
 #pragma once
 
 #include <cstdint>
@@ -21,12 +22,15 @@ struct ServerArgs {
   int domain_id{0};                    // DDS domain 0..232
   std::filesystem::path profiles_xml;  // Fast DDS XML profiles
   std::string participant_profile{"shm"};
-  std::filesystem::path config;   // the room's own config file
-  std::optional<uint64_t> seed;   // overrides the config's seed
-  std::filesystem::path urdf;     // body only: overrides the config's URDF
-  std::filesystem::path out_dir;  // where the server writes its final files (may be empty)
-  int64_t idle_timeout_s{60};     // exit if no request arrives for this long (backstop)
+  std::filesystem::path config;        // the room's own config file
+  std::optional<uint64_t> seed;        // overrides the config's seed
+  std::filesystem::path urdf;          // body only: overrides the config's URDF
+  std::filesystem::path out_dir;       // where the server writes its final files (may be empty)
+  int64_t idle_timeout_s{60};          // exit if no request arrives for this long (backstop)
   std::filesystem::path security_dir;  // DDS-Security material ("" = off; identity = name)
+  /// How long a silent peer still counts as present (TransportConfig::peer_lease); 0 = the
+  /// profiles' leases. The orchestrator passes its barrier timeout plus a margin.
+  int64_t peer_lease_ms{0};
 
   std::vector<std::string> ToArgs() const;
 };

@@ -65,6 +65,12 @@ struct TransportConfig {
   std::string security_identity;
   // Topics for outside tools (rt/icub/joints, rt/clock): writes never block the loop.
   std::string observer_writer_profile{"vl_observer"};
+  /// How long a silent peer still counts as present (0 = the profiles' leases). If set, it
+  /// replaces the participant lease (discovery) and every writer's liveliness lease, and every
+  /// reader accepts any writer lease: a process that is frozen (SIGSTOP, swapped out, a debugger)
+  /// for less than this is not declared gone by its peers. The orchestrator sets it from
+  /// barrier_timeout_ms, in its own participant and in its servers' (--peer-lease-ms).
+  std::chrono::milliseconds peer_lease{0};
 };
 
 /// The DDS partition of run `run_id`: "vorloop.run.<run_id>" (decimal). Every lockstep endpoint of

@@ -11,6 +11,7 @@ TransportConfig TransportConfigFor(const ServerArgs& args) {
   tc.participant_profile = args.participant_profile;
   tc.security_dir = args.security_dir;
   tc.security_identity = args.name;
+  tc.peer_lease = std::chrono::milliseconds(args.peer_lease_ms);
   return tc;
 }
 

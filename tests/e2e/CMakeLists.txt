@@ -6,7 +6,7 @@ add_executable(vl_test_rogue_participant rogue_participant.cpp)
 target_link_libraries(vl_test_rogue_participant PRIVATE vorloop::transport vorloop::build_flags
                                                         nlohmann_json::nlohmann_json)
 
-foreach(t closed_loop learning checkpoint security)
+foreach(t closed_loop learning checkpoint security faults)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
