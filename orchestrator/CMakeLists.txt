@@ -11,12 +11,30 @@ add_library(vorloop_orchestrator STATIC
   experiments/experiments.cpp
   experiments/rvor.cpp
   experiments/tracking.cpp
+  recording/recorder.cpp
+  recording/run_recording.cpp
+  recording/tools.cpp
+  replay.cpp
+  ${CMAKE_CURRENT_BINARY_DIR}/recording/idl_texts.cpp
   closed_loop.cpp)
 add_library(vorloop::orchestrator ALIAS vorloop_orchestrator)
+# The recording's schemas: the IDL texts of idl/, embedded at build time.
+set(vl_idl_texts ${CMAKE_CURRENT_BINARY_DIR}/recording/idl_texts.cpp)
+add_custom_command(
+  OUTPUT ${vl_idl_texts}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${vl_idl_texts}
+          -DVORLOOP_IDL=${PROJECT_SOURCE_DIR}/idl/vorloop_msgs.idl
+          -DROS2_IDL=${PROJECT_SOURCE_DIR}/idl/ros2/sensor_msgs_JointState.idl
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/recording/embed_idl.cmake
+  DEPENDS ${PROJECT_SOURCE_DIR}/idl/vorloop_msgs.idl
+          ${PROJECT_SOURCE_DIR}/idl/ros2/sensor_msgs_JointState.idl
+          ${CMAKE_CURRENT_SOURCE_DIR}/recording/embed_idl.cmake
+  COMMENT "embedding idl/*.idl as the recording's schemas"
+  VERBATIM)
 target_include_directories(vorloop_orchestrator PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(vorloop_orchestrator
   PUBLIC vorloop::common vorloop::msgs vorloop::transport vorloop::tf vorloop::tf_host
-         vorloop::brain_service vorloop::body_service nlohmann_json::nlohmann_json
+         vorloop::brain_service vorloop::body_service vorloop::mcap nlohmann_json::nlohmann_json
   PRIVATE vorloop::build_flags)
 
 add_executable(orchestrator main.cpp)

@@ -27,6 +27,7 @@
 #include "orchestrator/checkpoint.h"
 #include "orchestrator/experiments/experiments.h"
 #include "orchestrator/participants.h"
+#include "orchestrator/recording/run_recording.h"
 #include "orchestrator/tf_chain.h"
 #include "vorloop/version.h"
 
@@ -128,7 +129,8 @@ std::string TfConfigHash(const ExperimentConfig& c) {
 void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
                 uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
                 int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
-                LoopTimings* timings, int64_t* next_window) {
+                LoopTimings* timings, int64_t* next_window,
+                const std::function<bool(uint64_t)>& replace_tfs) {
   for (uint64_t k = first; k < last; ++k) {
     *next_window = static_cast<int64_t>(k);
     for (const auto& o : obs) o->BeforeWindow(k);  // 0
@@ -138,7 +140,8 @@ void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<
     timings->overhead.Record(step.round_trip - step.max_compute);
 
     const auto tf_start = Clock::now();
-    if (!tfs.Run(run_id, k, static_cast<int64_t>(k) * window_ns))  // 2
+    const bool replayed = replace_tfs && replace_tfs(k);  // replay as tfs: recorded inputs k+1
+    if (!replayed && !tfs.Run(run_id, k, static_cast<int64_t>(k) * window_ns))  // 2
       throw std::runtime_error("transfer functions: " + tfs.error());
     timings->tf.Record(Clock::now() - tf_start);
 
@@ -191,6 +194,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   LoopTimings timings;
   transport::LogHistogram checkpoint_hist, checkpoint_collect_hist;  // total; states gathered
   std::unique_ptr<LinkSet> links;
+  std::unique_ptr<recording::Recorder> recorder;
   std::unique_ptr<RunContext> ctx;
   std::vector<std::unique_ptr<RunObserver>> observers;
   uint64_t first = 0;
@@ -206,7 +210,8 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       k = static_cast<int64_t>(first);
     }
     links = std::make_unique<LinkSet>(
-        config, LaunchOptions{run_id, config.seed, options.bin_dir, options.out_dir, resume});
+        config, LaunchOptions{run_id, config.seed, options.bin_dir, options.out_dir, resume,
+                              options.replace_participant});
     for (std::size_t i = 0; i < links->links().size(); ++i) {
       summary["participants"][i]["config_sha256"] = links->links()[i]->config_sha256();
       summary["participants"][i]["where"] = links->links()[i]->where();
@@ -241,6 +246,16 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       WriteCheckpoint(checkpoints, out);
       checkpoint_hist.Record(Clock::now() - c0);
       checkpoint_collect_hist.Record(c1 - c0);
+      if (recorder)
+        recorder->Event(next, nlohmann::json{{"event", "checkpoint"},
+                                             {"window", next},
+                                             {"trial", trial},
+                                             {"name", "trial-" + std::to_string(trial)}}
+                                  .dump());
+    };
+    const auto at_trial_end = [&](int trial, uint64_t next) {
+      checkpoint(trial, next);
+      if (recorder) recorder->Flush();  // a crash loses at most the current trial
     };
 
     if (resume) {
@@ -265,9 +280,21 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
                << first << "\n";
     }
 
+    links->AddTap(options.tap);
+    if (options.record) {
+      recorder = recording::StartRecording(config, options, *links, run_id);
+      links->AddTap(recorder.get());
+      summary["recording"] = recorder->path().string();
+    }
     ctx->loop_start = Clock::now();
     RunWindows(*links, tfs, observers, run_id, first, static_cast<uint64_t>(n_windows),
-               config.windows_per_trial, config.window_ns, checkpoint, &timings, &k);
+               config.windows_per_trial, config.window_ns, at_trial_end, &timings, &k,
+               options.replace_tfs);
+    if (recorder) {
+      recorder->Event(static_cast<uint64_t>(n_windows),
+                      nlohmann::json{{"event", "run_end"}, {"window", n_windows}}.dump());
+      recorder->Close();
+    }
     outcome.completed = true;
     outcome.windows_done = n_windows;
     summary["status"] = "completed";
@@ -279,6 +306,16 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     summary["aborted_window"] = k;
     summary["error"] = outcome.error;
     progress << "run aborted at window " << k << ": " << outcome.error << "\n" << std::flush;
+  }
+  if (recorder) {  // an aborted run's recording is still closed as a complete file if possible
+    try {
+      if (!outcome.completed) recorder->Close();
+    } catch (const std::exception& e) {
+      summary["recording_error"] = e.what();
+    }
+    summary["recording_messages"] = recorder->message_count();
+    summary["recording_bytes"] = recorder->bytes_written();
+    summary["recording_seconds"] = std::chrono::duration<double>(recorder->busy()).count();
   }
 
   // Clean-up never loses the summary: each step that can fail records why instead of throwing.
@@ -320,6 +357,14 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
                          {"fast_dds", "2.9 (Debian)"},
                          {"simbody", "3.7 (Debian)"},
                          {"compiler", __VERSION__}};
+  if (options.summary_replay) {
+    try {
+      summary["replay"] = nlohmann::json::parse(options.summary_replay());
+      summary["replay_mismatches"] = summary["replay"]["replay_mismatches"];
+    } catch (const std::exception& e) {
+      summary["replay"] = std::string("unavailable: ") + e.what();
+    }
+  }
   const RunEnd end{outcome.completed, outcome.windows_done};
   for (auto& o : observers) {
     try {

@@ -16,6 +16,9 @@
 
 namespace vorloop::orchestrator {
 
+class Link;
+class StepTap;
+
 struct RunOptions {
   std::filesystem::path out_dir;    // the run directory (created)
   std::filesystem::path bin_dir;    // brain_server, body_server
@@ -23,6 +26,16 @@ struct RunOptions {
   bool progress{true};              // a line per trial on the progress stream
   int checkpoint_every{0};          // trials between checkpoints (0 = none)
   std::string resume_from;          // a checkpoint in out_dir/checkpoints ("" = a new run)
+  bool record{true};                // out_dir/recording.mcap (docs/recording.md)
+  std::string command_line;         // for the recording's provenance
+  std::string git_revision;         // "" = unknown
+  // Replay (orchestrator/replay.h): participants replaced by the recording, the TFs replaced by
+  // the recorded inputs (called instead of TfChain::Run after window k), a tap that compares,
+  // and a JSON object text for summary.json's "replay" field (called at the end).
+  std::function<std::unique_ptr<Link>(const ParticipantSpec&)> replace_participant;
+  std::function<bool(uint64_t)> replace_tfs;  // false: run the TFs (past the recording)
+  StepTap* tap{nullptr};
+  std::function<std::string()> summary_replay;
 };
 
 struct RunOutcome {
@@ -31,7 +44,9 @@ struct RunOutcome {
   std::string error;        // complete message if !completed
 };
 
+class Link;
 class LinkSet;
+class StepTap;
 class TfChain;
 class RunObserver;
 
@@ -46,7 +61,8 @@ struct LoopTimings {
 void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
                 uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
                 int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
-                LoopTimings* timings, int64_t* next_window);
+                LoopTimings* timings, int64_t* next_window,
+                const std::function<bool(uint64_t)>& replace_tfs = {});
 
 /// The hash a checkpoint must match to be resumed by `config`: the experiment config's text,
 /// the seed and the trial count (launchers may differ: results do not depend on them).

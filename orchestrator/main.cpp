@@ -14,6 +14,9 @@
 #include "orchestrator/checkpoint.h"
 #include "orchestrator/closed_loop.h"
 #include "orchestrator/experiment_config.h"
+#include "orchestrator/recording/run_recording.h"
+#include "orchestrator/recording/tools.h"
+#include "orchestrator/replay.h"
 #include "transfer_functions/host/plugin_host.h"
 #include "vorloop/version.h"
 
@@ -21,10 +24,17 @@ namespace {
 
 namespace fs = std::filesystem;
 
+std::string g_command_line;  // for the recording's provenance
+
 constexpr const char* kUsage =
     "usage: orchestrator run CONFIG [--out DIR] [--seed N] [--trials N] [--in-process]\n"
-    "                           [--checkpoint-every N] [--no-figures] [--quiet]\n"
+    "                           [--checkpoint-every N] [--no-figures] [--no-record] [--quiet]\n"
     "       orchestrator resume DIR [--checkpoint trial-K] [--quiet]\n"
+    "       orchestrator inspect REC [--json] | export REC --topic T [--csv] | recover REC [--out "
+    "F]\n"
+    "       orchestrator replay REC --as body|brain|tfs [--out DIR] [--from K] [--to K] [--rate "
+    "X]\n"
+    "                           [--config FILE] [--in-process] [--quiet]\n"
     "       orchestrator --version\n"
     "  run     Runs the experiment CONFIG (e.g. configs/experiments/rvor.yaml): launches its\n"
     "          participants (brain_server, body_server), advances them in 10 ms windows, "
@@ -35,8 +45,13 @@ constexpr const char* kUsage =
     "          --in-process        every participant inside this process (no DDS)\n"
     "          --checkpoint-every N  the complete state every N trials, in "
     "DIR/checkpoints/trial-K\n"
+    "          --no-record         no DIR/recording.mcap (docs/recording.md)\n"
     "  resume  Continues the run in DIR from its newest checkpoint (or --checkpoint trial-K) with\n"
-    "          the same config, seed and options, into the same directory, and finishes it.\n";
+    "          the same config, seed and options, into the same directory, and finishes it.\n"
+    "  inspect / export / recover  a run's recording.mcap (docs/recording.md)\n"
+    "  replay  Runs the recording's experiment with one side (a participant, or the TFs) replaced\n"
+    "          by the recording and compares every live message with the recorded one\n"
+    "          (exit 0: no mismatches, 3: mismatches; summary.json \"replay\").\n";
 
 template <class T>
 bool ParseNumber(const std::string& s, T* v) {
@@ -49,7 +64,7 @@ struct Invocation {
   fs::path config;
   std::optional<uint64_t> seed;
   std::optional<int> trials;
-  bool in_process{false}, figures{true}, quiet{false};
+  bool in_process{false}, figures{true}, quiet{false}, record{true};
   int checkpoint_every{0};
   fs::path out_dir;
   std::string checkpoint;  // resume only
@@ -59,7 +74,8 @@ nlohmann::json ToJson(const Invocation& v) {
   nlohmann::json j = {{"config", v.config.string()},
                       {"in_process", v.in_process},
                       {"figures", v.figures},
-                      {"checkpoint_every", v.checkpoint_every}};
+                      {"checkpoint_every", v.checkpoint_every},
+                      {"record", v.record}};
   if (v.seed) j["seed"] = *v.seed;
   if (v.trials) j["trials"] = *v.trials;
   return j;
@@ -90,6 +106,9 @@ int Run(const Invocation& inv, bool resume) {
   options.plot_tool = fs::path(VL_SOURCE_DIR) / "tools" / "plot_run.py";
   options.progress = !inv.quiet;
   options.checkpoint_every = inv.checkpoint_every;
+  options.record = inv.record;
+  options.command_line = g_command_line;
+  options.git_revision = vorloop::orchestrator::recording::GitRevision(VL_SOURCE_DIR);
   if (resume) {
     options.resume_from =
         inv.checkpoint.empty()
@@ -126,6 +145,85 @@ int Run(const Invocation& inv, bool resume) {
   return outcome.completed ? 0 : 1;
 }
 
+/// orchestrator inspect|export|recover REC ... (docs/recording.md); -1 if args are not one.
+int RecordingTool(const std::vector<std::string>& args) {
+  const std::string& cmd = args[0];
+  if (cmd != "inspect" && cmd != "export" && cmd != "recover") return -1;
+  const fs::path rec = args[1];
+  bool json = false;
+  std::string topic;
+  fs::path out;
+  for (std::size_t i = 2; i < args.size(); ++i) {
+    if (cmd == "inspect" && args[i] == "--json") {
+      json = true;
+    } else if (cmd == "export" && args[i] == "--csv") {  // the only format
+    } else if (cmd == "export" && args[i] == "--topic" && i + 1 < args.size()) {
+      topic = args[++i];
+    } else if (cmd == "recover" && args[i] == "--out" && i + 1 < args.size()) {
+      out = args[++i];
+    } else {
+      std::cerr << "error: " << cmd << ": unknown argument '" << args[i] << "'\n" << kUsage;
+      return 2;
+    }
+  }
+  namespace rec_tools = vorloop::orchestrator::recording;
+  if (cmd == "inspect") return rec_tools::InspectMain(rec, json, std::cout, std::cerr);
+  if (cmd == "recover") return rec_tools::RecoverMain(rec, out, std::cout, std::cerr);
+  if (topic.empty()) {
+    std::cerr << "error: export needs --topic T (see orchestrator inspect " << rec.string()
+              << ")\n";
+    return 2;
+  }
+  return rec_tools::ExportMain(rec, topic, std::cout, std::cerr);
+}
+
+int Replay(const std::vector<std::string>& args) {
+  vorloop::orchestrator::ReplayArgs a;
+  a.recording = args[1];
+  for (std::size_t i = 2; i < args.size(); ++i) {
+    const std::string& k = args[i];
+    const bool has = i + 1 < args.size();
+    if (k == "--as" && has) {
+      a.as = args[++i];
+    } else if (k == "--out" && has) {
+      a.out_dir = args[++i];
+    } else if (k == "--config" && has) {
+      a.config = fs::absolute(args[++i]);
+    } else if ((k == "--from" || k == "--to") && has) {
+      int64_t v = 0;
+      if (!ParseNumber(args[++i], &v) || v < 0) {
+        std::cerr << "error: " << k << " needs a window index >= 0\n";
+        return 2;
+      }
+      (k == "--from" ? a.from : a.to) = v;
+    } else if (k == "--rate" && has) {
+      try {
+        a.rate = std::stod(args[++i]);
+      } catch (const std::exception&) {
+        a.rate = -1;
+      }
+      if (!(a.rate > 0)) {
+        std::cerr << "error: --rate needs a positive factor of real time\n";
+        return 2;
+      }
+    } else if (k == "--in-process") {
+      a.in_process = true;
+    } else if (k == "--quiet") {
+      a.quiet = true;
+    } else {
+      std::cerr << "error: replay: unknown argument '" << k << "'\n" << kUsage;
+      return 2;
+    }
+  }
+  if (a.as.empty()) {
+    std::cerr << "error: replay needs --as body|brain|tfs\n";
+    return 2;
+  }
+  const fs::path bin_dir = fs::canonical("/proc/self/exe").parent_path();
+  return vorloop::orchestrator::ReplayMain(
+      a, bin_dir, fs::path(VL_SOURCE_DIR) / "tools" / "plot_run.py", std::cerr);
+}
+
 int Resume(const std::vector<std::string>& args) {
   Invocation inv;
   inv.out_dir = args[1];
@@ -153,6 +251,7 @@ int Resume(const std::vector<std::string>& args) {
     inv.in_process = j.at("in_process").get<bool>();
     inv.figures = j.at("figures").get<bool>();
     inv.checkpoint_every = j.at("checkpoint_every").get<int>();
+    inv.record = j.value("record", true);
   } catch (const std::exception& e) {
     std::cerr << "error: " << run_json.string() << ": " << e.what() << "\n";
     return 2;
@@ -164,11 +263,18 @@ int Resume(const std::vector<std::string>& args) {
 
 int main(int argc, char** argv) {
   const std::vector<std::string> args(argv + 1, argv + argc);
+  for (int i = 0; i < argc; ++i) {
+    if (i > 0) g_command_line.push_back(' ');
+    g_command_line.append(argv[i]);
+  }
   if (args.size() == 1 && args[0] == "--version") {
     std::cout << VL_SOFTWARE_VERSION << "\n";
     return 0;
   }
   if (args.size() >= 2 && args[0] == "resume") return Resume(args);
+  if (args.size() >= 2 && args[0] == "replay") return Replay(args);
+  if (args.size() >= 2)
+    if (const int rc = RecordingTool(args); rc >= 0) return rc;
   if (args.size() < 2 || args[0] != "run") {
     std::cerr << kUsage;
     return 2;
@@ -221,6 +327,8 @@ int main(int argc, char** argv) {
       inv.checkpoint_every = t;
     } else if (a == "--in-process") {
       inv.in_process = true;
+    } else if (a == "--no-record") {
+      inv.record = false;
     } else if (a == "--no-figures") {
       inv.figures = false;
     } else if (a == "--quiet") {

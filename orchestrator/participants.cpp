@@ -89,7 +89,9 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
   for (const ParticipantSpec& spec : c.participants) {
     std::unique_ptr<Link> link;
     try {
-      if (spec.role == "brain")
+      if (o.replace) link = o.replace(spec);
+      if (link) {
+      } else if (spec.role == "brain")
         link = MakeLink<BrainRole>(spec, o, participant_.get(), common, state_timeout);
       else if (spec.role == "body")
         link = MakeLink<BodyRole>(spec, o, participant_.get(), common, state_timeout);
@@ -187,6 +189,7 @@ LinkStepResult LinkSet::Step(uint64_t window) {
   }
   r.round_trip = Clock::now() - t0;
   ++next_window_;
+  for (StepTap* t : taps_) t->AfterStep(window, view_);
   return r;
 }
 

@@ -15,6 +15,7 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -44,6 +45,19 @@ struct LaunchOptions {
   std::filesystem::path bin_dir;  // where brain_server and body_server are
   std::filesystem::path out_dir;  // run directory (server logs, final weights)
   bool append_logs{false};        // a resumed run appends to the server logs
+  /// Replay (orchestrator/replay.h): returns the link that stands in for a participant, or nullptr
+  /// to launch it as configured.
+  std::function<std::unique_ptr<Link>(const ParticipantSpec&)> replace;
+};
+
+/// Sees every window's messages right after LinkSet::Step completed it: each link's input is then
+/// what was sent for that window (window and run_id set) and its output the reply. The recorder
+/// (orchestrator/recording/) and the replay check (orchestrator/replay.h) are taps. A tap throws
+/// std::runtime_error to end the run.
+class StepTap {
+ public:
+  virtual ~StepTap() = default;
+  virtual void AfterStep(uint64_t window, const std::vector<Link*>& links) = 0;
 };
 
 class LinkSet {
@@ -63,6 +77,11 @@ class LinkSet {
   /// The first participant with role `role`, or nullptr.
   Link* FindRole(const std::string& role) const;
 
+  /// Taps called after every successful Step, in the order added (not owned; nullptr ignored).
+  void AddTap(StepTap* tap) {
+    if (tap != nullptr) taps_.push_back(tap);
+  }
+
   /// Advances every participant through window `window` (consecutive from next_window()).
   LinkStepResult Step(uint64_t window);
   uint64_t next_window() const { return next_window_; }
@@ -79,6 +98,7 @@ class LinkSet {
   std::vector<std::unique_ptr<Link>> links_;
   std::vector<Link*> view_;
   std::vector<Link*> local_;  // stepped in this thread
+  std::vector<StepTap*> taps_;
   std::unique_ptr<transport::Participant> participant_;
   std::unique_ptr<transport::Barrier> barrier_;  // over the DDS links, if any
   uint64_t window_ns_{10'000'000};

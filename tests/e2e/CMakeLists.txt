@@ -1,7 +1,7 @@
 # End-to-end tests: the orchestrator binary with real server processes over real Fast DDS.
 vorloop_add_tf_plugin(vl_tf_test_wrong_port_type SOURCES wrong_port_type_plugin.c)
 
-foreach(t closed_loop learning checkpoint)
+foreach(t closed_loop learning checkpoint recording)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
@@ -9,7 +9,7 @@ foreach(t closed_loop learning checkpoint)
     set(labels "e2e")
     set(timeout 300)
   endif()
-  vl_add_gtest(e2e_${t}_tests SOURCES test_${t}.cpp LIBS vorloop::transport nlohmann_json::nlohmann_json
+  vl_add_gtest(e2e_${t}_tests SOURCES test_${t}.cpp LIBS vorloop::transport vorloop::orchestrator nlohmann_json::nlohmann_json
                LABELS "${labels}" TIMEOUT ${timeout})
   # One e2e run at a time: each is three processes on a 2-core machine, and the kill test times
   # how fast a death is noticed.
@@ -23,3 +23,12 @@ foreach(t closed_loop learning checkpoint)
     VL_WRONG_PORT_PLUGIN="$<TARGET_FILE:vl_tf_test_wrong_port_type>"
     VL_BAD_ABI_PLUGIN="$<TARGET_FILE:vl_tf_test_c_echo_bad_abi>")
 endforeach()
+
+# Independent readers of a recording (npm: @mcap/core, @foxglove/omgidl-serialization) with
+# Debian's nodejs: the packages are installed once into the build tree (needs the npm registry).
+add_test(NAME e2e_foreign_readers
+         COMMAND ${CMAKE_COMMAND} -DORCHESTRATOR=$<TARGET_FILE:orchestrator>
+                 -DCONFIG=${PROJECT_SOURCE_DIR}/configs/experiments/rvor.yaml
+                 -DJS_SRC=${CMAKE_CURRENT_SOURCE_DIR}/js -DWORK=${CMAKE_CURRENT_BINARY_DIR}/js
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/js/run_foreign_readers.cmake)
+set_tests_properties(e2e_foreign_readers PROPERTIES LABELS "e2e" TIMEOUT 600 RESOURCE_LOCK e2e)

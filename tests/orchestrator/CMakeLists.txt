@@ -3,7 +3,7 @@
 # participants, checkpoint directories. Fast: no DDS, no processes, no brain or body engine.
 vl_add_gtest(orchestrator_tests
              SOURCES test_trial_metrics.cpp test_loop.cpp test_tf_chain.cpp test_run_recorder.cpp
-                     test_experiment_config.cpp test_checkpoint.cpp
+                     test_experiment_config.cpp test_checkpoint.cpp test_recording.cpp
              LIBS vorloop::orchestrator LABELS "unit;fast" TIMEOUT 60)
 # Real plugins: the C test plugins of tests/transfer_functions (c_echo: TF ABI 1.0, no
 # extensions; c_accumulator: with state) and the four r-VOR plugins.

@@ -1,0 +1,12 @@
+// The text of the IDL files in idl/, embedded at build time (embed_idl.cmake): the schemas of the
+// recording's channels (schema encoding "omgidl").
+#pragma once
+
+namespace vorloop::orchestrator::recording {
+
+/// idl/vorloop_msgs.idl: every vorloop::msg type.
+extern const char* const kVorloopMsgsIdl;
+/// idl/ros2/sensor_msgs_JointState.idl: sensor_msgs::msg::JointState and what it uses.
+extern const char* const kRos2JointStateIdl;
+
+}  // namespace vorloop::orchestrator::recording
