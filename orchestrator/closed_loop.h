@@ -18,6 +18,9 @@
 
 namespace vorloop::orchestrator {
 
+class Link;
+class StepTap;
+
 struct RunOptions {
   std::filesystem::path out_dir;    // the run directory (created)
   std::filesystem::path bin_dir;    // brain_server, body_server
@@ -28,6 +31,16 @@ struct RunOptions {
   /// Set (by a signal handler, any thread) to the signal that asks the run to stop; read between
   /// windows. nullptr = never stopped.
   const std::atomic<int>* stop_signal{nullptr};
+  bool record{true};         // out_dir/recording.mcap (docs/recording.md)
+  std::string command_line;  // for the recording's provenance
+  std::string git_revision;  // "" = unknown
+  // Replay (orchestrator/replay.h): participants replaced by the recording, the TFs replaced by
+  // the recorded inputs (called instead of TfChain::Run after window k), a tap that compares,
+  // and a JSON object text for summary.json's "replay" field (called at the end).
+  std::function<std::unique_ptr<Link>(const ParticipantSpec&)> replace_participant;
+  std::function<bool(uint64_t)> replace_tfs;  // false: run the TFs (past the recording)
+  StepTap* tap{nullptr};
+  std::function<std::string()> summary_replay;
 };
 
 struct RunOutcome {
@@ -47,7 +60,9 @@ class RunInterrupted : public std::runtime_error {
   int signal_;
 };
 
+class Link;
 class LinkSet;
+class StepTap;
 class TfChain;
 class RunObserver;
 
@@ -63,7 +78,8 @@ struct LoopTimings {
 void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
                 uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
                 int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
-                LoopTimings* timings, int64_t* next_window, const std::atomic<int>* stop = nullptr);
+                LoopTimings* timings, int64_t* next_window, const std::atomic<int>* stop = nullptr,
+                const std::function<bool(uint64_t)>& replace_tfs = {});
 
 /// The hash a checkpoint must match to be resumed by `config`: the experiment config's text,
 /// the seed and the trial count (launchers may differ: results do not depend on them).

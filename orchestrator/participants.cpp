@@ -106,7 +106,9 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
   for (const ParticipantSpec& spec : c.participants) {
     std::unique_ptr<Link> link;
     try {
-      if (spec.role == "brain")
+      if (o.replace) link = o.replace(spec);
+      if (link) {
+      } else if (spec.role == "brain")
         link = MakeLink<BrainRole>(spec, o, participant_.get(), common, state_timeout);
       else if (spec.role == "body")
         link = MakeLink<BodyRole>(spec, o, participant_.get(), common, state_timeout);
@@ -218,6 +220,7 @@ LinkStepResult LinkSet::Step(uint64_t window) {
     clock_->clock().nanosec(static_cast<uint32_t>(t_ns % 1'000'000'000));
     clock_writer_->Write(*clock_);
   }
+  for (StepTap* t : taps_) t->AfterStep(window, view_);
   return r;
 }
 

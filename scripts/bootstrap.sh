@@ -14,6 +14,7 @@ packages=(
   default-jre-headless                                     # fastddsgen runs on Java
   iproute2                                                 # network namespaces for DDS tests
   cyclonedds-dev cyclonedds-tools                          # Cyclone DDS + idlc: the interop test's observer
+  nodejs                                                   # foreign readers of recordings (tests/e2e/js)
 )
 missing=()
 for p in "${packages[@]}"; do
@@ -27,6 +28,14 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}"
 else
   echo "bootstrap: all Debian packages present"
+fi
+# npm: Debian's package on a plain Debian 12; a Node.js from elsewhere (e.g. NodeSource) bundles
+# its own npm and conflicts with Debian's, so it is installed only when no npm is there.
+if ! command -v npm >/dev/null 2>&1; then
+  echo "bootstrap: installing npm"
+  sudo_cmd=""
+  [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends npm
 fi
 
 cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release "$@"

@@ -6,7 +6,7 @@ add_executable(vl_test_rogue_participant rogue_participant.cpp)
 target_link_libraries(vl_test_rogue_participant PRIVATE vorloop::transport vorloop::build_flags
                                                         nlohmann_json::nlohmann_json)
 
-foreach(t closed_loop learning checkpoint security faults)
+foreach(t closed_loop learning checkpoint security faults recording)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
@@ -14,7 +14,7 @@ foreach(t closed_loop learning checkpoint security faults)
     set(labels "e2e")
     set(timeout 300)
   endif()
-  vl_add_gtest(e2e_${t}_tests SOURCES test_${t}.cpp LIBS vorloop::transport nlohmann_json::nlohmann_json
+  vl_add_gtest(e2e_${t}_tests SOURCES test_${t}.cpp LIBS vorloop::transport vorloop::orchestrator nlohmann_json::nlohmann_json
                LABELS "${labels}" TIMEOUT ${timeout})
   # One e2e run at a time: each is three processes on a 2-core machine, and the kill test times
   # how fast a death is noticed.
@@ -71,3 +71,11 @@ if(CycloneDDS_FOUND AND VL_IDLC)
 else()
   message(STATUS "Cyclone DDS (cyclonedds-dev, cyclonedds-tools) not found: e2e_interop_tests not built")
 endif()
+# Independent readers of a recording (npm: @mcap/core, @foxglove/omgidl-serialization) with
+# Debian's nodejs: the packages are installed once into the build tree (needs the npm registry).
+add_test(NAME e2e_foreign_readers
+         COMMAND ${CMAKE_COMMAND} -DORCHESTRATOR=$<TARGET_FILE:orchestrator>
+                 -DCONFIG=${PROJECT_SOURCE_DIR}/configs/experiments/rvor.yaml
+                 -DJS_SRC=${CMAKE_CURRENT_SOURCE_DIR}/js -DWORK=${CMAKE_CURRENT_BINARY_DIR}/js
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/js/run_foreign_readers.cmake)
+set_tests_properties(e2e_foreign_readers PROPERTIES LABELS "e2e" TIMEOUT 600 RESOURCE_LOCK e2e)
