@@ -26,6 +26,7 @@ endfunction()
 
 set(VL_MSGS_SOURCES)
 vl_fastddsgen(vorloop_msgs.idl vorloop)
+vl_fastddsgen(vorloop_control.idl vorloop)
 # -typeros2 renames the registered DDS types to ROS 2's (sensor_msgs::msg::dds_::JointState_);
 # the C++ classes keep their plain names (sensor_msgs::msg::JointState).
 vl_fastddsgen(ros2/sensor_msgs_JointState.idl ros2 -typeros2)

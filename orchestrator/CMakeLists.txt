@@ -6,6 +6,8 @@ add_library(vorloop_orchestrator STATIC
   experiment_config.cpp
   participants.cpp
   tf_chain.cpp
+  hot_swap.cpp
+  control.cpp
   checkpoint.cpp
   run_recorder.cpp
   experiments/experiments.cpp
@@ -19,7 +21,7 @@ target_link_libraries(vorloop_orchestrator
          vorloop::brain_service vorloop::body_service nlohmann_json::nlohmann_json
   PRIVATE vorloop::build_flags)
 
-add_executable(orchestrator main.cpp)
+add_executable(orchestrator main.cpp control_cli.cpp)
 target_link_libraries(orchestrator PRIVATE vorloop::orchestrator vorloop::build_flags)
 target_compile_definitions(orchestrator PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The orchestrator starts these two and loads these plugins: build them with it.

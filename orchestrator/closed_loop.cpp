@@ -25,6 +25,7 @@
 #include "common/state/state_io.h"
 #include "common/transport/histogram.h"
 #include "orchestrator/checkpoint.h"
+#include "orchestrator/control.h"
 #include "orchestrator/experiments/experiments.h"
 #include "orchestrator/participants.h"
 #include "orchestrator/tf_chain.h"
@@ -128,9 +129,10 @@ std::string TfConfigHash(const ExperimentConfig& c) {
 void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
                 uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
                 int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
-                LoopTimings* timings, int64_t* next_window) {
+                LoopTimings* timings, int64_t* next_window, LoopControl* control) {
   for (uint64_t k = first; k < last; ++k) {
     *next_window = static_cast<int64_t>(k);
+    if (control != nullptr && !control->BeforeWindow(k)) throw RunStopped(k);
     for (const auto& o : obs) o->BeforeWindow(k);  // 0
     const LinkStepResult step = links.Step(k);     // 1
     if (!step.ok) throw std::runtime_error(step.detail);
@@ -143,6 +145,7 @@ void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<
     timings->tf.Record(Clock::now() - tf_start);
 
     for (const auto& o : obs) o->AfterWindow(k);  // 3
+    if (control != nullptr) control->AfterWindow(k);
     if ((k + 1) % static_cast<uint64_t>(windows_per_trial) != 0) continue;
     const int trial = static_cast<int>((k + 1) / static_cast<uint64_t>(windows_per_trial));
     for (const auto& o : obs) o->AfterTrial(trial);
@@ -193,6 +196,8 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   std::unique_ptr<LinkSet> links;
   std::unique_ptr<RunContext> ctx;
   std::vector<std::unique_ptr<RunObserver>> observers;
+  std::unique_ptr<TfChain> tf_chain;
+  std::unique_ptr<RunController> controller;  // after tf_chain: destroyed before it
   uint64_t first = 0;
   int64_t k = 0;
   try {
@@ -211,7 +216,8 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       summary["participants"][i]["config_sha256"] = links->links()[i]->config_sha256();
       summary["participants"][i]["where"] = links->links()[i]->where();
     }
-    TfChain tfs(config.plugins, links->links());
+    tf_chain = std::make_unique<TfChain>(config.plugins, links->links());
+    TfChain& tfs = *tf_chain;
     summary["plugins"] = tfs.Describe();
     summary["tf_bindings"] = tfs.DescribeBindings();
     if (options.checkpoint_every > 0 && !tfs.UncheckpointablePlugins().empty())
@@ -227,6 +233,16 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
 
     const auto checkpoint = [&](int trial, uint64_t next) {
       if (options.checkpoint_every <= 0 || trial % options.checkpoint_every != 0) return;
+      // A resume rebuilds the config's plugins: after a hot swap its TF states would not fit.
+      if (std::any_of(tfs.swaps().begin(), tfs.swaps().end(),
+                      [](const SwapRecord& r) { return r.ok; })) {
+        progress << "checkpoint at trial " << trial
+                 << " skipped: transfer functions were hot-swapped (a resume would load the "
+                    "config's plugins)\n"
+                 << std::flush;
+        summary["checkpoints_skipped"].push_back(trial);
+        return;
+      }
       const auto c0 = Clock::now();
       Checkpoint out;
       out.trial = trial;
@@ -265,12 +281,31 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
                << first << "\n";
     }
 
+    if (options.control_topic || options.watch_plugins) {
+      ControlOptions co;
+      co.topic = options.control_topic;
+      co.transport = DefaultControlTransport(config.dds_profiles_xml, config.dds_profile);
+      co.watch_plugins = options.watch_plugins;
+      co.run_id = run_id;
+      co.run_name = options.out_dir.filename().string();
+      co.run_dir = std::filesystem::absolute(options.out_dir).lexically_normal();
+      co.windows = static_cast<uint64_t>(n_windows);
+      controller = std::make_unique<RunController>(tfs, std::move(co), progress);
+    }
+
     ctx->loop_start = Clock::now();
     RunWindows(*links, tfs, observers, run_id, first, static_cast<uint64_t>(n_windows),
-               config.windows_per_trial, config.window_ns, checkpoint, &timings, &k);
+               config.windows_per_trial, config.window_ns, checkpoint, &timings, &k,
+               controller.get());
     outcome.completed = true;
     outcome.windows_done = n_windows;
     summary["status"] = "completed";
+  } catch (const RunStopped&) {
+    outcome.stopped = true;
+    outcome.windows_done = k;
+    summary["status"] = "stopped";
+    summary["stopped_window"] = k;
+    progress << "run stopped before window " << k << "\n" << std::flush;
   } catch (const std::exception& e) {
     outcome.completed = false;
     outcome.windows_done = k;
@@ -285,7 +320,9 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   if (links) {
     try {
       const std::string stop_report =
-          links->Stop(outcome.completed ? "run completed" : "run aborted: " + outcome.error);
+          links->Stop(outcome.completed ? "run completed"
+                      : outcome.stopped ? "run stopped by request"
+                                        : "run aborted: " + outcome.error);
       if (!stop_report.empty()) summary["shutdown"] = stop_report;
       summary["stage_us"] = nlohmann::json::parse(links->TimingsJson());
     } catch (const std::exception& e) {
@@ -320,6 +357,26 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
                          {"fast_dds", "2.9 (Debian)"},
                          {"simbody", "3.7 (Debian)"},
                          {"compiler", __VERSION__}};
+  if (tf_chain) {
+    nlohmann::json swaps = nlohmann::json::array();
+    for (const SwapRecord& r : tf_chain->swaps())
+      swaps.push_back({{"window", r.window},
+                       {"tf", r.tf},
+                       {"plugin", r.plugin},
+                       {"sha256", r.sha256},
+                       {"result", r.ok ? "swapped" : "refused"},
+                       {"detail", r.reason},
+                       {"prepare_ms", r.prepare_ms},
+                       {"first_step_ms", r.first_step_ms},
+                       {"apply_ms", r.apply_ms}});
+    summary["swaps"] = swaps;
+    if (!tf_chain->swaps().empty()) summary["plugins_at_end"] = tf_chain->Describe();
+  }
+  if (controller) {
+    summary["control"] = controller->SummaryJson();
+    controller->Finish(summary["status"].get<std::string>(),
+                       static_cast<uint64_t>(outcome.windows_done));
+  }
   const RunEnd end{outcome.completed, outcome.windows_done};
   for (auto& o : observers) {
     try {

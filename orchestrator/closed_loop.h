@@ -7,6 +7,7 @@
 #include <functional>
 #include <memory>
 #include <ostream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -23,30 +24,44 @@ struct RunOptions {
   bool progress{true};              // a line per trial on the progress stream
   int checkpoint_every{0};          // trials between checkpoints (0 = none)
   std::string resume_from;          // a checkpoint in out_dir/checkpoints ("" = a new run)
+  // Control (docs/control.md): announce the run and take requests on the control topics;
+  // swap in a loaded TF's .so when it is rebuilt.
+  bool control_topic{false};
+  bool watch_plugins{false};
 };
 
 struct RunOutcome {
   bool completed{false};
   int64_t windows_done{0};  // the last window + 1 (counted from 0, also for a resumed run)
   std::string error;        // complete message if !completed
+  bool stopped{false};      // ended early by a stop request (a clean end, not an error)
+};
+
+/// Thrown by RunWindows when a stop request ends the run before window `window`.
+class RunStopped : public std::runtime_error {
+ public:
+  explicit RunStopped(uint64_t window)
+      : std::runtime_error("stopped by request before window " + std::to_string(window)) {}
 };
 
 class LinkSet;
 class TfChain;
 class RunObserver;
+class LoopControl;
 
 /// The windows [first, last) of a run, top to bottom (see closed_loop.cpp): observers before,
 /// all links stepped, TFs, observers after, trial ends. `at_trial_end(trial, next_window)` runs
 /// after the observers' AfterTrial (the checkpoint). Throws std::runtime_error naming the
 /// participant or plugin and the window on the first failure; *next_window is then the window
-/// that failed.
+/// that failed. `control` (may be null) is asked before every window whether to go on (it may
+/// hold the loop while paused, or apply a swap); a stop throws RunStopped.
 struct LoopTimings {
   transport::LogHistogram tf, overhead, round_trip;
 };
 void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<RunObserver>>& obs,
                 uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
                 int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
-                LoopTimings* timings, int64_t* next_window);
+                LoopTimings* timings, int64_t* next_window, LoopControl* control = nullptr);
 
 /// The hash a checkpoint must match to be resumed by `config`: the experiment config's text,
 /// the seed and the trial count (launchers may differ: results do not depend on them).

@@ -13,6 +13,7 @@
 #include "common/config.h"
 #include "orchestrator/checkpoint.h"
 #include "orchestrator/closed_loop.h"
+#include "orchestrator/control_cli.h"
 #include "orchestrator/experiment_config.h"
 #include "transfer_functions/host/plugin_host.h"
 #include "vorloop/version.h"
@@ -24,6 +25,7 @@ namespace fs = std::filesystem;
 constexpr const char* kUsage =
     "usage: orchestrator run CONFIG [--out DIR] [--seed N] [--trials N] [--in-process]\n"
     "                           [--checkpoint-every N] [--no-figures] [--quiet]\n"
+    "                           [--watch-plugins] [--no-control]\n"
     "       orchestrator resume DIR [--checkpoint trial-K] [--quiet]\n"
     "       orchestrator --version\n"
     "  run     Runs the experiment CONFIG (e.g. configs/experiments/rvor.yaml): launches its\n"
@@ -35,6 +37,8 @@ constexpr const char* kUsage =
     "          --in-process        every participant inside this process (no DDS)\n"
     "          --checkpoint-every N  the complete state every N trials, in "
     "DIR/checkpoints/trial-K\n"
+    "          --watch-plugins     swap in a TF's .so when it is rebuilt (docs/control.md)\n"
+    "          --no-control        do not announce the run nor take control requests\n"
     "  resume  Continues the run in DIR from its newest checkpoint (or --checkpoint trial-K) with\n"
     "          the same config, seed and options, into the same directory, and finishes it.\n";
 
@@ -50,6 +54,7 @@ struct Invocation {
   std::optional<uint64_t> seed;
   std::optional<int> trials;
   bool in_process{false}, figures{true}, quiet{false};
+  bool watch_plugins{false}, control{true};  // docs/control.md
   int checkpoint_every{0};
   fs::path out_dir;
   std::string checkpoint;  // resume only
@@ -90,6 +95,8 @@ int Run(const Invocation& inv, bool resume) {
   options.plot_tool = fs::path(VL_SOURCE_DIR) / "tools" / "plot_run.py";
   options.progress = !inv.quiet;
   options.checkpoint_every = inv.checkpoint_every;
+  options.control_topic = inv.control;
+  options.watch_plugins = inv.watch_plugins;
   if (resume) {
     options.resume_from =
         inv.checkpoint.empty()
@@ -121,9 +128,13 @@ int Run(const Invocation& inv, bool resume) {
     std::cerr << "orchestrator: " << e.what() << "\n";
     return 1;
   }
-  std::cerr << "orchestrator: " << (outcome.completed ? "completed" : "ABORTED") << "; results in "
-            << options.out_dir.string() << " (summary.json, trials.csv, figures/)\n";
-  return outcome.completed ? 0 : 1;
+  std::cerr << "orchestrator: "
+            << (outcome.completed ? "completed"
+                : outcome.stopped ? "stopped"
+                                  : "ABORTED")
+            << "; results in " << options.out_dir.string()
+            << " (summary.json, trials.csv, figures/)\n";
+  return outcome.completed || outcome.stopped ? 0 : 1;
 }
 
 int Resume(const std::vector<std::string>& args) {
@@ -169,8 +180,10 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (args.size() >= 2 && args[0] == "resume") return Resume(args);
+  if (!args.empty() && vorloop::orchestrator::IsControlCommand(args[0]))
+    return vorloop::orchestrator::ControlMain(args);
   if (args.size() < 2 || args[0] != "run") {
-    std::cerr << kUsage;
+    std::cerr << kUsage << vorloop::orchestrator::ControlUsage();
     return 2;
   }
   Invocation inv;
@@ -225,6 +238,10 @@ int main(int argc, char** argv) {
       inv.figures = false;
     } else if (a == "--quiet") {
       inv.quiet = true;
+    } else if (a == "--watch-plugins") {
+      inv.watch_plugins = true;
+    } else if (a == "--no-control") {
+      inv.control = false;
     } else {
       std::cerr << "error: unknown argument '" << a << "'\n" << kUsage;
       return 2;

@@ -1,6 +1,10 @@
 #include "orchestrator/tf_chain.h"
 
 #include <algorithm>
+#include <chrono>
+#include <set>
+
+#include "common/sha256.h"
 
 namespace vorloop::orchestrator {
 
@@ -22,7 +26,8 @@ std::string Candidates(const std::vector<Link*>& c) {
 }  // namespace
 
 TfChain::TfChain(const std::vector<PluginSpec>& plugins, const std::vector<Link*>& links,
-                 tf::LogSink log) {
+                 tf::LogSink log)
+    : log_(log) {
   for (const PluginSpec& spec : plugins) {
     auto library = std::make_shared<const tf::PluginLibrary>(spec.library);
     Entry e;
@@ -85,6 +90,9 @@ TfChain::TfChain(const std::vector<PluginSpec>& plugins, const std::vector<Link*
                           target->name() + " (" + port.type_name + ")");
     }
     e.instance->Bind(in, out);
+    e.params_yaml = spec.params_yaml;
+    e.in = std::move(in);
+    e.out = std::move(out);
     names_.push_back(spec.name);
     entries_.push_back(std::move(e));
   }
@@ -103,9 +111,12 @@ bool TfChain::Run(uint64_t run_id, uint64_t window, int64_t t_ns) {
       return false;
     }
   for (Link* l : sinks_) l->ClearInput();
-  for (Entry& e : entries_) {
+  for (std::size_t n = 0; n < entries_.size(); ++n) {
+    Entry& e = entries_[n];
     for (std::size_t i = 0; i < e.inputs.size(); ++i) inputs_scratch_[i] = source_cdr_[e.inputs[i]];
-    if (!e.instance->Step(run_id, window, t_ns, {inputs_scratch_.data(), e.inputs.size()})) {
+    if (!pending_.empty() && TryPending(n, run_id, window, t_ns)) {
+      // e.instance is the new one, already stepped on this window's inputs.
+    } else if (!e.instance->Step(run_id, window, t_ns, {inputs_scratch_.data(), e.inputs.size()})) {
       error_ = e.instance->last_error();
       return false;
     }
@@ -182,6 +193,163 @@ void TfChain::LoadStates(const std::vector<std::vector<uint8_t>>& states) {
                                std::to_string(states[i].size()) +
                                " bytes of state but the plugin has no state extension");
   }
+}
+
+namespace {
+
+std::string PortSet(const std::vector<tf::PortInfo>& ports) {
+  std::set<std::string> set;
+  for (const tf::PortInfo& p : ports)
+    set.insert(std::string(p.direction == tf::PortDirection::kInput ? "input" : "output") + " '" +
+               p.name + "' (" + p.type_name + ")");
+  std::string s;
+  for (const std::string& p : set) s += (s.empty() ? "" : ", ") + p;
+  return s;
+}
+
+double MsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+struct GuardedStep {
+  tf::PluginInstance* instance;
+  uint64_t run_id;
+  uint64_t window;
+  int64_t t_ns;
+  std::span<const std::span<const uint8_t>> inputs;
+  bool ok;
+  static void Run(void* ctx) {
+    auto* g = static_cast<GuardedStep*>(ctx);
+    g->ok = g->instance->Step(g->run_id, g->window, g->t_ns, g->inputs);
+  }
+};
+
+}  // namespace
+
+void TfChain::Finish(SwapRecord record) {
+  swaps_.push_back(std::move(record));
+  if (on_swap_) on_swap_(swaps_.back());
+}
+
+bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
+  const auto t0 = std::chrono::steady_clock::now();
+  SwapRecord r;
+  r.window = window;
+  r.tf = request.tf;
+  r.plugin = request.plugin.string();
+  const auto refuse = [&](const std::string& why) {
+    r.ok = false;
+    r.reason = why;
+    r.prepare_ms = MsSince(t0);
+    Finish(std::move(r));
+    return false;
+  };
+  try {
+    const auto it = std::find(names_.begin(), names_.end(), request.tf);
+    if (it == names_.end()) {
+      std::string all;
+      for (const std::string& n : names_) all += (all.empty() ? "" : ", ") + n;
+      return refuse("the run has no transfer function '" + request.tf + "' (it has: " + all + ")");
+    }
+    const std::size_t n = static_cast<std::size_t>(it - names_.begin());
+    for (const PendingSwap& p : pending_)
+      if (p.entry == n)
+        return refuse("a swap of '" + request.tf + "' is already pending for window " +
+                      std::to_string(p.record.window));
+    Entry& e = entries_[n];
+    const std::string where = "plugin " + request.plugin.string() + ": ";
+    if (const std::string bad = CheckSharedObjectFile(request.plugin); !bad.empty())
+      return refuse(where + bad);
+    try {
+      r.sha256 = Sha256OfFile(request.plugin);
+    } catch (const std::exception& ex) {
+      return refuse(where + "cannot hash it: " + ex.what());
+    }
+    std::unique_ptr<tf::PluginInstance> fresh;
+    try {
+      auto library = std::make_shared<const tf::PluginLibrary>(request.plugin);
+      fresh = std::make_unique<tf::PluginInstance>(
+          library, request.tf, request.params_yaml.value_or(e.params_yaml),
+          request.origin + ": params of plugin '" + request.tf + "'", log_);
+    } catch (const std::exception& ex) {
+      return refuse(ex.what());
+    }
+    const std::string had = PortSet(e.instance->ports()), has = PortSet(fresh->ports());
+    if (had != has)
+      return refuse(where + "its ports [" + has + "] differ from those of the running plugin [" +
+                    had + "]");
+    try {
+      fresh->Bind(e.in, e.out);
+    } catch (const std::exception& ex) {
+      return refuse(ex.what());
+    }
+    tf::PluginInstance& old = *e.instance;
+    if (old.has_state_extension() && fresh->has_state_extension()) {
+      try {
+        const std::vector<uint8_t> state = old.SaveState();
+        fresh->LoadState(state);
+        r.reason = "state handed over (" + std::to_string(state.size()) + " bytes)";
+      } catch (const std::exception& ex) {
+        return refuse(std::string("state handover failed: ") + ex.what());
+      }
+    } else {
+      r.reason = std::string("fresh state (") +
+                 (old.has_state_extension() ? "the new plugin has" : "the old plugin has") +
+                 " no state extension)";
+    }
+    r.ok = true;
+    r.prepare_ms = MsSince(t0);
+    pending_.push_back(
+        {n, std::move(fresh), request.params_yaml.value_or(e.params_yaml), std::move(r)});
+    return true;
+  } catch (const std::exception& ex) {  // e.g. out of memory while building a message
+    return refuse(std::string("swap failed: ") + ex.what());
+  }
+}
+
+bool TfChain::TryPending(std::size_t e, uint64_t run_id, uint64_t window, int64_t t_ns) {
+  const auto it = std::find_if(pending_.begin(), pending_.end(),
+                               [&](const PendingSwap& p) { return p.entry == e; });
+  if (it == pending_.end()) return false;
+  const auto t_apply = std::chrono::steady_clock::now();
+  PendingSwap p = std::move(*it);
+  pending_.erase(it);
+  Entry& entry = entries_[e];
+  p.record.window = window;
+  // The shadow inputs: copies, so that whatever the new plugin does to them (it gets const
+  // pointers, but it is untested code) the old instance still steps on the real ones.
+  std::vector<std::vector<uint8_t>> copies;
+  std::vector<std::span<const uint8_t>> shadow;
+  for (std::size_t i = 0; i < entry.inputs.size(); ++i)
+    copies.emplace_back(inputs_scratch_[i].begin(), inputs_scratch_[i].end());
+  for (const auto& c : copies) shadow.emplace_back(c);
+  const auto t0 = std::chrono::steady_clock::now();
+  GuardedStep g{p.instance.get(), run_id, window, t_ns, shadow, false};
+  const int sig = RunGuarded(&GuardedStep::Run, &g);
+  p.record.first_step_ms = MsSince(t0);
+  if (sig != 0) {
+    p.instance->Abandon();
+    p.record.apply_ms = MsSince(t_apply);
+    p.record.ok = false;
+    p.record.reason = "the first step (window " + std::to_string(window) + ") crashed with " +
+                      SignalName(sig) + "; the old plugin keeps running";
+    Finish(std::move(p.record));
+    return false;
+  }
+  if (!g.ok) {
+    p.record.ok = false;
+    p.record.reason =
+        "the first step failed: " + p.instance->last_error() + "; the old plugin keeps running";
+    p.instance.reset();
+    p.record.apply_ms = MsSince(t_apply);
+    Finish(std::move(p.record));
+    return false;
+  }
+  entry.instance = std::move(p.instance);  // the old instance (and maybe its library) goes here
+  p.record.apply_ms = MsSince(t_apply);
+  entry.params_yaml = std::move(p.params_yaml);
+  Finish(std::move(p.record));
+  return true;
 }
 
 }  // namespace vorloop::orchestrator

@@ -12,17 +12,26 @@
 // outputs. No plugin reads another's output of the same window (docs/model.md §1.2: their order
 // is irrelevant).
 //
+// Hot swap (docs/control.md): RequestSwap, between two windows, prepares a new instance of a TF
+// (loaded from a private copy, ports checked against the running one, created, handed its state);
+// the next Run() steps it first on a shadow copy of the inputs with crash signals caught and, if
+// that step succeeds, uses its outputs and drops the old instance; otherwise the old one is
+// stepped as if nothing happened. A library is unloaded when its last instance is gone.
+//
 // Threads: the orchestrator's loop thread only. Run() does not throw; after the first window it
-// does not allocate unless message sizes grow (decoding into reused message objects).
+// does not allocate unless message sizes grow (decoding into reused message objects) or a swap
+// is pending.
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <string>
 #include <vector>
 
 #include "orchestrator/experiment_config.h"
+#include "orchestrator/hot_swap.h"
 #include "orchestrator/link.h"
 #include "transfer_functions/host/plugin_host.h"
 
@@ -58,11 +67,27 @@ class TfChain {
   void LoadStates(const std::vector<std::vector<uint8_t>>& states);
   const std::vector<std::string>& names() const { return names_; }
 
+  /// [between windows] Prepares replacing TF `request.tf` by `request.plugin`; `window` is the
+  /// window whose Run() will try the new plugin first. Returns false if refused now (the reason
+  /// is in the returned record, which is also listed in swaps() and given to the listener);
+  /// true if the swap is pending: the outcome is decided in Run(window). Never throws.
+  bool RequestSwap(const SwapRequest& request, uint64_t window);
+  /// Every swap attempt so far, in order, with its outcome (pending ones not yet).
+  const std::vector<SwapRecord>& swaps() const { return swaps_; }
+  /// Called (loop thread) with each swap outcome, refusals included, as soon as it is known.
+  void set_swap_listener(std::function<void(const SwapRecord&)> f) { on_swap_ = std::move(f); }
+  /// The library file currently loaded for TF `i` (config order), for --watch-plugins.
+  const std::filesystem::path& library_file(std::size_t i) const {
+    return entries_[i].instance->library().file();
+  }
+
  private:
   struct Entry {
     std::unique_ptr<tf::PluginInstance> instance;
-    std::vector<std::size_t> inputs;   // per bound input: index into sources_
-    std::vector<std::size_t> outputs;  // per bound output: index into sinks_
+    std::string params_yaml;
+    std::vector<tf::PortBinding> in, out;  // as bound, for a swapped-in instance
+    std::vector<std::size_t> inputs;       // per bound input: index into sources_
+    std::vector<std::size_t> outputs;      // per bound output: index into sinks_
     std::vector<std::string> output_types;
   };
   std::vector<Entry> entries_;
@@ -73,6 +98,20 @@ class TfChain {
   std::vector<std::vector<uint8_t>> source_cdr_;
   std::vector<std::span<const uint8_t>> inputs_scratch_;
   std::string error_;
+
+  struct PendingSwap {
+    std::size_t entry;
+    std::unique_ptr<tf::PluginInstance> instance;
+    std::string params_yaml;
+    SwapRecord record;
+  };
+  void Finish(SwapRecord record);
+  // Steps entry e's pending instance on a copy of its inputs; true if it replaced the old one.
+  bool TryPending(std::size_t e, uint64_t run_id, uint64_t window, int64_t t_ns);
+  tf::LogSink log_;
+  std::vector<PendingSwap> pending_;
+  std::vector<SwapRecord> swaps_;
+  std::function<void(const SwapRecord&)> on_swap_;
 };
 
 }  // namespace vorloop::orchestrator

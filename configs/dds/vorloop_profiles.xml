@@ -22,6 +22,10 @@
                   <= 256 KiB): like vl_reliable, with room for 64 chunks (16 MiB) in flight and
                   history memory allocated per sample and reused (DYNAMIC_REUSABLE), so that the
                   chunk buffers are not preallocated for every endpoint.
+    vl_control    vl/control/* (run announcements, control requests and replies, docs/control.md):
+                  best effort, volatile, keep-last: a writer never waits for any reader, so no
+                  observer (a stuck `orchestrator ps`) can slow a running loop. Requesters repeat
+                  a request until its reply arrives.
   Keep-all histories need max_samples >= max_samples_per_instance * max_instances and
   allocated_samples <= max_samples, or create_datawriter/create_datareader returns null.
 -->
@@ -235,6 +239,26 @@
           <kind>AUTOMATIC</kind>
           <lease_duration><sec>1</sec><nanosec>0</nanosec></lease_duration>
         </liveliness>
+      </qos>
+    </data_reader>
+
+    <data_writer profile_name="vl_control">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
+      </topic>
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+    </data_writer>
+
+    <data_reader profile_name="vl_control">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
+      </topic>
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
       </qos>
     </data_reader>
   </profiles>

@@ -1,7 +1,7 @@
 # End-to-end tests: the orchestrator binary with real server processes over real Fast DDS.
 vorloop_add_tf_plugin(vl_tf_test_wrong_port_type SOURCES wrong_port_type_plugin.c)
 
-foreach(t closed_loop learning checkpoint)
+foreach(t closed_loop learning checkpoint control)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
@@ -23,3 +23,5 @@ foreach(t closed_loop learning checkpoint)
     VL_WRONG_PORT_PLUGIN="$<TARGET_FILE:vl_tf_test_wrong_port_type>"
     VL_BAD_ABI_PLUGIN="$<TARGET_FILE:vl_tf_test_c_echo_bad_abi>")
 endforeach()
+# The control test checks cmd_head against the head_twist formula of vorloop::tf.
+target_link_libraries(e2e_control_tests PRIVATE vorloop::tf)

@@ -34,6 +34,18 @@ target_compile_definitions(vl_tf_test_c_accumulator_short_table PRIVATE TEST_SHO
 target_compile_definitions(vl_tf_test_c_accumulator_future_minor PRIVATE TEST_FUTURE_MINOR)
 target_compile_definitions(vl_tf_test_c_accumulator_both PRIVATE TEST_BOTH)
 target_compile_definitions(vl_tf_test_c_accumulator_null_load PRIVATE TEST_NULL_LOAD)
+# Hot-swap variants (tests/orchestrator/test_hot_swap.cpp).
+foreach(variant v2 segv_step fpe_step step_error create_fail other_state)
+  vorloop_add_tf_plugin(vl_tf_test_c_accumulator_${variant} SOURCES c_accumulator_plugin.c)
+  target_compile_options(vl_tf_test_c_accumulator_${variant} PRIVATE ${VL_TF_C_FLAGS})
+  set_target_properties(vl_tf_test_c_accumulator_${variant} PROPERTIES C_EXTENSIONS OFF)
+endforeach()
+target_compile_definitions(vl_tf_test_c_accumulator_v2 PRIVATE TEST_COUNT_OFFSET=1000u)
+target_compile_definitions(vl_tf_test_c_accumulator_segv_step PRIVATE TEST_SEGV_STEP)
+target_compile_definitions(vl_tf_test_c_accumulator_fpe_step PRIVATE TEST_FPE_STEP)
+target_compile_definitions(vl_tf_test_c_accumulator_step_error PRIVATE TEST_STEP_ERROR)
+target_compile_definitions(vl_tf_test_c_accumulator_create_fail PRIVATE TEST_CREATE_FAIL)
+target_compile_definitions(vl_tf_test_c_accumulator_other_state PRIVATE TEST_OTHER_STATE)
 vorloop_add_tf_plugin(vl_tf_test_stateful_filter SOURCES stateful_filter_plugin.cpp)
 target_link_libraries(vl_tf_test_stateful_filter PRIVATE vorloop::build_flags)
 

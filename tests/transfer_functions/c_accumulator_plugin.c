@@ -8,7 +8,15 @@
  *   TEST_FUTURE_MINOR     a table of ABI 1.7, longer than the host's: the host must accept it and
  *                         read only the fields it knows.
  *   TEST_BOTH             declares VL_TF_EXT_STATELESS as well as VL_TF_EXT_STATE (refused).
- *   TEST_NULL_LOAD        its state extension has no load_state (refused). */
+ *   TEST_NULL_LOAD        its state extension has no load_state (refused).
+ * Variants for the hot-swap tests (tests/orchestrator/test_hot_swap.cpp), each a plugin a swap
+ * must refuse or accept:
+ *   TEST_COUNT_OFFSET=<n> a "new version": writes count + n instead of count (same state format).
+ *   TEST_SEGV_STEP        its step writes through a null pointer (SIGSEGV).
+ *   TEST_FPE_STEP         its step divides an integer by zero (SIGFPE on x86-64).
+ *   TEST_STEP_ERROR       its step logs an error and returns VL_TF_ERROR.
+ *   TEST_CREATE_FAIL      create logs an error and returns VL_TF_ERROR.
+ *   TEST_OTHER_STATE      its state has another tag (ACC2): it refuses an ACC1 state. */
 #include "transfer_functions/abi/vorloop_tf.h"
 
 #include <stdio.h>
@@ -17,7 +25,14 @@
 
 #define ACC_OUTPUT_SIZE 16u
 /* The state blob: a tag, then hash and count in native byte order. */
+#ifdef TEST_OTHER_STATE
+#define ACC_TAG "ACC2"
+#else
 #define ACC_TAG "ACC1"
+#endif
+#ifndef TEST_COUNT_OFFSET
+#define TEST_COUNT_OFFSET 0u
+#endif
 #define ACC_TAG_SIZE 4u
 #define ACC_STATE_SIZE (ACC_TAG_SIZE + 16u)
 
@@ -39,6 +54,10 @@ static vl_tf_status acc_create(const vl_tf_host* host, const char* params, const
   (void)params;
   (void)origin;
   if (host == NULL || instance == NULL) return VL_TF_ERROR;
+#ifdef TEST_CREATE_FAIL
+  host->log(host->ctx, VL_TF_LOG_ERROR, "c_accumulator: create refused (TEST_CREATE_FAIL)");
+  return VL_TF_ERROR;
+#endif
   a = (acc_instance*)malloc(sizeof *a);
   if (a == NULL) return VL_TF_ERROR;
   a->host = *host;
@@ -71,6 +90,24 @@ static vl_tf_status acc_get_ports(void* instance, const vl_tf_port** ports, size
 static vl_tf_status acc_step(void* instance, const vl_tf_step_io* io) {
   acc_instance* a = (acc_instance*)instance;
   size_t i;
+  uint64_t shown;
+#ifdef TEST_SEGV_STEP
+  {
+    volatile uint64_t* volatile nowhere = NULL;
+    *nowhere = a->count;
+  }
+#endif
+#ifdef TEST_FPE_STEP
+  {
+    /* a variable dividend: gcc turns 1 / x into a compare, which would not trap */
+    volatile uint64_t zero = 0;
+    a->count += a->hash / zero;
+  }
+#endif
+#ifdef TEST_STEP_ERROR
+  acc_error(a, "c_accumulator: step refused (TEST_STEP_ERROR)");
+  return VL_TF_ERROR;
+#endif
   if (io->n_inputs != 1 || io->n_outputs != 1) return VL_TF_ERROR;
   if (io->outputs[0].capacity < ACC_OUTPUT_SIZE) {
     acc_error(a, "c_accumulator: output buffer too small");
@@ -82,7 +119,8 @@ static vl_tf_status acc_step(void* instance, const vl_tf_step_io* io) {
   }
   ++a->count;
   memcpy(io->outputs[0].data, &a->hash, 8);
-  memcpy(io->outputs[0].data + 8, &a->count, 8);
+  shown = a->count + TEST_COUNT_OFFSET;
+  memcpy(io->outputs[0].data + 8, &shown, 8);
   io->outputs[0].size = ACC_OUTPUT_SIZE;
   return VL_TF_OK;
 }

@@ -221,6 +221,14 @@ PluginInstance::~PluginInstance() {
   if (instance_ != nullptr) library_->table().destroy(instance_);
 }
 
+void PluginInstance::Abandon() {
+  instance_ = nullptr;
+  fatal_ = true;
+  // A deliberate leak: code of the crashed library may still be referenced (atexit handlers,
+  // thread-locals), so it must never be unmapped.
+  new std::shared_ptr<const PluginLibrary>(library_);
+}
+
 void PluginInstance::LogCallback(void* ctx, int32_t level, const char* message) {
   auto* self = static_cast<PluginInstance*>(ctx);
   const std::string_view msg = message != nullptr ? message : "";

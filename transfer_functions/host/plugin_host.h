@@ -158,6 +158,11 @@ class PluginInstance {
 
   const std::string& last_error() const { return last_error_; }
 
+  /// [setup] Forgets the plugin's instance without calling destroy, for an instance whose step
+  /// crashed with a signal (its memory cannot be trusted, destroy could crash again). Its library
+  /// stays loaded until the process exits; the instance refuses every further call.
+  void Abandon();
+
  private:
   static void LogCallback(void* ctx, int32_t level, const char* message);
   void RequireKnownState(const char* action) const;

@@ -1,0 +1,247 @@
+// Controlling a running r-VOR run over DDS with the real CLI (docs/control.md): hot swap of
+// head_twist with another correction gain and back, broken plugins refused, pause / step /
+// resume invisible in the results, stop ending the run cleanly.
+//
+// head_twist is the TF swapped because its output is non-zero from the first window (eye_twist's
+// read-outs are still 0 in a few-trial run): row k of cycles.csv holds cmd_head computed by the
+// TF step of window k from that row's t_s and p_h, so from the swap window on every row must
+// follow the new gain exactly.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <regex>
+#include <thread>
+
+#include "tests/e2e/e2e_util.h"
+#include "transfer_functions/vor_tfs.h"
+
+namespace vorloop::e2e {
+namespace {
+
+using namespace std::chrono_literals;
+
+struct Cli {
+  int code{-1};
+  std::string out;
+};
+
+/// Runs `orchestrator args` (bounded by timeout(1)) and returns its exit code and output.
+Cli RunCli(const std::string& args) {
+  const std::string cmd =
+      "timeout 30 " + (BinDir() / "orchestrator").string() + " " + args + " 2>&1";
+  Cli r;
+  FILE* p = ::popen(cmd.c_str(), "r");
+  if (p == nullptr) return r;
+  char buf[4096];
+  while (std::fgets(buf, sizeof buf, p) != nullptr) r.out += buf;
+  const int st = ::pclose(p);
+  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+/// The window of "... done at window N" in a CLI reply, or -1.
+int64_t ReplyWindow(const Cli& c) {
+  std::smatch m;
+  if (!std::regex_search(c.out, m, std::regex(R"(at window (\d+))"))) return -1;
+  return std::stoll(m[1]);
+}
+
+struct Rows {
+  std::vector<std::string> header;
+  std::vector<std::vector<std::string>> rows;
+  std::size_t Col(const std::string& name) const {
+    for (std::size_t i = 0; i < header.size(); ++i)
+      if (header[i] == name) return i;
+    ADD_FAILURE() << "no column " << name;
+    return 0;
+  }
+};
+
+Rows ReadCsv(const fs::path& p) {
+  Rows r;
+  std::ifstream in(p);
+  std::string line;
+  bool first = true;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::stringstream s(line);
+    for (std::string c; std::getline(s, c, ',');) cells.push_back(c);
+    if (first)
+      r.header = cells;
+    else
+      r.rows.push_back(cells);
+    first = false;
+  }
+  return r;
+}
+
+/// Each test uses a control domain of its own, so that runs of other tests (or of a developer)
+/// on the default control domain are never addressed.
+class Control : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const int domain = 200 + static_cast<int>(::getpid() % 30);
+    ::setenv("VORLOOP_CONTROL_DOMAIN", std::to_string(domain).c_str(), 1);
+  }
+};
+
+TEST_F(Control, SwapsHeadTwistMidRunAtTheRepliedWindowRefusesBrokenPluginsAndSwapsBack) {
+  const fs::path dir = FreshDir("control_swap");
+  const fs::path out = dir / "run";
+  const std::string lib = (BinDir().parent_path() / "lib").string();
+  auto run = StartOrchestrator(SourceDir() / "configs/experiments/rvor.yaml", out,
+                               {"--trials", "5", "--quiet"});
+  const std::string run_arg = out.string();
+
+  const Cli pause = RunCli("control " + run_arg + " pause --timeout 20000");
+  ASSERT_EQ(pause.code, 0) << pause.out;
+  const int64_t p = ReplyWindow(pause);
+  ASSERT_GE(p, 0) << pause.out;
+  const Cli ps = RunCli("ps");
+  EXPECT_NE(ps.out.find("paused"), std::string::npos) << ps.out;
+  EXPECT_NE(ps.out.find(out.string()), std::string::npos) << ps.out;
+
+  // A swap sent to a paused run is decided by its first step, i.e. when the run goes on: the
+  // requester waits while this thread steps the run one window at a time (the request's DDS
+  // discovery takes a varying time on a loaded machine, so the window is whatever the reply
+  // says, and the rows are checked against exactly that). Without --params a swap keeps the
+  // running instance's params, so the swap back passes the config's: none.
+  const auto swap_while_stepping = [&](const std::string& params) {
+    std::atomic<bool> done{false};
+    Cli reply;
+    std::thread t([&] {
+      reply = RunCli("swap " + run_arg + " --tf head_twist --plugin " + lib +
+                     "/libvl_tf_head_twist.so --params " + params + " --timeout 20000");
+      done = true;
+    });
+    for (int i = 0; i < 80 && !done; ++i) {
+      std::this_thread::sleep_for(250ms);
+      if (!done) {
+        EXPECT_EQ(RunCli("control " + run_arg + " step 1").code, 0);
+      }
+    }
+    t.join();
+    return reply;
+  };
+  const Cli swap = swap_while_stepping("'{correction_gain: 5.0}'");
+  ASSERT_EQ(swap.code, 0) << swap.out;
+  const int64_t s = ReplyWindow(swap);
+  EXPECT_GE(s, p) << swap.out;
+
+  // Broken plugins (decided at the request, also while paused): refused with the reason.
+  const Cli wrong_ports =
+      RunCli("swap " + run_arg + " --tf head_twist --plugin " + std::string(VL_WRONG_PORT_PLUGIN));
+  EXPECT_EQ(wrong_ports.code, 1) << wrong_ports.out;
+  EXPECT_NE(wrong_ports.out.find("REFUSED"), std::string::npos) << wrong_ports.out;
+  EXPECT_NE(wrong_ports.out.find("differ from those of the running plugin"), std::string::npos)
+      << wrong_ports.out;
+  const Cli bad_abi =
+      RunCli("swap " + run_arg + " --tf head_twist --plugin " + std::string(VL_BAD_ABI_PLUGIN));
+  EXPECT_EQ(bad_abi.code, 1) << bad_abi.out;
+  EXPECT_NE(bad_abi.out.find("ABI version 99.0"), std::string::npos) << bad_abi.out;
+  const Cli missing =
+      RunCli("swap " + run_arg + " --tf head_twist --plugin " + (dir / "missing.so").string());
+  EXPECT_NE(missing.out.find("no such file"), std::string::npos) << missing.out;
+
+  const Cli step = RunCli("control " + run_arg + " step 40");
+  EXPECT_GT(ReplyWindow(step), s) << step.out;
+  const Cli back = swap_while_stepping("'{}'");
+  ASSERT_EQ(back.code, 0) << back.out;
+  const int64_t b = ReplyWindow(back);
+  EXPECT_GT(b, s) << back.out;
+  const Cli resume = RunCli("control " + run_arg + " resume");
+  EXPECT_EQ(resume.code, 0) << resume.out;
+
+  const auto st = run->WaitFor(120s);
+  ASSERT_TRUE(st.has_value()) << "the run did not end";
+  EXPECT_TRUE(st->ok()) << st->Describe() << "\n" << ReadFile(out.string() + ".log");
+
+  const auto summary = ReadJson(out / "summary.json");
+  EXPECT_EQ(summary["status"], "completed");
+  ASSERT_EQ(summary["swaps"].size(), 5u) << summary["swaps"].dump(1);
+  EXPECT_EQ(summary["swaps"][0]["result"], "swapped");
+  EXPECT_EQ(summary["swaps"][0]["window"], s);
+  EXPECT_EQ(summary["swaps"][0]["tf"], "head_twist");
+  EXPECT_EQ(summary["swaps"][0]["sha256"].get<std::string>().size(), 64u);
+  for (int i = 1; i <= 3; ++i) EXPECT_EQ(summary["swaps"][i]["result"], "refused");
+  EXPECT_EQ(summary["swaps"][4]["result"], "swapped");
+  EXPECT_EQ(summary["swaps"][4]["window"], b);
+  // The loop stall of a swap: budget 10 ms, typically ~2 ms here (docs/control.md); the bound
+  // leaves room for the shared 2-core test machine.
+  for (const auto& sw : summary["swaps"])
+    EXPECT_LT(sw["prepare_ms"].get<double>() + sw["apply_ms"].get<double>(), 20.0) << sw.dump();
+
+  // Every row follows the formula with the gain in force at its window.
+  const Rows c = ReadCsv(out / "cycles.csv");
+  ASSERT_EQ(c.rows.size(), 500u);
+  const std::size_t ct = c.Col("t_s"), cp = c.Col("p_h"), cc = c.Col("cmd_head");
+  tf::HeadTwistParams base, five;
+  five.correction_gain = 5.0;
+  int differs = 0;
+  for (std::size_t k = 0; k < c.rows.size(); ++k) {
+    const double t_s = std::stod(c.rows[k][ct]), p_h = std::stod(c.rows[k][cp]);
+    const double got = std::stod(c.rows[k][cc]);
+    const bool swapped = static_cast<int64_t>(k) >= s && static_cast<int64_t>(k) < b;
+    const double want = tf::HeadTwistCommand(t_s, p_h, swapped ? five : base);
+    const double other = tf::HeadTwistCommand(t_s, p_h, swapped ? base : five);
+    EXPECT_NEAR(got, want, 1e-9 * (1.0 + std::abs(want))) << "window " << k;
+    if (std::abs(want - other) > 1e-6) ++differs;
+  }
+  EXPECT_GT(differs, 400) << "the two gains give the same commands: the test would not see a swap";
+}
+
+TEST_F(Control, PauseAndStepsLeaveTheResultIdenticalAndStopEndsTheRunCleanly) {
+  const fs::path dir = FreshDir("control_pause");
+  const fs::path config = SourceDir() / "configs/experiments/rvor.yaml";
+  const OrchestratorRun ref = RunOrchestrator(config, dir / "ref", {"--trials", "3", "--quiet"});
+  ASSERT_TRUE(ref.status.ok()) << ref.log;
+
+  auto run = StartOrchestrator(config, dir / "paused", {"--trials", "3", "--quiet"});
+  const std::string run_arg = (dir / "paused").string();
+  const Cli pause = RunCli("control " + run_arg + " pause --timeout 20000");
+  ASSERT_EQ(pause.code, 0) << pause.out;
+  std::this_thread::sleep_for(2s);  // longer than nothing, shorter than the servers' idle backstop
+  const Cli step = RunCli("control " + run_arg + " step 7");
+  EXPECT_EQ(step.code, 0) << step.out;
+  EXPECT_EQ(ReplyWindow(step), ReplyWindow(pause));
+  const std::string paused_at = std::to_string(ReplyWindow(pause) + 7) + "/300";
+  Cli ps;
+  for (int i = 0; i < 20; ++i) {  // the 7 windows take ~70 ms; discovery of ps varies
+    ps = RunCli("ps --listen 500");
+    if (ps.out.find(paused_at) != std::string::npos) break;
+  }
+  EXPECT_NE(ps.out.find(paused_at), std::string::npos) << "not paused 7 windows later:\n" << ps.out;
+  EXPECT_NE(ps.out.find("paused"), std::string::npos) << ps.out;
+  const Cli resume = RunCli("control " + run_arg + " resume");
+  EXPECT_EQ(resume.code, 0) << resume.out;
+  const auto st = run->WaitFor(120s);
+  ASSERT_TRUE(st.has_value());
+  EXPECT_TRUE(st->ok()) << st->Describe();
+  EXPECT_EQ(ReadJson(dir / "paused" / "summary.json")["status"], "completed");
+  for (const char* f : {"cycles.csv", "trials.csv"})
+    EXPECT_EQ(ReadFile(dir / "paused" / f), ReadFile(dir / "ref" / f)) << f;
+
+  auto longer = StartOrchestrator(config, dir / "stopped", {"--trials", "20", "--quiet"});
+  const Cli stop = RunCli("control " + (dir / "stopped").string() + " stop --timeout 20000");
+  ASSERT_EQ(stop.code, 0) << stop.out;
+  const auto st2 = longer->WaitFor(60s);
+  ASSERT_TRUE(st2.has_value()) << "a stopped run did not end";
+  EXPECT_TRUE(st2->ok()) << st2->Describe();
+  const auto summary = ReadJson(dir / "stopped" / "summary.json");
+  EXPECT_EQ(summary["status"], "stopped");
+  EXPECT_EQ(summary["stopped_window"], ReplyWindow(stop));
+  EXPECT_EQ(summary["windows"], ReplyWindow(stop));
+  EXPECT_LT(ReplyWindow(stop), 2000);
+  EXPECT_EQ(CsvRows(dir / "stopped" / "cycles.csv"), ReplyWindow(stop));
+
+  const Cli nobody = RunCli("control no-such-run pause --timeout 500");
+  EXPECT_EQ(nobody.code, 3) << nobody.out;
+}
+
+}  // namespace
+}  // namespace vorloop::e2e
