@@ -41,6 +41,10 @@ struct RunOptions {
   std::function<bool(uint64_t)> replace_tfs;  // false: run the TFs (past the recording)
   StepTap* tap{nullptr};
   std::function<std::string()> summary_replay;
+  // Control (docs/control.md): announce the run and take requests on the control topics;
+  // swap in a loaded TF's .so when it is rebuilt.
+  bool control_topic{false};
+  bool watch_plugins{false};
 };
 
 struct RunOutcome {
@@ -48,6 +52,14 @@ struct RunOutcome {
   int64_t windows_done{0};  // the last window + 1 (counted from 0, also for a resumed run)
   std::string error;        // complete message if !completed
   int signal{0};            // the signal that interrupted the run (summary status "interrupted")
+  bool stopped{false};      // ended early by a stop request (a clean end, not an error)
+};
+
+/// Thrown by RunWindows when a stop request ends the run before window `window`.
+class RunStopped : public std::runtime_error {
+ public:
+  explicit RunStopped(uint64_t window)
+      : std::runtime_error("stopped by request before window " + std::to_string(window)) {}
 };
 
 /// Thrown by RunWindows when a stop was requested before window `window`.
@@ -65,6 +77,7 @@ class LinkSet;
 class StepTap;
 class TfChain;
 class RunObserver;
+class LoopControl;
 
 /// The windows [first, last) of a run, top to bottom (see closed_loop.cpp): observers before,
 /// all links stepped, TFs, observers after, trial ends. `at_trial_end(trial, next_window)` runs
@@ -72,6 +85,8 @@ class RunObserver;
 /// participant or plugin and the window on the first failure; *next_window is then the window
 /// that failed. If `*stop` becomes non-zero, the loop ends before the next window by throwing
 /// RunInterrupted (the windows before it are complete: their observers have run).
+/// that failed. `control` (may be null) is asked before every window whether to go on (it may
+/// hold the loop while paused, or apply a swap); a stop throws RunStopped.
 struct LoopTimings {
   transport::LogHistogram tf, overhead, round_trip;
 };
@@ -79,7 +94,8 @@ void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<
                 uint64_t run_id, uint64_t first, uint64_t last, int windows_per_trial,
                 int64_t window_ns, const std::function<void(int, uint64_t)>& at_trial_end,
                 LoopTimings* timings, int64_t* next_window, const std::atomic<int>* stop = nullptr,
-                const std::function<bool(uint64_t)>& replace_tfs = {});
+                const std::function<bool(uint64_t)>& replace_tfs = {},
+                LoopControl* control = nullptr);
 
 /// The hash a checkpoint must match to be resumed by `config`: the experiment config's text,
 /// the seed and the trial count (launchers may differ: results do not depend on them).

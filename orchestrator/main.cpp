@@ -19,6 +19,7 @@
 #include "common/transport/transport_config.h"
 #include "orchestrator/checkpoint.h"
 #include "orchestrator/closed_loop.h"
+#include "orchestrator/control_cli.h"
 #include "orchestrator/experiment_config.h"
 #include "orchestrator/recording/run_recording.h"
 #include "orchestrator/recording/tools.h"
@@ -35,7 +36,8 @@ std::string g_command_line;  // for the recording's provenance
 constexpr const char* kUsage =
     "usage: orchestrator run CONFIG [--out DIR] [--seed N] [--trials N] [--in-process]\n"
     "                           [--checkpoint-every N] [--secure DIR] [--domain N]\n"
-    "                           [--no-figures] [--no-record] [--quiet]\n"
+    "                           [--no-figures] [--no-record] [--watch-plugins] [--no-control]\n"
+    "                           [--quiet]\n"
     "       orchestrator resume DIR [--checkpoint trial-K] [--quiet]\n"
     "       orchestrator inspect REC [--json] | export REC --topic T [--csv] | recover REC [--out "
     "F]\n"
@@ -57,6 +59,8 @@ constexpr const char* kUsage =
     "(docs/security.md)\n"
     "          --domain N          DDS domain 0..232 (default: the config's, else 1 + pid % 101)\n"
     "          --no-record         no DIR/recording.mcap (docs/recording.md)\n"
+    "          --watch-plugins     swap in a TF's .so when it is rebuilt (docs/control.md)\n"
+    "          --no-control        do not announce the run nor take control requests\n"
     "  resume  Continues the run in DIR from its newest checkpoint (or --checkpoint trial-K) with\n"
     "          the same config, seed and options, into the same directory, and finishes it.\n"
     "  inspect / export / recover  a run's recording.mcap (docs/recording.md)\n"
@@ -110,6 +114,7 @@ struct Invocation {
   std::optional<int> trials;
   std::optional<int> domain;
   bool in_process{false}, figures{true}, quiet{false}, record{true};
+  bool watch_plugins{false}, control{true};  // docs/control.md
   int checkpoint_every{0};
   fs::path out_dir;
   fs::path secure_dir;     // DDS-Security material ("" = the config's transport.security)
@@ -171,6 +176,8 @@ int Run(const Invocation& inv, bool resume) {
   options.record = inv.record;
   options.command_line = g_command_line;
   options.git_revision = vorloop::orchestrator::recording::GitRevision(VL_SOURCE_DIR);
+  options.control_topic = inv.control;
+  options.watch_plugins = inv.watch_plugins;
   if (resume) {
     options.resume_from =
         inv.checkpoint.empty()
@@ -207,12 +214,13 @@ int Run(const Invocation& inv, bool resume) {
   }
   std::cerr << "orchestrator: "
             << (outcome.completed     ? "completed"
+                : outcome.stopped     ? "stopped"
                 : outcome.signal != 0 ? "INTERRUPTED"
                                       : "ABORTED")
             << "; results in " << options.out_dir.string()
             << " (summary.json, trials.csv, figures/)\n";
   if (outcome.signal != 0) return 128 + outcome.signal;  // the shell's convention for a signal
-  return outcome.completed ? 0 : 1;
+  return outcome.completed || outcome.stopped ? 0 : 1;
 }
 
 /// orchestrator inspect|export|recover REC ... (docs/recording.md); -1 if args are not one.
@@ -347,8 +355,10 @@ int main(int argc, char** argv) {
   if (args.size() >= 2 && args[0] == "replay") return Replay(args);
   if (args.size() >= 2)
     if (const int rc = RecordingTool(args); rc >= 0) return rc;
+  if (!args.empty() && vorloop::orchestrator::IsControlCommand(args[0]))
+    return vorloop::orchestrator::ControlMain(args);
   if (args.size() < 2 || args[0] != "run") {
-    std::cerr << kUsage;
+    std::cerr << kUsage << vorloop::orchestrator::ControlUsage();
     return 2;
   }
   Invocation inv;
@@ -423,6 +433,10 @@ int main(int argc, char** argv) {
       inv.figures = false;
     } else if (a == "--quiet") {
       inv.quiet = true;
+    } else if (a == "--watch-plugins") {
+      inv.watch_plugins = true;
+    } else if (a == "--no-control") {
+      inv.control = false;
     } else {
       std::cerr << "error: unknown argument '" << a << "'\n" << kUsage;
       return 2;

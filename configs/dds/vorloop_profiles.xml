@@ -27,6 +27,10 @@
                   keeps up gets every window, while a reader that stops acknowledging only loses
                   the oldest samples: a keep-last write replaces the oldest sample instead of
                   waiting, so it never blocks the loop (docs/interop.md).
+    vl_control    vl/control/* (run announcements, control requests and replies, docs/control.md):
+                  best effort, volatile, keep-last: a writer never waits for any reader, so no
+                  observer (a stuck `orchestrator ps`) can slow a running loop. Requesters repeat
+                  a request until its reply arrives.
   The lockstep topics (vl/...) are in the run's partition "vorloop.run.<run_id>" (set in code,
   dds.h RunPartition): a reader outside the run never matches them, so it can neither receive
   their samples nor hold back their reliable keep-all writers, and runs on one domain ignore
@@ -288,6 +292,26 @@
           <kind>AUTOMATIC</kind>
           <lease_duration><sec>1</sec><nanosec>0</nanosec></lease_duration>
         </liveliness>
+      </qos>
+    </data_reader>
+
+    <data_writer profile_name="vl_control">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
+      </topic>
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+      </qos>
+    </data_writer>
+
+    <data_reader profile_name="vl_control">
+      <topic>
+        <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
+      </topic>
+      <qos>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
       </qos>
     </data_reader>
   </profiles>

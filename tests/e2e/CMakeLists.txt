@@ -6,7 +6,7 @@ add_executable(vl_test_rogue_participant rogue_participant.cpp)
 target_link_libraries(vl_test_rogue_participant PRIVATE vorloop::transport vorloop::build_flags
                                                         nlohmann_json::nlohmann_json)
 
-foreach(t closed_loop learning checkpoint security faults recording)
+foreach(t closed_loop learning checkpoint security faults recording control)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
@@ -79,3 +79,5 @@ add_test(NAME e2e_foreign_readers
                  -DJS_SRC=${CMAKE_CURRENT_SOURCE_DIR}/js -DWORK=${CMAKE_CURRENT_BINARY_DIR}/js
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/js/run_foreign_readers.cmake)
 set_tests_properties(e2e_foreign_readers PROPERTIES LABELS "e2e" TIMEOUT 600 RESOURCE_LOCK e2e)
+# The control test checks cmd_head against the head_twist formula of vorloop::tf.
+target_link_libraries(e2e_control_tests PRIVATE vorloop::tf)
