@@ -340,6 +340,19 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       co.run_dir = std::filesystem::absolute(options.out_dir).lexically_normal();
       co.windows = static_cast<uint64_t>(n_windows);
       controller = std::make_unique<RunController>(tfs, std::move(co), progress);
+      // Control events (pause, step, stop, swaps with the plugin's SHA-256) go into the recording
+      // at the window where they took effect.
+      if (recorder)
+        controller->OnControlEvent = [&recorder](const ControlEvent& e) {
+          nlohmann::json j = {{"event", "control"}, {"command", e.command}, {"window", e.window},
+                              {"origin", e.origin}, {"ok", e.ok},           {"detail", e.detail}};
+          if (e.swap)
+            j["swap"] = {{"tf", e.swap->tf},
+                         {"plugin", e.swap->plugin},
+                         {"sha256", e.swap->sha256},
+                         {"result", e.swap->ok ? "swapped" : "refused"}};
+          if (recorder) recorder->Event(e.window, j.dump());
+        };
     }
 
     ctx->loop_start = Clock::now();
@@ -349,6 +362,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     if (recorder) {
       recorder->Event(static_cast<uint64_t>(n_windows),
                       nlohmann::json{{"event", "run_end"}, {"window", n_windows}}.dump());
+      if (controller) controller->OnControlEvent = nullptr;  // nothing after the recording's end
       recorder->Close();
     }
     outcome.completed = true;
@@ -382,6 +396,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   }
   if (recorder) {  // an aborted run's recording is still closed as a complete file if possible
     try {
+      if (controller) controller->OnControlEvent = nullptr;
       if (!outcome.completed) recorder->Close();
     } catch (const std::exception& e) {
       summary["recording_error"] = e.what();
