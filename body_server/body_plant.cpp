@@ -21,6 +21,10 @@ using SimTK::Vec3;
 
 constexpr std::string_view kVersion = "eye_version";
 constexpr std::string_view kVergence = "eye_vergence";
+// A joint this close to a limit touches its stop. RK-Merson's step under a held stop force ends a
+// few µrad inside the stop; counting that as free let the next step hit the stop again, every
+// other step, each time with an impulse on the coupled joints (the eyes).
+constexpr double kStopContact_rad = 1e-5;
 
 Transform ToTransform(const UrdfPose& X) {
   const SimTK::Quaternion quat(X.quat_wxyz[0], X.quat_wxyz[1], X.quat_wxyz[2], X.quat_wxyz[3]);
@@ -37,8 +41,10 @@ SimTK::MassProperties ToMassProperties(const UrdfLink& link) {
                          in[4], in[5], in[2]);
   const SimTK::Mat33 I_L = X_LI.R().asMat33() * I_I * X_LI.R().transpose().asMat33();
   const Vec3 p_LoCm = X_LI.p();
+  // Element access I_L(r, c): Simbody's row view I_L[r] reinterprets a strided row over the matrix
+  // storage, which UBSan reports as undefined behaviour (found by tests/fuzz).
   const SimTK::Inertia I_com(
-      SimTK::SymMat33(I_L[0][0], I_L[1][0], I_L[1][1], I_L[2][0], I_L[2][1], I_L[2][2]));
+      SimTK::SymMat33(I_L(0, 0), I_L(1, 0), I_L(1, 1), I_L(2, 0), I_L(2, 1), I_L(2, 2)));
   return SimTK::MassProperties(link.mass_kg, p_LoCm,
                                I_com.shiftFromMassCenter(-p_LoCm, link.mass_kg));
 }
@@ -97,6 +103,11 @@ struct BodyState::Impl {
   std::vector<SimTK::SpatialInertia> inertia_O_;
   std::vector<SimTK::SpatialVec> force_O_, hinge_O_;
   std::vector<double> udot_;  // scratch: forces, then q̈
+  // Hard stops (ProjectOntoStops): per movable joint the stop it rests on (+1 upper, −1 lower, 0
+  // none) and the stop's generalized force (N·m) or impulse (N·m·s); one column of M⁻¹ (scratch).
+  std::vector<int8_t> stop_side_;
+  std::vector<double> stop_lambda_;
+  std::vector<double> minv_col_;
   // RK option only: Simbody's integrator, re-initialised from state_ every physics step, so it
   // carries nothing between steps (copies of a BodyState may share it; one thread at a time).
   std::shared_ptr<SimTK::Integrator> rk_;
@@ -124,10 +135,15 @@ struct BodyPlant::Impl {
   void InitState(State* s) const;
   bool ApplyCommands(const JointCommand* commands, size_t count, State* state) const;
   void ComputeTorques(State* state) const;
-  void ApplyHardStops(State* state) const;
+  int FindStops(State* state) const;
+  template <class MinvColumn>
+  void ProjectOntoStops(State* state, double* x, MinvColumn&& minv_column) const;
+  template <class MinvColumn>
+  void ApplyHardStops(State* state, MinvColumn&& minv_column) const;
+  const double* FrozenMinvColumn(State* state, int u) const;
   void LoadBuffers(State* state) const;
   void StoreBuffers(State* state) const;
-  void HoldTorques(State* state) const;
+  void HoldTorques(State* state, const double* extra_N_m = nullptr) const;
   SimTK::Vec3 CalcGyro(const SimTK::State& s) const;
   void StepExact(State* state, JointState* sample) const;
   void FreezeDynamics(State* state) const;
@@ -479,20 +495,106 @@ void BodyPlant::Impl::ComputeTorques(State* state) const {
   }
 }
 
-// Hard stops on the buffers: a coordinate past a limit is put back on it, an outward speed zeroed.
-void BodyPlant::Impl::ApplyHardStops(State* state) const {
+// Hard stops (docs/body.md, "Hard stops"). A stop is a one-sided constraint on its own joint
+// only: the force or impulse it exerts is a generalized force at that joint, and it reaches every
+// coupled joint through M⁻¹ exactly as a motor torque would. (Setting only the stopped joint's
+// speed or acceleration to zero, as this code once did, is not a force at all: a neck pushed into
+// its stop by its servo kept giving the eyes the reaction of the neck torque every step, with no
+// stop torque to cancel it, and the eyes were dragged to their limit while the head stood still.)
+
+// Marks the joints that rest on a stop (q on, past or within 10 µrad of a limit) in stop_side_;
+// returns how many.
+int BodyPlant::Impl::FindStops(State* state) const {
+  int count = 0;
+  for (size_t i = 0; i < joints_.size(); ++i) {
+    const Joint& j = joints_[i];
+    int8_t side = 0;
+    if (!j.locked && j.has_limits) {
+      const double q = state->q_[j.q];
+      side = q >= j.upper - kStopContact_rad ? 1 : q <= j.lower + kStopContact_rad ? -1 : 0;
+    }
+    state->stop_side_[i] = side;
+    state->stop_lambda_[i] = 0.0;
+    count += side != 0;
+  }
+  return count;
+}
+
+// Projected Gauss-Seidel over the stops marked by FindStops: x (generalized accelerations, or
+// speeds) ← x + M⁻¹·λ with one λ per stop, such that no stopped joint moves outward and every stop
+// only pushes inward (λ·side ≤ 0). `minv_column(u)` returns column u of M⁻¹ (n values). The result
+// λ is left in stop_lambda_ (N·m for accelerations, N·m·s for speeds). A binding stop's own x is
+// set to exactly 0, so a joint resting on its stop reports a speed of exactly 0.
+template <class MinvColumn>
+void BodyPlant::Impl::ProjectOntoStops(State* state, double* x, MinvColumn&& minv_column) const {
+  const int n = static_cast<int>(state->u_.size());
+  constexpr int kMaxPasses = 32;  // one pass is exact for a single stop or decoupled stops
+  for (int pass = 0; pass < kMaxPasses; ++pass) {
+    double largest_change = 0.0, largest_x = 0.0;
+    for (size_t i = 0; i < joints_.size(); ++i) {
+      const int side = state->stop_side_[i];
+      if (side == 0) continue;
+      const int uj = joints_[i].u;
+      const double* c = minv_column(uj);
+      double lambda = state->stop_lambda_[i] - x[uj] / c[uj];  // the λ that zeroes x_j
+      if (lambda * side > 0.0) lambda = 0.0;                   // a stop cannot pull
+      const double d = lambda - state->stop_lambda_[i];
+      if (d == 0.0) continue;
+      state->stop_lambda_[i] = lambda;
+      for (int k = 0; k < n; ++k) x[k] += d * c[k];
+      largest_change = std::max(largest_change, std::abs(d * c[uj]));
+      largest_x = std::max(largest_x, std::abs(x[uj]));
+    }
+    if (largest_change <= 1e-12 * (1.0 + largest_x)) break;
+  }
+  for (size_t i = 0; i < joints_.size(); ++i) {
+    if (state->stop_side_[i] != 0 && state->stop_lambda_[i] != 0.0) x[joints_[i].u] = 0.0;
+  }
+}
+
+// After the position update: a coordinate past a limit is put back on it, and an impulse at that
+// joint stops its outward speed (acting on the coupled joints through M⁻¹, like a real stop).
+template <class MinvColumn>
+void BodyPlant::Impl::ApplyHardStops(State* state, MinvColumn&& minv_column) const {
+  bool any = false;
   for (const Joint& j : joints_) {
     if (j.locked || !j.has_limits) continue;
     double& q = state->q_[j.q];
-    double& u = state->u_[j.u];
     if (q > j.upper) {
       q = j.upper;
-      u = std::min(u, 0.0);
+      any = true;
     } else if (q < j.lower) {
       q = j.lower;
-      u = std::max(u, 0.0);
+      any = true;
+    } else if (q >= j.upper - kStopContact_rad || q <= j.lower + kStopContact_rad) {
+      any = true;
     }
   }
+  if (!any || FindStops(state) == 0) return;
+  ProjectOntoStops(state, state->u_.data(), minv_column);
+  for (size_t i = 0; i < joints_.size(); ++i) {  // a joint resting on its stop is on it exactly
+    const Joint& j = joints_[i];
+    if (state->stop_side_[i] != 0 && state->u_[j.u] == 0.0)
+      state->q_[j.q] = state->stop_side_[i] > 0 ? j.upper : j.lower;
+  }
+}
+
+// Column u of the frozen M⁻¹ of the window path (Cholesky solve of M·x = e_u; no allocation).
+const double* BodyPlant::Impl::FrozenMinvColumn(State* state, int u) const {
+  const int n = static_cast<int>(state->u_.size());
+  std::vector<double>& x = state->minv_col_;
+  std::fill(x.begin(), x.end(), 0.0);
+  x[u] = 1.0;
+  const std::vector<double>& L = state->chol_;
+  for (int r = 0; r < n; ++r) {
+    for (int k = 0; k < r; ++k) x[r] -= L[r * n + k] * x[k];
+    x[r] /= L[r * n + r];
+  }
+  for (int r = n - 1; r >= 0; --r) {
+    for (int k = r + 1; k < n; ++k) x[r] -= L[k * n + r] * x[k];
+    x[r] /= L[r * n + r];
+  }
+  return x.data();
 }
 
 void BodyPlant::Impl::LoadBuffers(State* state) const {
@@ -512,11 +614,13 @@ void BodyPlant::Impl::StoreBuffers(State* state) const {
 }
 
 // Puts the held torques into the Simbody force subsystem (Force::DiscreteForces).
-void BodyPlant::Impl::HoldTorques(State* state) const {
+// `extra_N_m` (per movable joint, may be null) adds the stop forces of the RK path.
+void BodyPlant::Impl::HoldTorques(State* state, const double* extra_N_m) const {
   for (size_t i = 0; i < joints_.size(); ++i) {
     if (joints_[i].locked) continue;
+    const double tau = state->tau_N_m_[i] + (extra_N_m != nullptr ? extra_N_m[i] : 0.0);
     discrete_.setOneMobilityForce(state->state_, matter_.getMobilizedBody(joints_[i].mobod),
-                                  SimTK::MobilizerUIndex(0), state->tau_N_m_[i]);
+                                  SimTK::MobilizerUIndex(0), tau);
   }
 }
 
@@ -533,12 +637,34 @@ void BodyPlant::Impl::StepExact(State* state, JointState* sample) const {
   ComputeTorques(state);
   HoldTorques(state);
   const bool euler = config_.integrator == IntegratorKind::kSemiImplicitEuler;
+  const int n = static_cast<int>(state->u_.size());
+  // Column u of M⁻¹ at the step's start state (Simbody's operator; this path may allocate).
+  SimTK::Vector e(n, 0.0), minv_e(n, 0.0);
+  auto minv_column = [&](int u) -> const double* {
+    e = 0.0;
+    e[u] = 1.0;
+    matter_.multiplyByMInv(s, e, minv_e);
+    for (int k = 0; k < n; ++k) state->minv_col_[k] = minv_e[k];
+    return state->minv_col_.data();
+  };
+  const bool on_stop = FindStops(state) > 0;
+  if (!euler && on_stop) {
+    // RK: the stop forces that keep the resting joints from accelerating outward at the step's
+    // start are held over the step like the servo torques.
+    system_.realize(s, Stage::Acceleration);
+    const SimTK::Vector& udot = s.getUDot();
+    for (int i = 0; i < n; ++i) state->udot_[i] = udot[i];
+    ProjectOntoStops(state, state->udot_.data(), minv_column);
+    HoldTorques(state, state->stop_lambda_.data());
+  }
   system_.realize(s, euler ? Stage::Acceleration : Stage::Velocity);
   // docs/model.md §7.5: before the step
   if (sample != nullptr) Sample(*state, CalcGyro(s), sample);
   if (euler) {
     const SimTK::Vector& udot = s.getUDot();
-    for (int i = 0; i < udot.size(); ++i) state->u_[i] += h_s_ * udot[i];
+    for (int i = 0; i < n; ++i) state->udot_[i] = udot[i];
+    if (on_stop) ProjectOntoStops(state, state->udot_.data(), minv_column);
+    for (int i = 0; i < n; ++i) state->u_[i] += h_s_ * state->udot_[i];
     for (const Joint& j : joints_) {
       if (!j.locked) state->q_[j.q] += h_s_ * state->u_[j.u];
     }
@@ -553,8 +679,22 @@ void BodyPlant::Impl::StepExact(State* state, JointState* sample) const {
     const SimTK::Vector& u = rk.getState().getU();
     for (int i = 0; i < q.size(); ++i) state->q_[i] = q[i];
     for (int i = 0; i < u.size(); ++i) state->u_[i] = u[i];
+    // A joint the stop held at the step's start stays on it: the held force cancels its
+    // acceleration only at the start, and the forces that vary within the step (damping of the
+    // coupled joints) would let it drift off by µrad and hit the stop again a few steps later.
+    if (on_stop) {
+      for (size_t i = 0; i < joints_.size(); ++i) {
+        if (state->stop_side_[i] == 0 || state->stop_lambda_[i] == 0.0) continue;
+        const Joint& j = joints_[i];
+        state->q_[j.q] = state->stop_side_[i] > 0 ? j.upper : j.lower;
+        const double* c = minv_column(j.u);
+        const double d = -state->u_[j.u] / c[j.u];
+        for (int k = 0; k < n; ++k) state->u_[k] += d * c[k];
+        state->u_[j.u] = 0.0;
+      }
+    }
   }
-  ApplyHardStops(state);
+  ApplyHardStops(state, minv_column);
   ++state->step_;
   StoreBuffers(state);
 }
@@ -643,11 +783,13 @@ void BodyPlant::Impl::StepFrozen(State* state, JointState* sample) const {
     for (int k = r + 1; k < n; ++k) f[r] -= L[k * n + r] * f[k];
     f[r] /= L[r * n + r];
   }
+  auto minv_column = [&](int u) { return FrozenMinvColumn(state, u); };
+  if (FindStops(state) > 0) ProjectOntoStops(state, f.data(), minv_column);
   for (int i = 0; i < n; ++i) state->u_[i] += h_s_ * f[i];
   for (const Joint& j : joints_) {
     if (!j.locked) state->q_[j.q] += h_s_ * state->u_[j.u];
   }
-  ApplyHardStops(state);
+  ApplyHardStops(state, minv_column);
   ++state->step_;
 }
 
@@ -714,6 +856,9 @@ void BodyPlant::Impl::InitState(State* s) const {
   s->force_O_.assign(nb, SimTK::SpatialVec(Vec3(0), Vec3(0)));
   s->hinge_O_.assign(nb, SimTK::SpatialVec(Vec3(0), Vec3(0)));
   s->udot_.assign(static_cast<size_t>(nu), 0.0);
+  s->stop_side_.assign(n, 0);
+  s->stop_lambda_.assign(n, 0.0);
+  s->minv_col_.assign(static_cast<size_t>(nu), 0.0);
   s->step_ = 0;
   s->window_ = 0;
   s->rk_.reset();

@@ -1,5 +1,6 @@
 #include "body_server/offline.h"
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -9,6 +10,7 @@
 #include <stdexcept>
 #include <string_view>
 
+#include "common/checked_io.h"
 #include "transfer_functions/vor_tfs.h"
 
 namespace vorloop::body {
@@ -78,8 +80,8 @@ Options ParseArgs(int argc, char** argv) {
   }
   if (!offline) {
     throw std::runtime_error(
-        "only --offline is implemented (the DDS server comes with the "
-        "orchestrator issue)");
+        "no mode: give --offline (run the plant alone, options below) or --serve (answer an "
+        "orchestrator over DDS, see body_server --serve --help)");
   }
   if (o.config.empty()) throw std::runtime_error("--config is required");
   if (o.out.empty()) throw std::runtime_error("--out is required");
@@ -123,6 +125,9 @@ std::string JsonString(const std::string& s) {
 
 std::vector<TimedCommand> ReadCommandCsv(const std::filesystem::path& file,
                                          const BodyPlant& plant) {
+  if (std::filesystem::is_directory(file)) {
+    throw std::runtime_error(file.string() + ": is a directory; --commands needs a CSV file");
+  }
   std::ifstream in(file);
   if (!in) throw std::runtime_error(file.string() + ": cannot open command CSV");
   std::vector<TimedCommand> out;
@@ -141,8 +146,9 @@ std::vector<TimedCommand> ReadCommandCsv(const std::filesystem::path& file,
     if (out.empty() && f[0] == "window") continue;  // header
     TimedCommand c;
     char* end = nullptr;
+    errno = 0;
     c.window = std::strtoll(f[0].c_str(), &end, 10);
-    if (end == f[0].c_str() || *end != '\0' || c.window < 0) {
+    if (end == f[0].c_str() || *end != '\0' || c.window < 0 || errno == ERANGE) {
       throw std::runtime_error(where + "field 'window': '" + f[0] +
                                "' is not a non-negative integer");
     }
@@ -174,6 +180,7 @@ std::vector<TimedCommand> ReadCommandCsv(const std::filesystem::path& file,
     }
     out.push_back(c);
   }
+  if (in.bad()) throw std::runtime_error(file.string() + ": read error");
   return out;
 }
 
@@ -236,6 +243,7 @@ int RunBodyServerMain(int argc, char** argv) {
       }
       std::fprintf(csv, ",%.9g,%.9g,%.9g\n", sample.w_WG_G_rad_s[0], sample.w_WG_G_rad_s[1],
                    sample.w_WG_G_rad_s[2]);
+      if (std::ferror(csv)) CloseChecked(csv, csv_path);  // throws: stop at the first lost row
       if ((k + 1) % std::max<int64_t>(1, o.windows / 10) == 0 || k + 1 == o.windows) {
         std::fprintf(stderr, "\rbody_server: window %lld/%lld (%.0f%%)",
                      static_cast<long long>(k + 1), static_cast<long long>(o.windows),
@@ -243,13 +251,15 @@ int RunBodyServerMain(int argc, char** argv) {
       }
     }
     std::fprintf(stderr, "\n");
-    std::fclose(csv);
+    CloseChecked(csv, csv_path);  // a full disk shows here at the latest
 
-    std::ofstream json(o.out / "summary.json");
+    std::ostringstream json;
     json << "{\n  \"urdf\": " << JsonString(config.urdf.string())
          << ",\n  \"config\": " << JsonString(o.config.string()) << ",\n  \"integrator\": "
          << (config.integrator == IntegratorKind::kSemiImplicitEuler ? "\"semi_implicit_euler\""
-                                                                     : "\"rk_merson\"")
+             : config.integrator == IntegratorKind::kRungeKuttaMerson
+                 ? "\"rk_merson\""
+                 : "\"semi_implicit_euler_window\"")
          << ",\n  \"windows\": " << o.windows
          << ",\n  \"physics_step_ns\": " << plant->physics_step_ns()
          << ",\n  \"window_steps\": " << plant->window_steps()
@@ -271,6 +281,7 @@ int RunBodyServerMain(int argc, char** argv) {
            << ", \"vel_amplitude_last_s\": " << JsonNumber(Amplitude(vel[j], windows_per_s)) << "}";
     }
     json << "\n  }\n}\n";
+    WriteFileChecked(o.out / "summary.json", json.str());
     std::fprintf(stderr, "body_server: %lld windows, %.1f us per window; wrote %s and %s\n",
                  static_cast<long long>(o.windows),
                  1e6 * physics_s / static_cast<double>(o.windows), csv_path.c_str(),

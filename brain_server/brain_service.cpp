@@ -7,6 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "common/checked_io.h"
 #include "common/sha256.h"
 #include "common/state/state_io.h"
 
@@ -192,10 +193,8 @@ void BrainService::WriteWeights(const std::filesystem::path& dir) const {
     if (proj.spec.plasticity == PlasticityKind::kNone) continue;
     const std::string file = "weights_" + proj.spec.name + ".bin";
     const std::span<const double> w = net.weights(j);
-    std::ofstream os(dir / file, std::ios::binary);
-    os.write(reinterpret_cast<const char*>(w.data()),
-             static_cast<std::streamsize>(w.size() * sizeof(double)));
-    if (!os) throw std::runtime_error((dir / file).string() + ": cannot write the weights");
+    WriteFileChecked(dir / file, std::string_view(reinterpret_cast<const char*>(w.data()),
+                                                  w.size() * sizeof(double)));
     index.push_back({{"projection", proj.spec.name},
                      {"file", file},
                      {"format", "float64 little-endian, CSR order (row = presynaptic neuron)"},
@@ -206,8 +205,7 @@ void BrainService::WriteWeights(const std::filesystem::path& dir) const {
                      {"count", proj.Count()},
                      {"unit", "nS"}});
   }
-  std::ofstream os(dir / "weights.json");
-  os << index.dump(2) << "\n";
+  WriteFileChecked(dir / "weights.json", index.dump(2) + "\n");
 }
 
 }  // namespace vorloop::brain

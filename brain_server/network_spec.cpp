@@ -1,6 +1,9 @@
 #include "brain_server/network_spec.h"
 
+#include <unistd.h>
+
 #include <cmath>
+#include <cstdio>
 #include <set>
 
 #include "brain_server/plasticity_config.h"
@@ -159,6 +162,30 @@ NetworkSpec ReadNetworkSpec(const ConfigNode& root) {
         spec.populations[static_cast<size_t>(pr.pre)].size !=
             spec.populations[static_cast<size_t>(pr.post)].size) {
       n.Fail("connect", "one_to_one needs populations of equal size");
+    }
+    if (pr.rule == ConnectRule::kAllToAll) {
+      // The synapses are stored (CSR, 32-bit offsets): refuse what cannot be stored here with the
+      // names and the memory it needs instead of a bare std::bad_alloc (issue 11, defect 9).
+      const PopulationSpec& a = spec.populations[static_cast<size_t>(pr.pre)];
+      const PopulationSpec& b = spec.populations[static_cast<size_t>(pr.post)];
+      const double synapses = static_cast<double>(a.size) * static_cast<double>(b.size);
+      constexpr double kBytesPerSynapse = 16.0;  // post index, weight, delay and padding
+      const double need_gib = synapses * kBytesPerSynapse / (1024.0 * 1024.0 * 1024.0);
+      const double have_gib = static_cast<double>(sysconf(_SC_PHYS_PAGES)) *
+                              static_cast<double>(sysconf(_SC_PAGE_SIZE)) /
+                              (1024.0 * 1024.0 * 1024.0);
+      char text[300];
+      std::snprintf(text, sizeof text,
+                    "all_to_all from '%s' (%d) to '%s' (%d) is %.3g synapses, about %.1f GiB",
+                    a.name.c_str(), a.size, b.name.c_str(), b.size, synapses, need_gib);
+      if (synapses > 2147483647.0) {
+        n.Fail("connect", std::string(text) + "; a projection holds at most 2^31 - 1 synapses");
+      }
+      if (need_gib > have_gib) {
+        char more[80];
+        std::snprintf(more, sizeof more, "; this machine has %.1f GiB", have_gib);
+        n.Fail("connect", std::string(text) + more);
+      }
     }
     ReadValueOrUniform(n, "weight_nS", "weight_uniform_nS", 0.0, 1e6, &pr.weight_lo_nS,
                        &pr.weight_hi_nS);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -14,6 +15,7 @@
 
 #include "brain_server/network.h"
 #include "brain_server/network_spec.h"
+#include "common/checked_io.h"
 #include "common/config.h"
 
 #include "transfer_functions/vor_tfs.h"
@@ -21,12 +23,6 @@
 namespace vorloop::brain {
 
 namespace {
-
-/// A user error: reported with exit code 2.
-class InputError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
 
 std::vector<std::string> SplitCsv(const std::string& line) {
   std::vector<std::string> out;
@@ -48,6 +44,21 @@ std::vector<std::string> SplitCsv(const std::string& line) {
   return out;
 }
 
+// Opens an input CSV: a directory or an unreadable file is named as such (issue 11, defect 9).
+std::ifstream OpenCsv(const std::filesystem::path& file, const char* what) {
+  if (std::filesystem::is_directory(file))
+    throw InputError(file.string() + ": is a directory; expected a " + what + " CSV file");
+  std::ifstream in(file);
+  if (!in) throw InputError(file.string() + ": cannot open " + what + " CSV");
+  return in;
+}
+
+// A header line without the UTF-8 byte order mark that some spreadsheet programs write.
+std::string WithoutBom(std::string line) {
+  if (line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);
+  return line;
+}
+
 double ParseNumber(const std::string& text, const std::string& where, const std::string& field) {
   size_t used = 0;
   double v = 0.0;
@@ -63,14 +74,10 @@ double ParseNumber(const std::string& text, const std::string& where, const std:
   return v;
 }
 
-/// Rates per window: rows[w][channel] for every device channel of the network.
-struct RatesTable {
-  std::vector<std::vector<double>> rows;  // each row: concatenated channels of all devices
-};
+}  // namespace
 
 RatesTable ReadRatesCsv(const std::filesystem::path& file, const Network& net) {
-  std::ifstream in(file);
-  if (!in) throw InputError(file.string() + ": cannot open rates CSV");
+  std::ifstream in = OpenCsv(file, "rates");
   std::map<std::string, size_t> channel_of;
   size_t n_channels = 0;
   for (int d = 0; d < net.num_poisson(); ++d) {
@@ -81,9 +88,16 @@ RatesTable ReadRatesCsv(const std::filesystem::path& file, const Network& net) {
   std::string line;
   if (!std::getline(in, line))
     throw InputError(file.string() + ":1: empty rates CSV (need a header)");
-  const std::vector<std::string> header = SplitCsv(line);
+  const std::vector<std::string> header = SplitCsv(WithoutBom(line));
   std::vector<size_t> column_channel;
+  std::map<std::string, size_t> column_of;
   for (const std::string& h : header) {
+    const auto [first, fresh] = column_of.emplace(h, column_channel.size() + 1);
+    if (!fresh) {
+      throw InputError(file.string() + ":1: column '" + h + "' is given twice (columns " +
+                       std::to_string(first->second) + " and " +
+                       std::to_string(column_channel.size() + 1) + ")");
+    }
     auto it = channel_of.find(h);
     if (it == channel_of.end()) {
       std::string hint =
@@ -118,18 +132,11 @@ RatesTable ReadRatesCsv(const std::filesystem::path& file, const Network& net) {
   return table;
 }
 
-struct Injected {
-  int64_t tick;
-  int pop;
-  int index;
-};
-
 std::vector<Injected> ReadSpikesCsv(const std::filesystem::path& file, const Network& net) {
-  std::ifstream in(file);
-  if (!in) throw InputError(file.string() + ": cannot open spikes CSV");
+  std::ifstream in = OpenCsv(file, "spikes");
   std::string line;
   if (!std::getline(in, line) ||
-      SplitCsv(line) != std::vector<std::string>{"time_ms", "population", "index"}) {
+      SplitCsv(WithoutBom(line)) != std::vector<std::string>{"time_ms", "population", "index"}) {
     throw InputError(file.string() + ":1: header must be 'time_ms,population,index'");
   }
   const double h = net.spec().h_ms;
@@ -144,9 +151,15 @@ std::vector<Injected> ReadSpikesCsv(const std::filesystem::path& file, const Net
     const double t_ms = ParseNumber(f[0], where, "time_ms");
     const double ticks = t_ms / h;
     const auto tick = static_cast<int64_t>(std::llround(ticks));
-    if (tick < 1 || std::fabs(ticks - static_cast<double>(tick)) > 1e-6) {
+    if (std::fabs(ticks - static_cast<double>(tick)) > 1e-6 || ticks > 1e15) {
       throw InputError(where + ": field 'time_ms': value " + f[0] +
-                       " must be a positive multiple of h = " + std::to_string(h) + " ms");
+                       " is not a multiple of h = " + std::to_string(h) + " ms");
+    }
+    if (tick < 1) {
+      // A parrot emits at the end of a step: the first spike time of a run is h, not 0.
+      throw InputError(where + ": field 'time_ms': value " + f[0] +
+                       " is before the end of the first step; the earliest spike time is h = " +
+                       std::to_string(h) + " ms");
     }
     const int pop = net.spec().FindPopulation(f[1]);
     if (pop < 0)
@@ -160,12 +173,15 @@ std::vector<Injected> ReadSpikesCsv(const std::filesystem::path& file, const Net
       throw InputError(where + ": field 'index': value " + f[2] + " is not in [0, " +
                        std::to_string(net.population(pop).size() - 1) + "]");
     }
-    out.push_back(Injected{tick, pop, static_cast<int>(idx)});
+    out.push_back(Injected{tick, pop, static_cast<int>(idx), line_no});
   }
   std::stable_sort(out.begin(), out.end(),
                    [](const Injected& a, const Injected& b) { return a.tick < b.tick; });
+  if (in.bad()) throw InputError(file.string() + ": read error");
   return out;
 }
+
+namespace {
 
 /// Records V of selected neurons after every step into a preallocated per-window buffer.
 class VmRecorder : public StepObserver {
@@ -228,19 +244,31 @@ std::vector<VmRecorder::Target> ParseRecordV(const std::string& text, const Netw
   return out;
 }
 
+// An output file. Every write is checked (issue 11): Check() after a batch of writes (a failed
+// fwrite/fprintf sets the stream's error flag), Close() at the end (flush and close can fail too).
 class File {
  public:
-  File(const std::filesystem::path& p, const char* mode) : f_(std::fopen(p.c_str(), mode)) {
-    if (!f_) throw std::runtime_error(p.string() + ": cannot open for writing");
+  File(const std::filesystem::path& p, const char* mode)
+      : path_(p), f_(std::fopen(p.c_str(), mode)) {
+    if (!f_) ThrowWriteError(p, "open for writing", errno);
   }
   ~File() {
-    if (f_) std::fclose(f_);
+    if (f_) std::fclose(f_);  // only on an exception: the error is already on its way
   }
   File(const File&) = delete;
   File& operator=(const File&) = delete;
   std::FILE* get() const { return f_; }
+  void Check() const {
+    if (std::ferror(f_)) ThrowWriteError(path_, "write", errno);
+  }
+  void Close() {
+    std::FILE* f = f_;
+    f_ = nullptr;
+    CloseChecked(f, path_);
+  }
 
  private:
+  std::filesystem::path path_;
   std::FILE* f_;
 };
 
@@ -264,6 +292,7 @@ void WriteWeights(const std::filesystem::path& file, const Network& net, int j) 
       WriteLe<double>(f.get(), w[static_cast<size_t>(e)]);
     }
   }
+  f.Close();
 }
 
 }  // namespace
@@ -386,6 +415,15 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
       throw InputError("nothing to simulate: give --duration-s, --rates, --spikes or --drive");
     }
     if (n_windows < 1) throw InputError("--duration-s is shorter than one window");
+    if (!injected.empty() && injected.back().tick > n_windows * spec.steps_per_window) {
+      const Injected& late = injected.back();
+      throw InputError(opt.spikes_csv.string() + ":" + std::to_string(late.line) +
+                       ": field 'time_ms': spike at " +
+                       std::to_string(static_cast<double>(late.tick) * spec.h_ms) +
+                       " ms is after the end of the run (" +
+                       std::to_string(static_cast<double>(n_windows) * window_ms) +
+                       " ms); lengthen --duration-s or drop the spike");
+    }
 
     PrintNetworkSummary(net, out);
     out.flush();
@@ -486,6 +524,10 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
       for (double r : net.readouts()) std::fprintf(rates_csv.get(), ",%.9g", r);
       std::fprintf(rates_csv.get(), "\n");
       if (vm) vm->Flush(vm_csv->get(), first_step);
+      spikes_bin.Check();  // stop at the first lost record, not at the end
+      rates_csv.Check();
+      if (spikes_csv) spikes_csv->Check();
+      if (vm_csv) vm_csv->Check();
 
       if (opt.progress && (w + 1) % windows_per_s == 0) {
         const double wall =
@@ -502,6 +544,10 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
     }
     const double wall_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    spikes_bin.Close();
+    rates_csv.Close();
+    if (spikes_csv) spikes_csv->Close();
+    if (vm_csv) vm_csv->Close();
 
     for (int j = 0; j < net.num_projections(); ++j) {
       const Projection& pr = net.projection(j);
@@ -547,9 +593,7 @@ int RunOffline(const OfflineOptions& opt, std::ostream& out, std::ostream& err) 
     for (int j = 0; j < net.num_projections(); ++j) {
       summary["projections"][net.projection(j).spec.name] = net.projection(j).Count();
     }
-    File sj(opt.out_dir / "summary.json", "w");
-    const std::string text = summary.dump(2) + "\n";
-    std::fwrite(text.data(), 1, text.size(), sj.get());
+    WriteFileChecked(opt.out_dir / "summary.json", summary.dump(2) + "\n");
     out << "brain: done, " << sim_s << " s simulated in " << wall_s << " s wall (engine "
         << engine_s << " s), " << net.synaptic_events() << " synaptic events\n";
     return 0;

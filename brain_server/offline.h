@@ -18,6 +18,7 @@
 #include <optional>
 #include <ostream>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -71,6 +72,32 @@ int RunOffline(const OfflineOptions& options, std::ostream& out, std::ostream& e
 /// 200 rates.
 bool OpenLoopVorRates(int64_t w, double window_ms, std::span<double> mf_hz,
                       std::span<double> cf_hz);
+
+/// A user error in the offline mode's inputs (CSV, options): exit code 2.
+class InputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Rates per window of --rates: rows[w][channel] for every device channel of the network (the
+/// channels of all Poisson devices, concatenated in device order).
+struct RatesTable {
+  std::vector<std::vector<double>> rows;
+};
+
+/// One spike of --spikes: parrot `index` of population `pop` emits at the end of step `tick`.
+struct Injected {
+  int64_t tick;
+  int pop;
+  int index;
+  int line;  ///< in the spikes CSV
+};
+
+/// The --rates CSV (header: channel names "<device>_<i>", each at most once; a UTF-8 byte order
+/// mark is ignored). Throws InputError "file:line: field '...': ...".
+RatesTable ReadRatesCsv(const std::filesystem::path& file, const Network& net);
+/// The --spikes CSV (header time_ms,population,index), sorted by tick. Throws InputError.
+std::vector<Injected> ReadSpikesCsv(const std::filesystem::path& file, const Network& net);
 
 /// Usage text of the offline mode.
 const char* OfflineUsage();

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 namespace vorloop {
@@ -13,6 +14,51 @@ std::string Quote(const YAML::Node& n) {
   if (n.IsMap()) return "a mapping";
   return "null";
 }
+// yaml-cpp keeps the first of two equal keys and drops the second without a word; a config where
+// a key is given twice is ambiguous, so it is refused. Keys must be scalars (the readers look keys
+// up by name). Iterative, with a depth limit, so that no input can exhaust the stack.
+void CheckKeys(const YAML::Node& root, const std::string& source) {
+  constexpr std::size_t kMaxDepth = 64;
+  struct Item {
+    YAML::Node node;
+    std::size_t depth;
+  };
+  constexpr std::size_t kMaxNodes = 1'000'000;  // aliases can expand a short text exponentially
+  std::vector<Item> todo{{root, 0}};
+  for (std::size_t visited = 0; !todo.empty(); ++visited) {
+    const Item item = todo.back();
+    todo.pop_back();
+    if (visited > kMaxNodes) {
+      throw ConfigError(source + ": more than " + std::to_string(kMaxNodes) +
+                        " values (after expanding aliases); not a config");
+    }
+    const YAML::Node& n = item.node;
+    if (item.depth > kMaxDepth) {
+      throw ConfigError(source + ":" + std::to_string(n.Mark().line + 1) + ": nested deeper than " +
+                        std::to_string(kMaxDepth) + " levels");
+    }
+    if (n.IsMap()) {
+      std::map<std::string, int> line_of;
+      for (const auto& kv : n) {
+        const int line = kv.first.Mark().line + 1;
+        if (!kv.first.IsScalar()) {
+          throw ConfigError(source + ":" + std::to_string(line) +
+                            ": a key must be a plain name, found " + Quote(kv.first));
+        }
+        const auto [it, fresh] = line_of.emplace(kv.first.Scalar(), line);
+        if (!fresh) {
+          throw ConfigError(source + ":" + std::to_string(line) + ": key '" + kv.first.Scalar() +
+                            "' is given twice (first on line " + std::to_string(it->second) +
+                            "); remove one");
+        }
+        todo.push_back({kv.second, item.depth + 1});
+      }
+    } else if (n.IsSequence()) {
+      for (const auto& e : n) todo.push_back({e, item.depth + 1});
+    }
+  }
+}
+
 template <class T>
 std::string RangeText(T lo, T hi) {
   std::ostringstream s;
@@ -29,6 +75,8 @@ ConfigNode::ConfigNode(YAML::Node node, std::shared_ptr<const std::string> file,
       used_(std::move(used)) {}
 
 ConfigNode ConfigNode::LoadFile(const std::filesystem::path& file) {
+  if (std::filesystem::is_directory(file))
+    throw ConfigError(file.string() + ": is a directory; expected a YAML config file");
   std::ifstream in(file);
   if (!in) throw ConfigError(file.string() + ": cannot open config file");
   std::stringstream text;
@@ -46,6 +94,7 @@ ConfigNode ConfigNode::LoadString(std::string_view text, std::string source_name
   }
   if (root && !root.IsNull() && !root.IsMap())
     throw ConfigError(source_name + ":1: the document must be a mapping of keys to values");
+  if (root) CheckKeys(root, source_name);
   if (!root || root.IsNull()) root = YAML::Node(YAML::NodeType::Map);
   return ConfigNode(root, std::make_shared<const std::string>(std::move(source_name)), "",
                     std::make_shared<std::set<std::string>>());

@@ -21,6 +21,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "common/checked_io.h"
 #include "common/sha256.h"
 #include "common/state/state_io.h"
 #include "common/transport/histogram.h"
@@ -279,6 +280,13 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     summary["aborted_window"] = k;
     summary["error"] = outcome.error;
     progress << "run aborted at window " << k << ": " << outcome.error << "\n" << std::flush;
+    // Before the clean-up writes anything more (the servers' final weights, which can fill what
+    // a full disk has left): a summary that at least says "aborted" and why.
+    try {
+      ReplaceFileChecked(options.out_dir / "summary.json", summary.dump(2) + "\n");
+    } catch (const WriteError& w) {
+      progress << "cannot write even a short summary: " << w.what() << "\n" << std::flush;
+    }
   }
 
   // Clean-up never loses the summary: each step that can fail records why instead of throwing.
@@ -328,9 +336,13 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       summary["observer_errors"][o->name()] = e.what();
     }
   }
-  {
-    std::ofstream os(options.out_dir / "summary.json");
-    os << summary.dump(2) << "\n";
+  try {
+    ReplaceFileChecked(options.out_dir / "summary.json", summary.dump(2) + "\n");
+  } catch (const WriteError& e) {  // the full summary is lost (a short one may be there): not 0
+    outcome.completed = false;
+    outcome.error = e.what();
+    progress << "run aborted: " << e.what() << "\n" << std::flush;
+    return outcome;
   }
   for (auto& o : observers) o->AfterSummary();
   return outcome;

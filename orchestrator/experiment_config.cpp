@@ -111,6 +111,12 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
     PluginSpec spec;
     spec.name = p.RequireString("plugin");
     spec.where = p.file() + ":" + std::to_string(p.line());
+    // Plugins are named by `plugin` in bindings, messages and checkpoint states: a second entry of
+    // the same plugin would be ambiguous there (issue 11, defect 8).
+    for (const PluginSpec& earlier : c.plugins)
+      if (earlier.name == spec.name)
+        throw ConfigError(spec.where + ": plugin '" + spec.name + "' is listed twice (first at " +
+                          earlier.where + "); each plugin may appear once");
     std::string lib;
     p.Read("library", &lib);
     if (lib.empty())

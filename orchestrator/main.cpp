@@ -1,6 +1,12 @@
 // orchestrator: runs an experiment (three processes over Fast DDS by default) and writes its
 // results; resumes a run from a checkpoint.
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <charconv>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -10,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "common/checked_io.h"
 #include "common/config.h"
 #include "orchestrator/checkpoint.h"
 #include "orchestrator/closed_loop.h"
@@ -23,7 +30,7 @@ namespace fs = std::filesystem;
 
 constexpr const char* kUsage =
     "usage: orchestrator run CONFIG [--out DIR] [--seed N] [--trials N] [--in-process]\n"
-    "                           [--checkpoint-every N] [--no-figures] [--quiet]\n"
+    "                           [--checkpoint-every N] [--no-figures] [--quiet] [--force]\n"
     "       orchestrator resume DIR [--checkpoint trial-K] [--quiet]\n"
     "       orchestrator --version\n"
     "  run     Runs the experiment CONFIG (e.g. configs/experiments/rvor.yaml): launches its\n"
@@ -35,6 +42,9 @@ constexpr const char* kUsage =
     "          --in-process        every participant inside this process (no DDS)\n"
     "          --checkpoint-every N  the complete state every N trials, in "
     "DIR/checkpoints/trial-K\n"
+    "          --force             DIR may hold an earlier run: its files are removed first\n"
+    "          DIR is locked for the run (DIR/.lock); a DIR that is not empty is refused without\n"
+    "          --force; without --out, a taken default gets a suffix (-2, -3, ...).\n"
     "  resume  Continues the run in DIR from its newest checkpoint (or --checkpoint trial-K) with\n"
     "          the same config, seed and options, into the same directory, and finishes it.\n";
 
@@ -49,7 +59,7 @@ struct Invocation {
   fs::path config;
   std::optional<uint64_t> seed;
   std::optional<int> trials;
-  bool in_process{false}, figures{true}, quiet{false};
+  bool in_process{false}, figures{true}, quiet{false}, force{false};
   int checkpoint_every{0};
   fs::path out_dir;
   std::string checkpoint;  // resume only
@@ -63,6 +73,88 @@ nlohmann::json ToJson(const Invocation& v) {
   if (v.seed) j["seed"] = *v.seed;
   if (v.trials) j["trials"] = *v.trials;
   return j;
+}
+
+// What a run writes into its directory (docs/run_outputs.md): --force removes these, and only
+// these, so that nothing of an earlier run survives next to the new one.
+bool IsRunOutput(const fs::path& entry) {
+  const std::string name = entry.filename().string();
+  static const char* const kNames[] = {"run.json",   "summary.json", "trials.csv",   "cycles.csv",
+                                       "spikes.bin", "tracking.csv", "checkpoints",  "figures",
+                                       "plot.log",   "plot.err.log", "weights.json", "recording"};
+  for (const char* n : kNames)
+    if (name == n) return true;
+  const auto ends_with = [&](const char* tail) {
+    const std::string t = tail;
+    return name.size() >= t.size() && name.compare(name.size() - t.size(), t.size(), t) == 0;
+  };
+  return ends_with(".log") || (name.rfind("weights_", 0) == 0 && ends_with(".bin")) ||
+         ends_with(".mcap");
+}
+
+// Locks `dir` for this process (flock on DIR/.lock, held until exit; the kernel releases it
+// when the process ends, however it ends). Returns an error message, or "" on success.
+std::string LockRunDirectory(const fs::path& dir) {
+  const fs::path lock = dir / ".lock";
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) return lock.string() + ": cannot create the lock file (" + std::strerror(errno) + ")";
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    ::close(fd);
+    if (err == EWOULDBLOCK)
+      return dir.string() + ": another run is writing into this directory (" + lock.string() +
+             " is locked); wait for it or choose another --out";
+    return lock.string() + ": cannot lock (" + std::strerror(err) + ")";
+  }
+  return "";  // fd stays open (and the lock held) until the process exits
+}
+
+// Claims the run directory before anything is written (issue 11, defect 2). `explicit_dir`: the
+// user named it with --out. Without --out, concurrent runs of one config and seed must not share
+// a directory: the first free one of DIR, DIR-2, DIR-3, ... is taken (an empty unlocked DIR is
+// free). With --out, a locked DIR is refused, and a non-empty one unless `force`, which removes
+// what an earlier run wrote. On success `dir` is the directory, locked; else an error message.
+std::string ClaimRunDirectory(fs::path* dir, bool explicit_dir, bool force) {
+  const fs::path base = *dir;
+  for (int attempt = 1; attempt <= 1000; ++attempt) {
+    fs::path candidate = base;
+    if (attempt > 1) candidate += "-" + std::to_string(attempt);
+    std::error_code ec;
+    fs::create_directories(candidate, ec);
+    if (ec || !fs::is_directory(candidate))
+      return candidate.string() + ": cannot create the run directory" +
+             (ec ? " (" + ec.message() + ")" : " (a file of that name exists)");
+    const std::string lock_error = LockRunDirectory(candidate);
+    if (!lock_error.empty()) {
+      if (explicit_dir) return lock_error;
+      continue;  // another run holds it: try the next name
+    }
+    std::vector<fs::path> earlier;
+    for (const auto& e : fs::directory_iterator(candidate, ec))
+      if (e.path().filename() != ".lock") earlier.push_back(e.path());
+    if (ec) return candidate.string() + ": cannot list (" + ec.message() + ")";
+    if (earlier.empty()) {
+      *dir = candidate;
+      return "";
+    }
+    if (!explicit_dir && !force) continue;  // an earlier run's directory: keep it, take the next
+    if (!force) {
+      std::string names;
+      for (std::size_t i = 0; i < earlier.size() && i < 4; ++i)
+        names += (i ? ", " : "") + earlier[i].filename().string();
+      if (earlier.size() > 4) names += ", ...";
+      return candidate.string() + ": not empty (" + names +
+             "); give --force to replace the earlier run, or another --out";
+    }
+    for (const fs::path& p : earlier) {
+      if (!IsRunOutput(p)) continue;  // not ours: left alone
+      fs::remove_all(p, ec);
+      if (ec) return p.string() + ": cannot remove (" + ec.message() + ")";
+    }
+    *dir = candidate;
+    return "";
+  }
+  return base.string() + ": no free run directory among " + base.string() + "-2 ... -1000";
 }
 
 int Run(const Invocation& inv, bool resume) {
@@ -81,11 +173,19 @@ int Run(const Invocation& inv, bool resume) {
     for (auto& p : config.participants) p.launcher = p.link = "in-process";
   if (!inv.figures) config.draw_figures = false;
   fs::path out_dir = inv.out_dir;
+  const bool explicit_dir = !out_dir.empty();
   if (out_dir.empty())
     out_dir = fs::path("runs") / (config.name + "-seed" + std::to_string(config.seed));
+  out_dir = fs::absolute(out_dir);
+  const std::string claim_error =
+      resume ? LockRunDirectory(out_dir) : ClaimRunDirectory(&out_dir, explicit_dir, inv.force);
+  if (!claim_error.empty()) {
+    std::cerr << "error: " << claim_error << "\n";
+    return 2;
+  }
 
   vorloop::orchestrator::RunOptions options;
-  options.out_dir = fs::absolute(out_dir);
+  options.out_dir = out_dir;
   options.bin_dir = bin_dir;
   options.plot_tool = fs::path(VL_SOURCE_DIR) / "tools" / "plot_run.py";
   options.progress = !inv.quiet;
@@ -101,12 +201,10 @@ int Run(const Invocation& inv, bool resume) {
       return 2;
     }
   } else {
-    std::error_code ec;
-    fs::create_directories(options.out_dir, ec);
-    std::ofstream os(options.out_dir / "run.json");
-    os << ToJson(inv).dump(2) << "\n";
-    if (!os) {
-      std::cerr << "error: " << (options.out_dir / "run.json").string() << ": cannot write\n";
+    try {
+      vorloop::WriteFileChecked(options.out_dir / "run.json", ToJson(inv).dump(2) + "\n");
+    } catch (const vorloop::WriteError& e) {
+      std::cerr << "error: " << e.what() << "\n";
       return 1;
     }
   }
@@ -122,7 +220,8 @@ int Run(const Invocation& inv, bool resume) {
     return 1;
   }
   std::cerr << "orchestrator: " << (outcome.completed ? "completed" : "ABORTED") << "; results in "
-            << options.out_dir.string() << " (summary.json, trials.csv, figures/)\n";
+            << options.out_dir.string() << " (summary.json, trials.csv"
+            << (config.draw_figures ? ", figures/" : "") << ")\n";
   return outcome.completed ? 0 : 1;
 }
 
@@ -168,6 +267,10 @@ int main(int argc, char** argv) {
     std::cout << VL_SOFTWARE_VERSION << "\n";
     return 0;
   }
+  if (args.size() == 1 && (args[0] == "--help" || args[0] == "-h")) {
+    std::cout << kUsage;
+    return 0;
+  }
   if (args.size() >= 2 && args[0] == "resume") return Resume(args);
   if (args.size() < 2 || args[0] != "run") {
     std::cerr << kUsage;
@@ -205,8 +308,9 @@ int main(int argc, char** argv) {
       const std::string* v = value("a positive integer");
       if (!v) return 2;
       int t = 0;
-      if (!ParseNumber(*v, &t) || t < 1) {
-        std::cerr << "error: --trials needs a positive integer\n";
+      if (!ParseNumber(*v, &t) || t < 1 || t > 100000) {
+        // 100000: the limit of experiment.trials (experiment_config.cpp), which --trials replaces
+        std::cerr << "error: --trials '" << *v << "': expected an integer in [1, 100000]\n";
         return 2;
       }
       inv.trials = t;
@@ -225,6 +329,8 @@ int main(int argc, char** argv) {
       inv.figures = false;
     } else if (a == "--quiet") {
       inv.quiet = true;
+    } else if (a == "--force") {
+      inv.force = true;
     } else {
       std::cerr << "error: unknown argument '" << a << "'\n" << kUsage;
       return 2;

@@ -1,6 +1,7 @@
 #include "orchestrator/participants.h"
 
 #include <algorithm>
+#include <fstream>
 #include <optional>
 #include <stdexcept>
 
@@ -10,6 +11,18 @@
 #include "orchestrator/roles.h"
 
 namespace vorloop::orchestrator {
+
+namespace {
+// The last line of a server log that reports an error ("error:"), at most 400 characters; "".
+std::string LastErrorLine(const std::filesystem::path& log) {
+  std::ifstream in(log);
+  std::string line, found;
+  while (std::getline(in, line))
+    if (line.find("error") != std::string::npos) found = line;
+  if (found.size() > 400) found = found.substr(0, 400) + "...";
+  return found;
+}
+}  // namespace
 
 namespace {
 
@@ -113,11 +126,17 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
     barrier_ = std::make_unique<transport::Barrier>(remote, bo);
     const transport::BarrierResult ready = barrier_->WaitReady();
     if (!ready.ok) {
-      std::string logs;
-      for (const ParticipantSpec& p : c.participants)
-        if (p.link == "dds")
-          logs += (logs.empty() ? "" : ", ") + (o.out_dir / (p.name + "_server.log")).string();
-      throw std::runtime_error("participants did not become ready: " + ready.detail +
+      std::string logs, said;
+      for (const ParticipantSpec& p : c.participants) {
+        if (p.link != "dds") continue;
+        const std::filesystem::path log = o.out_dir / (p.name + "_server.log");
+        logs += (logs.empty() ? "" : ", ") + log.string();
+        // A server that refused its config says why in its log: show that line here, so that
+        // the user does not only read "exited with code 2" (issue 11, defect 9).
+        const std::string line = LastErrorLine(log);
+        if (!line.empty()) said += "; " + p.name + " said: " + line;
+      }
+      throw std::runtime_error("participants did not become ready: " + ready.detail + said +
                                " (server logs: " + logs + ")");
     }
   }

@@ -5,6 +5,8 @@
 #include <limits>
 #include <stdexcept>
 
+#include "common/checked_io.h"
+
 namespace vorloop::orchestrator {
 
 namespace {
@@ -137,6 +139,9 @@ void RunRecorder::LoadState(state::StateReader& r) {
   cut("cycles.csv", cycles_bytes);
   cut("trials.csv", trials_bytes);
   if (write_spikes_) cut("spikes.bin", spikes_bytes);
+  good_cycles_ = cycles_bytes;
+  good_trials_ = trials_bytes;
+  good_spikes_ = spikes_bytes;
   OpenFiles(std::ios::out | std::ios::app);
 }
 
@@ -204,6 +209,18 @@ void RunRecorder::Begin(const msg::BrainOutput& first, const msg::BrainInput& ra
 
 bool RunRecorder::AddWindow(uint64_t window, const CycleSignals& s, const msg::BrainOutput& brain,
                             const msg::BrainInput& rates) {
+  if (failed_)
+    throw WriteError(dir_.string() + ": the run files were abandoned after a failed write");
+  try {
+    return WriteWindow(window, s, brain, rates);
+  } catch (const WriteError&) {
+    Abandon();
+    throw;
+  }
+}
+
+bool RunRecorder::WriteWindow(uint64_t window, const CycleSignals& s, const msg::BrainOutput& brain,
+                              const msg::BrainInput& rates) {
   if (!begun_) Begin(brain, rates);
   records_.clear();
   std::fill(counts_.begin(), counts_.end(), 0);
@@ -234,6 +251,10 @@ bool RunRecorder::AddWindow(uint64_t window, const CycleSignals& s, const msg::B
     for (double r : rates.devices()[d].rates_hz()) cycles_ << ',' << r;
   }
   cycles_ << '\n';
+  // A failed stream only sets a flag: checking it every window costs nothing and stops the run at
+  // the first lost byte rather than at the trial end.
+  CheckStream(cycles_, dir_ / "cycles.csv");
+  if (write_spikes_) CheckStream(spikes_, dir_ / "spikes.bin");
 
   if (!acc_->AddWindow(static_cast<int64_t>(window), s.v_h, s.v_e, counts_)) return false;
   const TrialMetrics& m = acc_->last();
@@ -254,7 +275,7 @@ bool RunRecorder::AddWindow(uint64_t window, const CycleSignals& s, const msg::B
   }
   weight_stats_.push_back(std::move(stats));
   trials_ << '\n';
-  Flush();
+  FlushFiles();
   return true;
 }
 
@@ -274,9 +295,35 @@ std::string RunRecorder::RasterSha256() {
 }
 
 void RunRecorder::Flush() {
-  cycles_.flush();
-  trials_.flush();
-  if (write_spikes_) spikes_.flush();
+  if (failed_) return;  // the write error was reported when it happened
+  try {
+    FlushFiles();
+  } catch (const WriteError&) {
+    Abandon();
+    throw;
+  }
+}
+
+void RunRecorder::FlushFiles() {
+  FlushChecked(cycles_, dir_ / "cycles.csv");
+  FlushChecked(trials_, dir_ / "trials.csv");
+  if (write_spikes_) FlushChecked(spikes_, dir_ / "spikes.bin");
+  // What is on disk now is complete (whole trials): the sizes to cut back to after a failure.
+  good_cycles_ = std::filesystem::file_size(dir_ / "cycles.csv");
+  good_trials_ = std::filesystem::file_size(dir_ / "trials.csv");
+  if (write_spikes_) good_spikes_ = std::filesystem::file_size(dir_ / "spikes.bin");
+}
+
+void RunRecorder::Abandon() noexcept {
+  failed_ = true;
+  // Closing flushes what is buffered, which fails again on a full disk; the cut below removes it.
+  cycles_.close();
+  trials_.close();
+  spikes_.close();
+  std::error_code ec;
+  std::filesystem::resize_file(dir_ / "cycles.csv", good_cycles_, ec);
+  std::filesystem::resize_file(dir_ / "trials.csv", good_trials_, ec);
+  if (write_spikes_) std::filesystem::resize_file(dir_ / "spikes.bin", good_spikes_, ec);
 }
 
 }  // namespace vorloop::orchestrator

@@ -4,7 +4,10 @@
 //   trials.csv   one row per completed trial (docs/model.md §8.2 metrics)
 // (summary.json is written by RunExperiment at the end, also for an aborted run.)
 // Everything written so far is flushed at every trial end and by Flush(), so an aborted run keeps
-// all windows before the failure.
+// all windows before the failure. Every write, flush and close is checked: a failure (full disk)
+// throws vorloop::WriteError naming the file, after the three files have been cut back to their
+// sizes at the last good flush (a whole number of trials: the files stay valid, and the space the
+// partial writes took is free again for summary.json); the recorder then writes nothing more.
 //
 // Threads: the orchestrator's loop thread. AddWindow allocates only when a trial completes.
 #pragma once
@@ -66,6 +69,11 @@ class RunRecorder {
 
  private:
   void OpenFiles(std::ios::openmode mode);
+  bool WriteWindow(uint64_t window, const CycleSignals& s, const msg::BrainOutput& brain,
+                   const msg::BrainInput& rates);
+  void FlushFiles();
+  /// After a failed write: closes the files and cuts them back to the last good flush.
+  void Abandon() noexcept;
   void Begin(const msg::BrainOutput& first, const msg::BrainInput& rates);
 
   std::filesystem::path dir_;
@@ -77,6 +85,9 @@ class RunRecorder {
   std::vector<std::string> stat_names_;
   std::vector<std::vector<double>> weight_stats_;
   bool begun_{false};
+  bool failed_{false};  // a write failed: the files are closed and cut back
+  // Sizes of cycles.csv, trials.csv, spikes.bin after the last flush that succeeded.
+  uintmax_t good_cycles_{0}, good_trials_{0}, good_spikes_{0};
   std::ofstream spikes_, cycles_, trials_;
   std::unique_ptr<TrialAccumulator> acc_;
   std::vector<int64_t> counts_;

@@ -13,6 +13,7 @@ packages=(
   python3 python3-matplotlib python3-numpy                 # the plotting tool (tools/plot_run.py)
   default-jre-headless                                     # fastddsgen runs on Java
   iproute2                                                 # network namespaces for DDS tests
+  clang                                                    # libFuzzer targets (scripts/fuzz.sh)
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -79,6 +79,7 @@ class RvorObserver final : public RunObserver {
     s.r_an = brain.readout_values()[r_an_];
     s.e = tf::GazeError(s.p_h, s.p_e, s.v_h, s.v_e, gaze_error_params_);
     recorder_.AddWindow(k, s, brain, brain_->input());
+    if (ctx_.show_progress) ProgressWithinTrial(k);
   }
 
   void AfterTrial(int) override {
@@ -101,6 +102,32 @@ class RvorObserver final : public RunObserver {
                   "ETA %.1f s\n",
                   m.trial, c_.trials, m.mae_rad_s, m.vor_gain, cf, wall > 0 ? sim / wall : 0.0,
                   sim > 0 ? wall / sim * left : 0.0);
+    ctx_.progress << line << std::flush;
+    last_progress_ = Clock::now();
+  }
+
+  /// A line at least every kProgressEvery of wall time also inside a trial, however long the trial
+  /// (issue 11, defect 10: a trial of 10^6 windows printed nothing for minutes). One clock read per
+  /// window (a vDSO call, ~25 ns against a window of ~1 ms).
+  void ProgressWithinTrial(uint64_t k) {
+    static constexpr auto kProgressEvery = std::chrono::seconds(5);
+    const auto now = Clock::now();
+    if (last_progress_ == Clock::time_point{}) last_progress_ = ctx_.loop_start;
+    if (now - last_progress_ < kProgressEvery) return;
+    last_progress_ = now;
+    const int64_t per_trial = c_.windows_per_trial;
+    const int64_t w = static_cast<int64_t>(k);
+    const double window_s = static_cast<double>(c_.window_ns) * 1e-9;
+    const double wall = std::chrono::duration<double>(now - ctx_.loop_start).count();
+    const double sim =
+        static_cast<double>(w + 1 - static_cast<int64_t>(ctx_.first_window)) * window_s;
+    const double left = static_cast<double>(c_.total_windows() - w - 1) * window_s;
+    char line[200];
+    std::snprintf(line, sizeof line,
+                  "trial %3lld/%d  window %lld/%lld of the trial  %.0fx real time  ETA %.1f s\n",
+                  static_cast<long long>(w / per_trial + 1), c_.trials,
+                  static_cast<long long>(w % per_trial + 1), static_cast<long long>(per_trial),
+                  wall > 0 ? sim / wall : 0.0, sim > 0 ? wall / sim * left : 0.0);
     ctx_.progress << line << std::flush;
   }
 
@@ -194,6 +221,7 @@ class RvorObserver final : public RunObserver {
   const tf::CfParams gaze_error_params_;  // docs/model.md §6.3 defaults, for the recorded e only
   int head_{-1}, eye_{-1}, r_ag_{-1}, r_an_{-1};
   bool figures_wanted_{false};
+  Clock::time_point last_progress_{};  // the last progress line (trial end or within a trial)
 };
 
 }  // namespace

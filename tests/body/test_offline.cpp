@@ -75,5 +75,34 @@ TEST(BodyOffline, BadOptionsAndRowsAreUserErrors) {
   fs::remove_all(dir);
 }
 
+// issue 11, defects 8 and 9: a directory as --commands ran with no commands; a window number past
+// the 64-bit range was clamped; no mode at all claimed that only --offline exists.
+TEST(BodyOffline, DirectoryAsCommandsHugeWindowsAndNoModeAreNamed) {
+  const fs::path dir = TempDir("issue11");
+  const std::string out = (dir / "out").string();
+  auto stderr_of = [](std::vector<std::string> args, int* rc) {
+    ::testing::internal::CaptureStderr();
+    *rc = RunCli(std::move(args));
+    return ::testing::internal::GetCapturedStderr();
+  };
+  int rc = 0;
+  std::string err =
+      stderr_of({"--offline", "--config", kConfig, "--out", out, "--commands", dir.string()}, &rc);
+  EXPECT_EQ(rc, 2);
+  EXPECT_NE(err.find("is a directory; --commands needs a CSV file"), std::string::npos) << err;
+  std::ofstream(dir / "big.csv")
+      << "window,joint,mode,value\n99999999999999999999,neck_yaw,velocity,1\n";
+  err = stderr_of(
+      {"--offline", "--config", kConfig, "--out", out, "--commands", (dir / "big.csv").string()},
+      &rc);
+  EXPECT_EQ(rc, 2);
+  EXPECT_NE(err.find("big.csv:2: field 'window'"), std::string::npos) << err;
+  err = stderr_of({"--config", kConfig, "--out", out}, &rc);
+  EXPECT_EQ(rc, 2);
+  EXPECT_NE(err.find("no mode: give --offline"), std::string::npos) << err;
+  EXPECT_NE(err.find("--serve"), std::string::npos) << err;
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace vorloop::body

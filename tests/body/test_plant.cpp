@@ -214,15 +214,61 @@ TEST(PlantLimits, HardStopsHoldAndStopTheJoint) {
       EXPECT_LE(js.position[j], 0.942477796);
       if (js.position[j] == 0.942477796) {
         reached = true;
-        EXPECT_EQ(js.velocity[j], 0.0);
+        // On its stop a joint never moves outward. (It may move inward: when the head hits its own
+        // stop, the stop's impulse reaches the eyes through the mass matrix and they swing off.)
+        EXPECT_LE(js.velocity[j], 0.0);
       }
     }
     EXPECT_GE(js.position[head], -0.959931);
   }
   EXPECT_TRUE(reached);
-  EXPECT_EQ(js.position[head], -0.959931);
-  EXPECT_EQ(js.velocity[head], 0.0);
+  // Both servos keep pushing into the stops. Each eye impact on its stop passes the eye's momentum
+  // to the head (inelastic collision), which leaves its own stop for a moment and is driven back:
+  // head and eyes stay within 1 mrad of their stops.
+  for (const char* name : {"left_eye_pan", "right_eye_pan"})
+    EXPECT_NEAR(js.position[plant->joint_index(name)], 0.942477796, 1e-3) << name;
+  EXPECT_NEAR(js.position[head], -0.959931, 1e-3);
 }
+
+// issue 11, defect 7: the neck driven into its hard stop (velocity 5 rad/s, the servo pushes with
+// K_p·e + i_max ≈ 70 N·m) must not move the eyes, which hold position 0. The stop's reaction torque
+// has to reach the eyes through M⁻¹ like the servo torque does; zeroing only the neck's speed left
+// the eyes with the reaction of the neck torque every step (they were dragged to ≈ -0.28 rad).
+class NeckAtItsStop : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(NeckAtItsStop, EyesHoldTheirPosition) {
+  const auto plant = test::MakeVorPlant(GetParam(), 0);
+  BodyState s = plant->MakeInitialState();
+  JointState js = plant->MakeJointState();
+  const int head = plant->joint_index("neck_yaw");
+  const int left = plant->joint_index("left_eye_pan");
+  const int right = plant->joint_index("right_eye_pan");
+  const JointCommand c{head, CommandMode::kVelocity, 5.0};
+  ASSERT_TRUE(plant->ApplyCommands(&c, 1, &s));
+  const int windows = GetParam() == "rk_merson" ? 40 : 100;
+  double worst_after_stop = 0.0;
+  for (int w = 0; w < windows; ++w) {
+    plant->AdvanceWindow(&s, &js);
+    EXPECT_LE(js.position[head], 0.959931);
+    if (w >= 30) {  // the head reaches its stop after about 0.2 s
+      // On the stop (RK-Merson ends its steps within the 10 µrad contact band of body_plant.cpp).
+      ASSERT_NEAR(js.position[head], 0.959931, 1e-5) << "window " << w;
+      EXPECT_NEAR(js.velocity[head], 0.0, 1e-2) << "window " << w;
+      worst_after_stop =
+          std::max({worst_after_stop, std::abs(js.position[left]), std::abs(js.position[right])});
+    }
+  }
+  // While the head moved the eyes (inertia) lagged a little and the stop's impulse let them run on;
+  // their servo brings them back to 0 and nothing pulls them once the head is still.
+  EXPECT_LT(worst_after_stop, 0.02);
+  EXPECT_LT(std::abs(js.position[left]), 1e-3);
+  EXPECT_LT(std::abs(js.position[right]), 1e-3);
+  EXPECT_LT(std::abs(js.velocity[left]), 1e-2);
+}
+
+INSTANTIATE_TEST_SUITE_P(AllIntegrators, NeckAtItsStop,
+                         ::testing::Values("semi_implicit_euler", "semi_implicit_euler_window",
+                                           "rk_merson"));
 
 TEST(PlantJoints, LockedJointsStayAtZeroAndRejectCommands) {
   const auto plant = test::MakeVorPlant("semi_implicit_euler");

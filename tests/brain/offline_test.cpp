@@ -9,7 +9,9 @@
 #include <string>
 #include <vector>
 
+#include "brain_server/network_spec.h"
 #include "brain_server/offline.h"
+#include "common/config.h"
 
 namespace vorloop::brain {
 namespace {
@@ -159,6 +161,61 @@ TEST(Offline, BadInputsGiveClearErrors) {
   EXPECT_EQ(RunCli({"--offline", "--config", cfg, "--out", out, "--drive", "open-loop-vor"}, &err),
             2);
   EXPECT_NE(err.find("'mf'"), std::string::npos) << err;
+  fs::remove_all(dir);
+}
+
+// issue 11, defects 8 and 9: inputs that were accepted silently or reported unclearly.
+TEST(Offline, CsvInputsAreRefusedClearlyNotDropped) {
+  const fs::path dir = TempDir("csv11");
+  const Network net(ReadNetworkSpec(ConfigNode::LoadString(R"(
+simulation: {h_ms: 0.1, steps_per_window: 100, seed: 1}
+populations:
+  - {name: MF, size: 3, model: parrot}
+devices:
+  poisson:
+    - {name: mf, target: MF}
+)",
+                                                           "t.yaml")));
+  auto error_of = [&](auto read) -> std::string {
+    try {
+      read();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  WriteFile(dir / "dup.csv", "mf_0,mf_1,mf_0\n1,2,3\n");
+  EXPECT_NE(error_of([&] {
+    ReadRatesCsv(dir / "dup.csv", net); })
+                .find("column 'mf_0' is given twice (columns 1 and 3)"),
+            std::string::npos);
+  WriteFile(dir / "bom.csv", "\xEF\xBB\xBFmf_0,mf_2\n4,5\n");
+  const RatesTable bom = ReadRatesCsv(dir / "bom.csv", net);
+  ASSERT_EQ(bom.rows.size(), 1u);
+  EXPECT_EQ(bom.rows[0][0], 4.0);
+  EXPECT_EQ(bom.rows[0][2], 5.0);
+  EXPECT_NE(error_of([&] {
+    ReadRatesCsv(dir, net); }).find("is a directory"), std::string::npos);
+  WriteFile(dir / "t0.csv", "time_ms,population,index\n0,MF,0\n");
+  EXPECT_NE(error_of([&] {
+    ReadSpikesCsv(dir / "t0.csv", net); })
+                .find("t0.csv:2: field 'time_ms': value 0 is before the end of the first step; the "
+                      "earliest spike time is h"),
+            std::string::npos);
+
+  const std::string cfg = (kSource / "configs/brain/single_neuron.yaml").string();
+  const std::string out = (dir / "out").string();
+  std::string err;
+  WriteFile(dir / "late.csv", "time_ms,population,index\n5.0,stim_grc,0\n2500.0,stim_grc,0\n");
+  EXPECT_EQ(RunCli({"--offline", "--config", cfg, "--out", out, "--duration-s", "1", "--spikes",
+                    (dir / "late.csv").string()},
+                   &err),
+            2);
+  EXPECT_NE(err.find("late.csv:3: field 'time_ms': spike at 2500"), std::string::npos) << err;
+  EXPECT_NE(err.find("after the end of the run"), std::string::npos) << err;
+  EXPECT_EQ(RunCli({"--offline", "--config", dir.string(), "--out", out, "--duration-s", "1"}, &err),
+            2);
+  EXPECT_NE(err.find("is a directory; expected a YAML config file"), std::string::npos) << err;
   fs::remove_all(dir);
 }
 

@@ -20,6 +20,20 @@ using vorloop::ConfigNode;
     }                                                                            \
   } while (0)
 
+// issue 11, defect 8: yaml-cpp keeps the first of two equal keys; the config reader refuses both.
+TEST(Config, RefusesDuplicateKeysDeepNestingAndDirectories) {
+  EXPECT_CONFIG_ERROR(ConfigNode::LoadString("a: 1\nb: 2\na: 3\n", "t.yaml"),
+                      "^t\\.yaml:3: key 'a' is given twice \\(first on line 1\\)");
+  EXPECT_CONFIG_ERROR(ConfigNode::LoadString("s:\n  - {x: 1, x: 2}\n", "t.yaml"),
+                      "^t\\.yaml:2: key 'x' is given twice");
+  EXPECT_CONFIG_ERROR(ConfigNode::LoadString("? [1, 2]\n: 3\n", "t.yaml"),
+                      "a key must be a plain name");
+  EXPECT_CONFIG_ERROR(
+      ConfigNode::LoadString("a: " + std::string(100, '[') + std::string(100, ']'), "t.yaml"),
+      "nested deeper than 64 levels");
+  EXPECT_CONFIG_ERROR(ConfigNode::LoadFile("/tmp"), "is a directory; expected a YAML config file");
+}
+
 TEST(Config, ReadsTypedValuesAndKeepsDefaults) {
   auto c = ConfigNode::LoadString("a: 2.5\nsub:\n  n: 7\n  flag: true\n", "t.yaml");
   double a = 0, missing = 9;

@@ -186,6 +186,20 @@ TEST(ExperimentConfig, ReadsBindAndRefusesABindToAnUnknownParticipant) {
   EXPECT_HAS(m, "participant 'middle', which is not listed");
 }
 
+// issue 11, defect 8: a second entry of one plugin was accepted silently.
+TEST(ExperimentConfig, RefusesAPluginListedTwice) {
+  ConfigDir d;
+  const std::string m = d.Refusal(R"(participants:
+  - {name: body, role: body, config: body.yaml, link: dds}
+)",
+                                  R"(transfer_functions:
+  - plugin: head_twist
+  - plugin: head_twist
+)");
+  EXPECT_HAS(m, "exp.yaml:");
+  EXPECT_HAS(m, "plugin 'head_twist' is listed twice (first at ");
+}
+
 TEST(ExperimentConfig, TheRepositorysExperimentsLoad) {
   const std::filesystem::path dir = std::filesystem::path(VL_SOURCE_DIR) / "configs/experiments";
   const ExperimentConfig rvor = LoadExperimentConfig(dir / "rvor.yaml", "/plugins");

@@ -206,6 +206,13 @@ PluginInstance::PluginInstance(std::shared_ptr<const PluginLibrary> library, std
         Fail("port name '" + std::string(p.name) + "' is declared twice");
       if (p.direction == VL_TF_OUTPUT && p.max_size == 0)
         Fail("output port '" + std::string(p.name) + "' declares max_size 0");
+      // The host allocates max_size bytes per output: a table asking for gigabytes is refused
+      // here rather than failing in the allocator (found by tests/fuzz, target tf_ports).
+      constexpr uint32_t kMaxOutputBytes = 64u << 20;
+      if (p.direction == VL_TF_OUTPUT && p.max_size > kMaxOutputBytes)
+        Fail("output port '" + std::string(p.name) + "' declares max_size " +
+             std::to_string(p.max_size) + " bytes; at most " + std::to_string(kMaxOutputBytes) +
+             " (64 MiB)");
       ports_.push_back(PortInfo{
           p.name, p.type_name,
           p.direction == VL_TF_INPUT ? PortDirection::kInput : PortDirection::kOutput, p.max_size});
