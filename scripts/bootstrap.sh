@@ -15,6 +15,7 @@ packages=(
   iproute2                                                 # network namespaces for DDS tests
   cyclonedds-dev cyclonedds-tools                          # Cyclone DDS + idlc: the interop test's observer
   nodejs                                                   # foreign readers of recordings (tests/e2e/js)
+  clang                                                    # libFuzzer targets (scripts/fuzz.sh)
 )
 missing=()
 for p in "${packages[@]}"; do
