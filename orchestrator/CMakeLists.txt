@@ -26,10 +26,10 @@ add_custom_command(
   OUTPUT ${vl_idl_texts}
   COMMAND ${CMAKE_COMMAND} -DOUT=${vl_idl_texts}
           -DVORLOOP_IDL=${PROJECT_SOURCE_DIR}/idl/vorloop_msgs.idl
-          -DROS2_IDL=${PROJECT_SOURCE_DIR}/idl/ros2/sensor_msgs_JointState.idl
+          -DROS2_IDL=${PROJECT_SOURCE_DIR}/idl/ros2/ros2_msgs.idl
           -P ${CMAKE_CURRENT_SOURCE_DIR}/recording/embed_idl.cmake
   DEPENDS ${PROJECT_SOURCE_DIR}/idl/vorloop_msgs.idl
-          ${PROJECT_SOURCE_DIR}/idl/ros2/sensor_msgs_JointState.idl
+          ${PROJECT_SOURCE_DIR}/idl/ros2/ros2_msgs.idl
           ${CMAKE_CURRENT_SOURCE_DIR}/recording/embed_idl.cmake
   COMMENT "embedding idl/*.idl as the recording's schemas"
   VERBATIM)

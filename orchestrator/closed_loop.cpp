@@ -48,18 +48,6 @@ uint64_t NewRunId() {
   return (static_cast<uint64_t>(rd()) << 32) ^ rd() ^ static_cast<uint64_t>(::getpid());
 }
 
-const char* SignalName(int sig) {
-  switch (sig) {
-    case SIGINT:
-      return "SIGINT";
-    case SIGTERM:
-      return "SIGTERM";
-    case SIGHUP:
-      return "SIGHUP";
-  }
-  return "a signal";
-}
-
 nlohmann::json HistogramJson(const transport::LogHistogram& h) {
   return nlohmann::json::parse(h.ToJson());
 }

@@ -107,6 +107,12 @@ std::string SignalName(int sig) {
       return "SIGFPE";
     case SIGILL:
       return "SIGILL";
+    case SIGINT:
+      return "SIGINT";
+    case SIGTERM:
+      return "SIGTERM";
+    case SIGHUP:
+      return "SIGHUP";
     default:
       return "signal " + std::to_string(sig);
   }

@@ -111,7 +111,6 @@ class LinkSet {
   // rt/clock (ROS 2 /clock): the simulated time after every completed window, for outside tools.
   std::unique_ptr<transport::Writer<rosgraph_msgs::msg::Clock>> clock_writer_;
   std::unique_ptr<rosgraph_msgs::msg::Clock> clock_;
-  int domain_id_{-1};
   uint64_t window_ns_{10'000'000};
   uint64_t next_window_{0};
   bool stopped_{false};

@@ -15,7 +15,7 @@
 #include "orchestrator/participants.h"
 #include "orchestrator/recording/recorder.h"
 #include "orchestrator/roles.h"
-#include "ros2/sensor_msgs_JointState.h"
+#include "ros2/ros2_msgs.h"
 
 namespace vorloop::orchestrator {
 

@@ -6,7 +6,7 @@ namespace vorloop::orchestrator::recording {
 
 /// idl/vorloop_msgs.idl: every vorloop::msg type.
 extern const char* const kVorloopMsgsIdl;
-/// idl/ros2/sensor_msgs_JointState.idl: sensor_msgs::msg::JointState and what it uses.
+/// idl/ros2/ros2_msgs.idl: sensor_msgs::msg::JointState and what it uses.
 extern const char* const kRos2JointStateIdl;
 
 }  // namespace vorloop::orchestrator::recording

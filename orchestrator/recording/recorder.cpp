@@ -8,7 +8,7 @@
 
 #include "orchestrator/recording/idl_texts.h"
 #include "orchestrator/roles.h"
-#include "ros2/sensor_msgs_JointState.h"
+#include "ros2/ros2_msgs.h"
 #include "vorloop/version.h"
 
 namespace vorloop::orchestrator::recording {

@@ -8,7 +8,7 @@
 
 #include "common/mcap/mcap.h"
 #include "orchestrator/recording/recorder.h"
-#include "ros2/sensor_msgs_JointState.h"
+#include "ros2/ros2_msgs.h"
 #include "transfer_functions/host/cdr_codec.h"
 #include "vorloop/vorloop_msgs.h"
 
