@@ -291,7 +291,7 @@ TEST_F(Recording, ReplayWithAChangedConfigReportsWhereAndHowMuchOutputsDiffer) {
   EXPECT_GT(mae, 0.0) << per.dump();
 }
 
-TEST(RecordingOptions, NoRecordWritesNoFileAndAWriteErrorAbortsTheRun) {
+TEST(RecordingOptions, NoRecordWritesNoFileAndAnOccupiedRecordingPathIsRefused) {
   const fs::path dir = FreshDir("recording_options");
   const fs::path cfg = SourceDir() / "configs/experiments/rvor.yaml";
   const auto off =
@@ -299,13 +299,16 @@ TEST(RecordingOptions, NoRecordWritesNoFileAndAWriteErrorAbortsTheRun) {
   ASSERT_TRUE(off.status.ok()) << off.log;
   EXPECT_FALSE(fs::exists(off.out / "recording.mcap"));
   EXPECT_FALSE(ReadJson(off.out / "summary.json").contains("recording"));
-  // recording.mcap cannot be created (a directory is in the way): the run ends "aborted".
+  // Something is in the way of recording.mcap: the directory is not empty, so the run is refused
+  // before it starts (without --force) and nothing in it is touched. Write errors of the recorder
+  // itself (a full disk) are tested by tests/faults/full_disk.sh.
   fs::create_directories(dir / "blocked" / "recording.mcap");
   const auto blocked = RunOrchestrator(cfg, dir / "blocked", {"--trials", "1", "--in-process"});
   EXPECT_FALSE(blocked.status.ok());
-  const auto s = ReadJson(blocked.out / "summary.json");
-  EXPECT_EQ(s["status"], "aborted");
-  EXPECT_NE(s["error"].get<std::string>().find("recording.mcap"), std::string::npos) << s.dump(2);
+  EXPECT_NE(blocked.log.find("blocked"), std::string::npos) << blocked.log;
+  EXPECT_NE(blocked.log.find("--force"), std::string::npos) << blocked.log;
+  EXPECT_TRUE(fs::is_directory(dir / "blocked" / "recording.mcap"));
+  EXPECT_FALSE(fs::exists(dir / "blocked" / "summary.json"));
 }
 
 }  // namespace
