@@ -42,10 +42,20 @@ class UrdfChecker {
       CheckJoint(e);
     }
     CheckTree(robot->GetLineNum());
+    robot_line_ = robot->GetLineNum();
   }
 
-  int LinkLine(const std::string& name) const { return links_.at(name); }
-  int JointLine(const std::string& name) const { return joint_lines_.at(name); }
+  // The line of a link or joint that urdfdom reports. urdfdom and this checker parse the text
+  // separately; where they disagree (malformed XML that one of them repairs, found by
+  // tests/fuzz), the <robot> line stands in instead of failing.
+  int LinkLine(const std::string& name) const {
+    const auto it = links_.find(name);
+    return it == links_.end() ? robot_line_ : it->second;
+  }
+  int JointLine(const std::string& name) const {
+    const auto it = joint_lines_.find(name);
+    return it == joint_lines_.end() ? robot_line_ : it->second;
+  }
 
  private:
   [[noreturn]] void Fail(int line, const std::string& message) const {
@@ -250,6 +260,7 @@ class UrdfChecker {
   std::string source_;
   std::map<std::string, int> links_;              // name -> line
   std::map<std::string, int> joint_lines_;        // name -> line
+  int robot_line_{0};
   std::map<std::string, std::string> edges_;      // child link -> parent link
   std::map<std::string, std::string> parent_of_;  // child link -> joint name
 };

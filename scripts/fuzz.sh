@@ -5,6 +5,9 @@
 # crasher in build-fuzz/crashes/<t>/: copy it into tests/fuzz/corpus/<t>/ once it is fixed, where
 # the normal build's fuzz_replay_<t> test replays it (tests/fuzz/README.md).
 # Usage: scripts/fuzz.sh [SECONDS] [TARGET...]
+# VL_FUZZ_SEED=S and VL_FUZZ_RUNS=N make a run repeatable (libFuzzer -seed, -runs; SECONDS stays
+# an upper bound): CI uses them so that its result does not depend on the machine's speed or
+# luck; exploratory runs leave them unset (a random seed, SECONDS of fuzzing).
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 build=${VL_FUZZ_BUILD_DIR:-$here/build-fuzz}
@@ -28,7 +31,10 @@ for t in "${targets[@]}"; do
   mkdir -p "$build/corpus/$t" "$build/crashes/$t"
   echo "== fuzz $t for $seconds s"
   # -rss_limit_mb/-malloc_limit_mb: a reader that allocates what a length field claims is a bug.
-  if ! "$build/bin/fuzz_$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+  repeat=()
+  [ -n "${VL_FUZZ_SEED:-}" ] && repeat+=(-seed="$VL_FUZZ_SEED")
+  [ -n "${VL_FUZZ_RUNS:-}" ] && repeat+=(-runs="$VL_FUZZ_RUNS")
+  if ! "$build/bin/fuzz_$t" "${repeat[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
       -malloc_limit_mb=1024 -max_len=16384 -print_final_stats=1 \
       -artifact_prefix="$build/crashes/$t/" "$build/corpus/$t" "$here/tests/fuzz/corpus/$t" \
       2>"$build/fuzz_$t.log"; then
