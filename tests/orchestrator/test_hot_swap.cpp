@@ -231,12 +231,16 @@ TEST(HotSwap, CheckSharedObjectFileAcceptsARealPlugin) {
 }
 
 TEST(HotSwap, RunGuardedReturnsZeroWhenNothingCrashesAndRestoresTheHandlers) {
+  // The handler before the call is SIG_DFL, or a sanitizer's own (ASan installs one).
+  struct sigaction before {};
+  sigaction(SIGSEGV, nullptr, &before);
   int calls = 0;
   EXPECT_EQ(RunGuarded([](void* c) { ++*static_cast<int*>(c); }, &calls), 0);
   EXPECT_EQ(calls, 1);
   struct sigaction now {};
   sigaction(SIGSEGV, nullptr, &now);
-  EXPECT_EQ(now.sa_handler, SIG_DFL);
+  EXPECT_EQ(now.sa_handler, before.sa_handler);
+  EXPECT_EQ(now.sa_flags, before.sa_flags);
 }
 
 }  // namespace

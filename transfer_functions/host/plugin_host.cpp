@@ -11,6 +11,7 @@
 #include <set>
 #include <sstream>
 #include <system_error>
+#include <vector>
 
 namespace vorloop::tf {
 
@@ -228,12 +229,25 @@ PluginInstance::~PluginInstance() {
   if (instance_ != nullptr) library_->table().destroy(instance_);
 }
 
+namespace {
+// Instances that crashed and their libraries, kept for the life of the process: code of a crashed
+// library may still be referenced (atexit handlers, thread-locals), so it must never be unmapped,
+// and the instance cannot be destroyed safely. Held here rather than leaked, so that they stay
+// reachable (leak checkers do not report them). Threads: the orchestrator's loop thread.
+struct AbandonedPlugin {
+  std::shared_ptr<const PluginLibrary> library;
+  void* instance;
+};
+std::vector<AbandonedPlugin>& AbandonedPlugins() {
+  static auto* kept = new std::vector<AbandonedPlugin>;  // never destroyed (see above)
+  return *kept;
+}
+}  // namespace
+
 void PluginInstance::Abandon() {
+  AbandonedPlugins().push_back({library_, instance_});
   instance_ = nullptr;
   fatal_ = true;
-  // A deliberate leak: code of the crashed library may still be referenced (atexit handlers,
-  // thread-locals), so it must never be unmapped.
-  new std::shared_ptr<const PluginLibrary>(library_);
 }
 
 void PluginInstance::LogCallback(void* ctx, int32_t level, const char* message) {
