@@ -258,8 +258,8 @@ class UrdfChecker {
   }
 
   std::string source_;
-  std::map<std::string, int> links_;              // name -> line
-  std::map<std::string, int> joint_lines_;        // name -> line
+  std::map<std::string, int> links_;        // name -> line
+  std::map<std::string, int> joint_lines_;  // name -> line
   int robot_line_{0};
   std::map<std::string, std::string> edges_;      // child link -> parent link
   std::map<std::string, std::string> parent_of_;  // child link -> joint name

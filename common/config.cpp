@@ -24,10 +24,10 @@ void CheckKeys(const YAML::Node& root, const std::string& source) {
     std::size_t depth;
   };
   constexpr std::size_t kMaxNodes = 1'000'000;  // aliases can expand a short text exponentially
-  std::vector<Item> todo{{root, 0}};
-  for (std::size_t visited = 0; !todo.empty(); ++visited) {
-    const Item item = todo.back();
-    todo.pop_back();
+  std::vector<Item> pending{{root, 0}};
+  for (std::size_t visited = 0; !pending.empty(); ++visited) {
+    const Item item = pending.back();
+    pending.pop_back();
     if (visited > kMaxNodes) {
       throw ConfigError(source + ": more than " + std::to_string(kMaxNodes) +
                         " values (after expanding aliases); not a config");
@@ -51,10 +51,10 @@ void CheckKeys(const YAML::Node& root, const std::string& source) {
                             "' is given twice (first on line " + std::to_string(it->second) +
                             "); remove one");
         }
-        todo.push_back({kv.second, item.depth + 1});
+        pending.push_back({kv.second, item.depth + 1});
       }
     } else if (n.IsSequence()) {
-      for (const auto& e : n) todo.push_back({e, item.depth + 1});
+      for (const auto& e : n) pending.push_back({e, item.depth + 1});
     }
   }
 }

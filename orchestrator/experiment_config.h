@@ -52,7 +52,7 @@ struct ExperimentConfig {
   std::string dds_profile{"shm"};  // participant profile: shm | udp_loopback (docs/transport.md)
   std::filesystem::path dds_profiles_xml;
   std::filesystem::path dds_security_dir;  // DDS-Security material (docs/security.md); "" = off
-  int domain_id{-1};  // -1: derived from the orchestrator's pid (1..101)
+  int domain_id{-1};                       // -1: derived from the orchestrator's pid (1..101)
   int64_t barrier_timeout_ms{5000};
   int64_t startup_timeout_ms{20000};
 

@@ -240,19 +240,17 @@ devices:
   };
   WriteFile(dir / "dup.csv", "mf_0,mf_1,mf_0\n1,2,3\n");
   EXPECT_NE(error_of([&] {
-    ReadRatesCsv(dir / "dup.csv", net); })
-                .find("column 'mf_0' is given twice (columns 1 and 3)"),
+              ReadRatesCsv(dir / "dup.csv", net);
+            }).find("column 'mf_0' is given twice (columns 1 and 3)"),
             std::string::npos);
   WriteFile(dir / "bom.csv", "\xEF\xBB\xBFmf_0,mf_2\n4,5\n");
   const RatesTable bom = ReadRatesCsv(dir / "bom.csv", net);
   ASSERT_EQ(bom.rows.size(), 1u);
   EXPECT_EQ(bom.rows[0][0], 4.0);
   EXPECT_EQ(bom.rows[0][2], 5.0);
-  EXPECT_NE(error_of([&] {
-    ReadRatesCsv(dir, net); }).find("is a directory"), std::string::npos);
+  EXPECT_NE(error_of([&] { ReadRatesCsv(dir, net); }).find("is a directory"), std::string::npos);
   WriteFile(dir / "t0.csv", "time_ms,population,index\n0,MF,0\n");
-  EXPECT_NE(error_of([&] {
-    ReadSpikesCsv(dir / "t0.csv", net); })
+  EXPECT_NE(error_of([&] { ReadSpikesCsv(dir / "t0.csv", net); })
                 .find("t0.csv:2: field 'time_ms': value 0 is before the end of the first step; the "
                       "earliest spike time is h"),
             std::string::npos);
@@ -267,8 +265,8 @@ devices:
             2);
   EXPECT_NE(err.find("late.csv:3: field 'time_ms': spike at 2500"), std::string::npos) << err;
   EXPECT_NE(err.find("after the end of the run"), std::string::npos) << err;
-  EXPECT_EQ(RunCli({"--offline", "--config", dir.string(), "--out", out, "--duration-s", "1"}, &err),
-            2);
+  EXPECT_EQ(
+      RunCli({"--offline", "--config", dir.string(), "--out", out, "--duration-s", "1"}, &err), 2);
   EXPECT_NE(err.find("is a directory; expected a YAML config file"), std::string::npos) << err;
   fs::remove_all(dir);
 }
