@@ -11,20 +11,33 @@
   hosts' addresses (docs/transport.md, "Across hosts").
 
   Endpoint profiles:
-    vl_reliable   every lockstep topic: reliable, keep-all (never drops, never overwrites: a full
-                  history blocks the writer for max_blocking_time and write() then fails),
-                  volatile, heartbeat 10 ms (a lost sample is repaired only after the writer's
+    vl_reliable   the step topics (vl/<server>/input, output) and vl/shutdown: reliable,
+                  keep-last 16, heartbeat 10 ms (a lost sample is repaired only after the writer's
                   next heartbeat, and Fast DDS's default period is 3 s), liveliness lease 1 s so
-                  that a killed peer is noticed.
+                  that a killed peer is noticed. Keep-last because only the run's participants
+                  may hold back the barrier: a keep-last write replaces the oldest sample instead
+                  of waiting for readers that have not acknowledged it, so a reliable tool in the
+                  run's partition that stops acknowledging never blocks a write. Participants
+                  lose nothing: the barrier's lockstep leaves at most one sample per topic that a
+                  participant has not yet received. Writers transient-local, participant readers
+                  volatile (they never get old samples); a tool that asks for transient-local
+                  gets the last 16 samples on matching.
     vl_latched    ServerHello: transient-local keep-last, so that a reader created after the
                   server announced itself still gets the announcement.
     vl_state      vl/<server>/state_request and state_reply (saved state, MBs in chunks of
-                  <= 256 KiB): like vl_reliable, with room for 64 chunks (16 MiB) in flight and
-                  history memory allocated per sample and reused (DYNAMIC_REUSABLE), so that the
-                  chunk buffers are not preallocated for every endpoint.
+                  <= 256 KiB): reliable keep-all, volatile, with room for 64 chunks (16 MiB) in
+                  flight and history memory allocated per sample and reused (DYNAMIC_REUSABLE),
+                  so that the chunk buffers are not preallocated for every endpoint. Keep-all
+                  because a state is written as a burst of up to 4096 chunks with no
+                  acknowledgement between them: the full history (the writer waits up to
+                  max_blocking_time, 1 s, for room) is the only flow control, and keep-last would
+                  make a participant lose chunks. Hence a reliable tool on these topics that
+                  stops acknowledging can make a checkpoint fail (docs/interop.md): tools read
+                  them best effort.
     vl_observer   topics for outside tools (rt/icub/joints, rt/clock, default partition): reliable
-                  keep-last 100 (1 s of windows), so that a reliable ROS 2 or Cyclone reader that
-                  keeps up gets every window, while a reader that stops acknowledging only loses
+                  keep-last 100 (1 s of windows), transient-local, so that a reliable ROS 2 or
+                  Cyclone reader that keeps up gets every window (a transient-local one also those
+                  written before it matched), while a reader that stops acknowledging only loses
                   the oldest samples: a keep-last write replaces the oldest sample instead of
                   waiting, so it never blocks the loop (docs/interop.md).
     vl_control    vl/control/* (run announcements, control requests and replies, docs/control.md):
@@ -33,8 +46,8 @@
                   a request until its reply arrives.
   The lockstep topics (vl/...) are in the run's partition "vorloop.run.<run_id>" (set in code,
   dds.h RunPartition): a reader outside the run never matches them, so it can neither receive
-  their samples nor hold back their reliable keep-all writers, and runs on one domain ignore
-  each other.
+  their samples nor hold back the keep-all state writers, and runs on one domain ignore each
+  other.
   Keep-all histories need max_samples >= max_samples_per_instance * max_instances and
   allocated_samples <= max_samples, or create_datawriter/create_datareader returns null.
 -->
@@ -109,12 +122,17 @@
 
     <data_writer profile_name="vl_reliable">
       <topic>
-        <historyQos><kind>KEEP_ALL</kind></historyQos>
-        <!-- lockstep traffic has at most a few unacknowledged samples per topic -->
+        <!-- keep-last, not keep-all: a reliable reader that joins the run's partition but is no
+             participant (a tool, possibly frozen) must never make a write wait. The barrier
+             writes sample k+1 of a step topic only after every participant has received
+             sample k (step k+1 follows result k, result k+1 follows step k+1), so at most one
+             sample per topic is ever unreceived by a participant: 16 is ample, and the oldest
+             sample that a write replaces has long been received by every participant. -->
+        <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
         <resourceLimitsQos>
-          <max_samples>256</max_samples>
+          <max_samples>16</max_samples>
           <max_instances>1</max_instances>
-          <max_samples_per_instance>256</max_samples_per_instance>
+          <max_samples_per_instance>16</max_samples_per_instance>
           <allocated_samples>16</allocated_samples>
         </resourceLimitsQos>
       </topic>
@@ -123,7 +141,11 @@
           <kind>RELIABLE</kind>
           <max_blocking_time><sec>1</sec><nanosec>0</nanosec></max_blocking_time>
         </reliability>
-        <durability><kind>VOLATILE</kind></durability>
+        <!-- transient-local writer, volatile participant readers (below): a participant never
+             gets an old sample (a volatile reader is sent none), while a tool that asks for
+             transient-local gets the last 16 samples when it matches, i.e. also the first
+             windows if its discovery completed late -->
+        <durability><kind>TRANSIENT_LOCAL</kind></durability>
         <liveliness>
           <kind>AUTOMATIC</kind>
           <lease_duration><sec>1</sec><nanosec>0</nanosec></lease_duration>
@@ -173,7 +195,10 @@
           <!-- keep-last never waits for room; this only bounds a wait Fast DDS might add -->
           <max_blocking_time><sec>0</sec><nanosec>1000000</nanosec></max_blocking_time>
         </reliability>
-        <durability><kind>VOLATILE</kind></durability>
+        <!-- transient-local: a reader that asks for it gets the last 100 samples when it
+             matches, so a tool whose discovery completes after the first windows still gets
+             them; volatile readers (ROS 2's default) match as well and get only new samples -->
+        <durability><kind>TRANSIENT_LOCAL</kind></durability>
       </qos>
       <times>
         <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>

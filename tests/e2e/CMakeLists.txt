@@ -63,14 +63,8 @@ if(CycloneDDS_FOUND AND VL_IDLC)
   vl_add_gtest(e2e_interop_tests SOURCES test_interop.cpp LIBS vorloop::transport nlohmann_json::nlohmann_json
                LABELS "e2e" TIMEOUT 420)
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/e2e_interop_lock.cmake)
-  # The two observer tests fail on an idle 2-core machine for open defects of issue 13 (an
-  # observer inside the run's partition back-pressures the reliable keep-all step topic it reads;
-  # the observer sometimes misses early windows): label "open-defect", which scripts/test.sh
-  # leaves out until they are fixed (run them with `ctest -L open-defect`; docs/interop.md).
   file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/e2e_interop_lock.cmake
-       "set_tests_properties(\${e2e_interop_tests_TESTS} PROPERTIES RESOURCE_LOCK e2e)\n"
-       "set_tests_properties(Interop.CycloneObserverSeesEveryWindowAndChangesNothing "
-       "Interop.FrozenObserverNeitherAbortsNorSlowsTheRun PROPERTIES LABELS \"e2e;open-defect\")\n")
+       "set_tests_properties(\${e2e_interop_tests_TESTS} PROPERTIES RESOURCE_LOCK e2e)\n")
   add_dependencies(e2e_interop_tests orchestrator vl_cyclone_observer)
   target_compile_definitions(e2e_interop_tests PRIVATE
     VL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}" VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

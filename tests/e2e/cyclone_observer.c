@@ -5,11 +5,12 @@
  *
  * Usage: vl_cyclone_observer OUT_FILE EXPECTED_WINDOWS TIMEOUT_S
  *   Domain and discovery come from CYCLONEDDS_URI (the test sets loopback unicast peers).
- *   Reads, reliable: rt/icub/joints (sensor_msgs/msg/JointState) and rt/clock
- *   (rosgraph_msgs/msg/Clock), default partition; best effort: vl/body/output (BodyStepResult) in
- *   partitions "vorloop.run.*" (every run on the domain; a step topic must never be read
- *   reliably, docs/interop.md).
- *   Writes one line per sample to OUT_FILE (flushed per line):
+ *   Reads, reliable and transient-local (so that samples written before its discovery completed
+ *   are delivered on matching, docs/interop.md): rt/icub/joints (sensor_msgs/msg/JointState)
+ *   and rt/clock (rosgraph_msgs/msg/Clock), default partition, and vl/body/output
+ *   (BodyStepResult) in partitions "vorloop.run.*" (every run on the domain; a reliable reader
+ *   there that stops acknowledging must not hold back the run either).
+ *   Writes one line per sample to OUT_FILE (flushed after each wake-up):
  *     clock SEC NANOSEC
  *     joints SEC NANOSEC FRAME_ID N NAME POS VEL EFF ...     (doubles with 17 digits)
  *     output RUN_ID WINDOW SIM_TIME_NS STATUS N NAME POS VEL EFF ...
@@ -33,15 +34,11 @@ static void Check(dds_return_t rc, const char* what) {
   }
 }
 
-static dds_entity_t MakeReader(dds_entity_t sub, dds_entity_t topic, int reliable) {
+static dds_entity_t MakeReader(dds_entity_t sub, dds_entity_t topic) {
   dds_qos_t* qos = dds_create_qos();
-  if (reliable) {
-    dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
-    dds_qset_history(qos, DDS_HISTORY_KEEP_ALL, 0);
-  } else {
-    dds_qset_reliability(qos, DDS_RELIABILITY_BEST_EFFORT, 0);
-    dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, 1000);
-  }
+  dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
+  dds_qset_durability(qos, DDS_DURABILITY_TRANSIENT_LOCAL);
+  dds_qset_history(qos, DDS_HISTORY_KEEP_ALL, 0);
   dds_entity_t r = dds_create_reader(sub, topic, qos, NULL);
   dds_delete_qos(qos);
   Check(r, "dds_create_reader");
@@ -58,6 +55,10 @@ int main(int argc, char** argv) {
     perror(argv[1]);
     return 2;
   }
+  // A buffer larger than one wake-up's lines (at most 3 x 64 samples): the file is written only
+  // by the fflush after each wake-up, in whole lines, even if the test stops the observer.
+  static char out_buffer[1 << 20];
+  setvbuf(out, out_buffer, _IOFBF, sizeof out_buffer);
   const long expected = strtol(argv[2], NULL, 10);
   const dds_time_t deadline = dds_time() + DDS_SECS(strtol(argv[3], NULL, 10));
 
@@ -81,9 +82,9 @@ int main(int argc, char** argv) {
   dds_delete_qos(run_qos);
   Check(sub_runs, "dds_create_subscriber vorloop.run.*");
 
-  const dds_entity_t readers[3] = {MakeReader(sub_default, t_clock, 1),
-                                   MakeReader(sub_default, t_joints, 1),
-                                   MakeReader(sub_runs, t_output, 0)};
+  const dds_entity_t readers[3] = {MakeReader(sub_default, t_clock),
+                                   MakeReader(sub_default, t_joints),
+                                   MakeReader(sub_runs, t_output)};
   const dds_entity_t ws = dds_create_waitset(pp);
   Check(ws, "dds_create_waitset");
   for (int i = 0; i < 3; ++i) {
@@ -137,8 +138,8 @@ int main(int argc, char** argv) {
         }
       }
       if (n > 0) Check(dds_return_loan(readers[i], samples, n), "dds_return_loan");
-      fflush(out);
     }
+    fflush(out);  // once per wake-up, not per sample
   }
   fclose(out);
   dds_delete(pp);

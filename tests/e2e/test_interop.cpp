@@ -46,6 +46,22 @@ std::unique_ptr<transport::ChildProcess> StartObserver(const fs::path& out, int 
   return std::make_unique<transport::ChildProcess>(spec);
 }
 
+// CPU seconds (user + system) that process `pid` has used so far, from /proc/PID/stat; -1 if
+// unreadable. The observer's own CPU use competes with the run on a 2-core machine.
+double CpuSeconds(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat;
+  std::getline(in, stat);
+  const std::size_t paren = stat.rfind(')');  // the command name may contain spaces
+  if (paren == std::string::npos) return -1;
+  std::stringstream s(stat.substr(paren + 2));
+  std::string f;
+  double ticks = 0;
+  for (int i = 3; i <= 15 && s >> f; ++i)  // fields 14 and 15: utime, stime
+    if (i >= 14) ticks += std::stod(f);
+  return ticks / static_cast<double>(::sysconf(_SC_CLK_TCK));
+}
+
 struct CycleRow {
   double p_h, v_h, p_e, v_e;
 };
@@ -111,10 +127,11 @@ TEST(Interop, CycloneObserverSeesEveryWindowAndChangesNothing) {
   std::this_thread::sleep_for(500ms);  // the observer exists before the first window
   const OrchestratorRun run = RunOrchestrator(cfg, dir / "run", RunArgs(domain, "5"), 120s);
   ASSERT_TRUE(run.status.ok()) << run.log;
-  const auto obs_status = observer->WaitFor(20s);
-  ASSERT_TRUE(obs_status) << "observer still running";
-  EXPECT_TRUE(obs_status->ok()) << obs_status->Describe() << ": "
-                                << ReadFile(dir / "observed.txt.stderr.log");
+  // The observer ends once it has every window of each topic; if one never came it would wait
+  // for its own timeout: stop it and say below which windows it missed.
+  auto obs_status = observer->WaitFor(10s);
+  const bool observer_finished = obs_status.has_value();
+  if (!observer_finished) obs_status = observer->Stop(1s);
 
   const auto s0 = ReadJson(dir / "solo/summary.json");
   const auto s1 = ReadJson(dir / "run/summary.json");
@@ -152,6 +169,39 @@ TEST(Interop, CycloneObserverSeesEveryWindowAndChangesNothing) {
       output_by_window[std::stoull(f[2])] = f;
     }
   }
+  // Which windows each topic missed (clock and JointState by their stamps, window k ends at
+  // (k+1)*10 ms; the body's stamp is its sim time inside window k).
+  std::vector<int> clock_missing, joints_missing, output_missing;
+  {
+    std::vector<bool> clock_seen(kWindows), joints_seen(kWindows);
+    for (const int64_t ns : clock_ns) {
+      const int64_t k = ns / 10'000'000LL - 1;
+      if (k >= 0 && k < kWindows) clock_seen[k] = true;
+    }
+    for (const auto& [ns, f] : joints_by_stamp_ns) {
+      const int64_t k = (ns - 1) / 10'000'000LL;
+      if (k >= 0 && k < kWindows) joints_seen[k] = true;
+    }
+    for (int k = 0; k < kWindows; ++k) {
+      if (!clock_seen[k]) clock_missing.push_back(k);
+      if (!joints_seen[k]) joints_missing.push_back(k);
+      if (!output_by_window.count(static_cast<uint64_t>(k))) output_missing.push_back(k);
+    }
+  }
+  auto list = [](const std::vector<int>& v) {  // the count and the first 40 missed windows
+    std::ostringstream s;
+    s << v.size() << " missed:";
+    for (std::size_t i = 0; i < v.size() && i < 40; ++i) s << ' ' << v[i];
+    return s.str();
+  };
+  EXPECT_TRUE(observer_finished) << "observer still running 10 s after the run; windows missed: "
+                                 << "clock " << list(clock_missing) << "; joints "
+                                 << list(joints_missing) << "; output " << list(output_missing);
+  EXPECT_TRUE(obs_status->ok()) << obs_status->Describe() << ": "
+                                << ReadFile(dir / "observed.txt.stderr.log");
+  ASSERT_TRUE(clock_missing.empty()) << "clock " << list(clock_missing);
+  ASSERT_TRUE(joints_missing.empty()) << "joints " << list(joints_missing);
+  ASSERT_TRUE(output_missing.empty()) << "output " << list(output_missing);
   ASSERT_EQ(clock_ns.size(), static_cast<std::size_t>(kWindows));
   for (int k = 0; k < kWindows; ++k) ASSERT_EQ(clock_ns[k], (k + 1) * 10'000'000LL) << k;
   ASSERT_EQ(joints_by_stamp_ns.size(), static_cast<std::size_t>(kWindows));
@@ -200,6 +250,7 @@ TEST(Interop, FrozenObserverNeitherAbortsNorSlowsTheRun) {
   const auto st = orch->WaitFor(120s);
   ASSERT_TRUE(st) << "run did not end";
   EXPECT_TRUE(st->ok()) << st->Describe() << "\n" << ReadFile(dir / "run.log");
+  const double observer_cpu_s = CpuSeconds(observer->pid());
   observer->Stop(1s);
 
   const auto s0 = ReadJson(dir / "solo/summary.json");
@@ -215,7 +266,7 @@ TEST(Interop, FrozenObserverNeitherAbortsNorSlowsTheRun) {
   const double base = std::max(solo_wall, solo2_wall);
   std::cout << "wall seconds: without observer " << solo_wall << " and " << solo2_wall
             << ", with an observer frozen for 2 s " << wall << " (" << (wall / base - 1) * 100
-            << " % vs the slower)\n";
+            << " % vs the slower); the observer used " << observer_cpu_s << " s of CPU\n";
   // The freeze was inside the run (the observer was stopped 1.5 s after the start, 2 s long).
   EXPECT_GT(wall, 3.5);
   EXPECT_LE(wall, base * 1.05) << "the frozen observer slowed the run";

@@ -16,6 +16,9 @@
 
 #include <gtest/gtest.h>
 
+#include <fastrtps/xmlparser/XMLProfileManager.h>
+#include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+
 #include "common/transport/barrier.h"
 #include "common/transport/step_server.h"
 #include "common/transport/transport_config.h"
@@ -236,6 +239,79 @@ TEST_P(LockstepTest, EndpointsOutsideTheRunPartitionNeverMatch) {
   msg::BrainStepResult ignored;
   EXPECT_FALSE(tool_result->Take(&ignored));
   EXPECT_FALSE(other_result->Take(&ignored));
+  EXPECT_TRUE(barrier.Shutdown("test done").empty());
+  const auto st = proc->WaitFor(5s);
+  ASSERT_TRUE(st);
+  EXPECT_TRUE(st->ok()) << st->Describe();
+}
+
+// Issue 13 defect 2: a reliable reader inside the run's partition that never acknowledges (a
+// frozen tool) must not hold back the barrier. The stuck reader is keep-all with room for one
+// sample and never takes: Fast DDS refuses further samples into its full history and never
+// acknowledges them. It is in a second participant with intraprocess delivery off, so that its
+// (missing) acknowledgements travel as between processes. With keep-all step writers (256
+// samples, 1 s max_blocking_time), window 256's write blocked 1 s and failed; with keep-last
+// writers every window is as fast as without it.
+TEST_P(LockstepTest, ReaderInThePartitionThatNeverAcknowledgesDoesNotHoldBackTheBarrier) {
+  eprosima::fastrtps::LibrarySettingsAttributes library;
+  library.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
+  eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings(library);
+  vt::Participant& p = Orchestrator();
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
+  vt::Participant tool(cfg_, "vl_test_stuck_tool");
+  // Creates the topics and the partition's subscriber in the tool's participant.
+  auto tool_results = tool.MakeReader<msg::BrainStepResult>(vt::topics::Output("brain"), {},
+                                                            vt::RunPartition(run_id_));
+  auto tool_steps =
+      tool.MakeReader<msg::BrainStep>(vt::topics::Input("brain"), {}, vt::RunPartition(run_id_));
+  vt::dds::DataReaderQos stuck_qos = vt::dds::DATAREADER_QOS_DEFAULT;
+  stuck_qos.reliability().kind = vt::dds::RELIABLE_RELIABILITY_QOS;
+  stuck_qos.durability().kind = vt::dds::VOLATILE_DURABILITY_QOS;
+  stuck_qos.history().kind = vt::dds::KEEP_ALL_HISTORY_QOS;
+  stuck_qos.resource_limits().max_samples = 1;
+  stuck_qos.resource_limits().max_instances = 1;
+  stuck_qos.resource_limits().max_samples_per_instance = 1;
+  stuck_qos.resource_limits().allocated_samples = 1;
+  struct StuckReaders {  // deleted before the tool's participant, also when an ASSERT fails
+    std::vector<std::pair<vt::dds::Subscriber*, vt::dds::DataReader*>> readers;
+    ~StuckReaders() {
+      for (const auto& [sub, r] : readers) sub->delete_datareader(r);
+    }
+  } stuck_readers;
+  auto& stuck = stuck_readers.readers;
+  for (vt::dds::DataReader* r : {tool_results->raw(), tool_steps->raw()}) {
+    vt::dds::Subscriber* sub = const_cast<vt::dds::Subscriber*>(r->get_subscriber());
+    vt::dds::DataReader* s = sub->create_datareader(
+        const_cast<vt::dds::TopicDescription*>(r->get_topicdescription()), stuck_qos);
+    ASSERT_NE(s, nullptr);
+    stuck.emplace_back(sub, s);
+  }
+  vt::Barrier barrier({&brain});
+  auto proc = StartPeer("serve", "brain", "brain");
+  const vt::BarrierResult ready = barrier.WaitReady();
+  ASSERT_TRUE(ready.ok) << ready.detail;
+  // Both stuck readers matched the run's writers (else the test would prove nothing).
+  const auto match_deadline = Clock::now() + 5s;
+  vt::dds::SubscriptionMatchedStatus m0, m1;
+  do {
+    stuck[0].second->get_subscription_matched_status(m0);
+    stuck[1].second->get_subscription_matched_status(m1);
+    if (m0.current_count > 0 && m1.current_count > 0) break;
+    std::this_thread::sleep_for(10ms);
+  } while (Clock::now() < match_deadline);
+  ASSERT_GT(m0.current_count, 0) << "stuck reader of the results never matched the server";
+  ASSERT_GT(m1.current_count, 0) << "stuck reader of the steps never matched the orchestrator";
+  constexpr uint64_t kWindows = 400;  // more than a keep-all history of 256 samples holds
+  Clock::duration slowest{0};
+  for (uint64_t k = 0; k < kWindows; ++k) {
+    FillBrainInput(k, &brain.next_input());
+    const auto t0 = Clock::now();
+    const vt::BarrierResult r = barrier.Step(k);
+    slowest = std::max(slowest, Clock::now() - t0);
+    ASSERT_TRUE(r.ok) << "window " << k << ": " << r.detail;
+  }
+  // A blocked write waits max_blocking_time (1 s); a window here takes about a millisecond.
+  EXPECT_LT(slowest, 500ms) << "a step waited for the reader that never acknowledges";
   EXPECT_TRUE(barrier.Shutdown("test done").empty());
   const auto st = proc->WaitFor(5s);
   ASSERT_TRUE(st);
@@ -554,8 +630,14 @@ TEST(Participant, ProfilesFromXmlAreApplied) {
     auto w = p.MakeWriter<msg::BodyStep>("vl/qos/input");
     const auto wq = w->raw()->get_qos();
     EXPECT_EQ(wq.reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
-    EXPECT_EQ(wq.history().kind, vt::dds::KEEP_ALL_HISTORY_QOS);
-    EXPECT_EQ(wq.durability().kind, vt::dds::VOLATILE_DURABILITY_QOS);
+    // Step topics: keep-last (a tool in the run's partition never makes a write wait),
+    // transient-local writers for late tools, volatile participant readers.
+    EXPECT_EQ(wq.history().kind, vt::dds::KEEP_LAST_HISTORY_QOS);
+    EXPECT_EQ(wq.history().depth, 16);
+    EXPECT_EQ(wq.durability().kind, vt::dds::TRANSIENT_LOCAL_DURABILITY_QOS);
+    auto r = p.MakeReader<msg::BodyStep>("vl/qos/input");
+    EXPECT_EQ(r->raw()->get_qos().durability().kind, vt::dds::VOLATILE_DURABILITY_QOS);
+    EXPECT_EQ(r->raw()->get_qos().reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
     EXPECT_EQ(wq.reliable_writer_qos().times.heartbeatPeriod.seconds, 0);
     EXPECT_EQ(wq.reliable_writer_qos().times.heartbeatPeriod.nanosec, 10'000'000u);
     EXPECT_EQ(wq.liveliness().lease_duration.seconds, 1);
@@ -576,6 +658,7 @@ TEST(Participant, ProfilesFromXmlAreApplied) {
     EXPECT_EQ(ow->raw()->get_qos().history().kind, vt::dds::KEEP_LAST_HISTORY_QOS);
     EXPECT_EQ(ow->raw()->get_qos().history().depth, 100);
     EXPECT_EQ(ow->raw()->get_qos().reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
+    EXPECT_EQ(ow->raw()->get_qos().durability().kind, vt::dds::TRANSIENT_LOCAL_DURABILITY_QOS);
     EXPECT_EQ(pq.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod.seconds,
               0);
     EXPECT_EQ(pq.wire_protocol().builtin.discovery_config.leaseDuration_announcementperiod.nanosec,
