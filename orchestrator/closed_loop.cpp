@@ -328,6 +328,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       co.run_name = options.out_dir.filename().string();
       co.run_dir = std::filesystem::absolute(options.out_dir).lexically_normal();
       co.windows = static_cast<uint64_t>(n_windows);
+      co.hold = [&links](uint64_t window) { links->Hold(window); };
       controller = std::make_unique<RunController>(tfs, std::move(co), progress);
       // Control events (pause, step, stop, swaps with the plugin's SHA-256) go into the recording
       // at the window where they took effect.

@@ -220,7 +220,8 @@ struct RunController::Impl {
         SwapRequest s{q.tf(), q.plugin(), std::nullopt,
                       "control request " + std::to_string(q.request_id())};
         if (q.has_params()) s.params_yaml = q.params_yaml();
-        static_cast<void>(tfs.RequestSwap(s, k));  // OnSwap replies, now or after its first step
+        // OnSwap replies: now if refused or decided now (paused), else after its first step.
+        if (tfs.RequestSwap(s, k) && Held()) static_cast<void>(tfs.DecideSwapNow(s.tf, o.run_id));
         return;
       }
     } else {
@@ -232,10 +233,17 @@ struct RunController::Impl {
     Event(std::move(e));
   }
 
+  /// The loop will hold before the current window (not stepping, not stopping).
+  bool Held() const { return paused && steps_left == 0 && !stop; }
+
   void OnSwap(const SwapRecord& s) {
     const auto it = std::find_if(pending.begin(), pending.end(),
                                  [&](const PendingSwap& p) { return p.tf == s.tf; });
-    if (it == pending.end()) return;  // not ours (a TfChain used without a controller)
+    if (it == pending.end()) {
+      // A swap accepted while paused (already answered) whose first step then failed after all.
+      Event({s.window, "swap", "accepted earlier", s.ok, s.reason, s, 0.0});
+      return;
+    }
     const PendingSwap p = *it;
     pending.erase(it);
     if (p.request_id != 0) Reply(p.request_id, s.ok, s.window, s.reason);
@@ -271,8 +279,8 @@ struct RunController::Impl {
       w.known = st;  // unchanged for one period: a finished rebuild (or a broken one: not retried)
       w.candidate.reset();
       pending.push_back({0, tfs.names()[i], now});
-      static_cast<void>(
-          tfs.RequestSwap({tfs.names()[i], file, std::nullopt, "--watch-plugins"}, k));
+      if (tfs.RequestSwap({tfs.names()[i], file, std::nullopt, "--watch-plugins"}, k) && Held())
+        static_cast<void>(tfs.DecideSwapNow(tfs.names()[i], o.run_id));
     }
   }
 };
@@ -292,10 +300,15 @@ bool RunController::BeforeWindow(uint64_t k) {
   m.Poll(k);
   m.Watch(k);
   bool held = was_held;
+  Clock::time_point last_hold{};
   while (m.paused && m.steps_left == 0 && !m.stop) {
     held = true;
     m.status = "paused";
     m.Announce(false);
+    if (m.o.hold && Clock::now() - last_hold >= m.o.hold_period) {
+      m.o.hold(k);
+      last_hold = Clock::now();
+    }
     if (m.requests && m.requests->WaitTake(&m.request, std::chrono::milliseconds(50)))
       m.Handle(m.request, k);
     else if (!m.requests)

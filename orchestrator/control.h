@@ -70,6 +70,11 @@ struct ControlOptions {
   std::string run_name;
   std::filesystem::path run_dir;
   uint64_t windows{0};
+  /// Called (loop thread) with the window the loop holds before, when a pause begins and then
+  /// every `hold_period` while it lasts: keeps the DDS servers from ending by their idle backstop
+  /// (LinkSet::Hold). Unset: nothing is held (in-process participants, unit tests).
+  std::function<void(uint64_t)> hold;
+  std::chrono::milliseconds hold_period{std::chrono::milliseconds(500)};
 };
 
 class RunController final : public LoopControl {

@@ -104,6 +104,16 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
     }
     t.Read("barrier_timeout_ms", &c.barrier_timeout_ms, 10, 600000);
     t.Read("startup_timeout_ms", &c.startup_timeout_ms, 100, 600000);
+    if (t.Has("server_idle_timeout_s")) {
+      t.Read("server_idle_timeout_s", &c.server_idle_timeout_s, 2, 86400);
+      if (c.server_idle_timeout_s * 1000 < c.barrier_timeout_ms + 1000)
+        t.Fail("server_idle_timeout_s",
+               std::to_string(c.server_idle_timeout_s) +
+                   " s is too short: expected at least the barrier timeout (" +
+                   std::to_string(c.barrier_timeout_ms) +
+                   " ms) + 1 s, else a server that waits "
+                   "for a slow one ends by itself");
+    }
     t.RequireAllKeysUsed();
   } else {
     c.dds_profiles_xml = Resolve(dir, "../dds/vorloop_profiles.xml");

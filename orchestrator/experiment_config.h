@@ -55,6 +55,10 @@ struct ExperimentConfig {
   int domain_id{-1};                       // -1: derived from the orchestrator's pid (1..101)
   int64_t barrier_timeout_ms{5000};
   int64_t startup_timeout_ms{20000};
+  /// The servers' idle backstop (--idle-timeout-s): 0 = max(10 s, (startup + 2 x barrier timeout)
+  /// / 1000 + 5 s). It must outlast any silence of a running orchestrator: the other servers'
+  /// start-up and a barrier timeout (a pause does not count: the orchestrator holds the servers).
+  int64_t server_idle_timeout_s{0};
 
   std::vector<PluginSpec> plugins;
 

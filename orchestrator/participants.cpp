@@ -99,8 +99,11 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
     common.security_dir = tc.security_dir;
     // Backstop only (DDS notices a lost orchestrator first): longer than any legitimate silence,
     // i.e. another server's start-up plus a barrier timeout.
+    // A paused run keeps it from firing (LinkSet::Hold). transport.server_idle_timeout_s sets it.
     common.idle_timeout_s =
-        std::max<int64_t>(10, (c.startup_timeout_ms + 2 * c.barrier_timeout_ms) / 1000 + 5);
+        c.server_idle_timeout_s > 0
+            ? c.server_idle_timeout_s
+            : std::max<int64_t>(10, (c.startup_timeout_ms + 2 * c.barrier_timeout_ms) / 1000 + 5);
     // A peer (server or orchestrator) frozen for less than the barrier timeout must be waited
     // for, not declared gone by DDS: every participant and writer lease of the run is longer
     // than the timeout. Local processes are watched through pidfds, so their deaths are still
@@ -202,6 +205,10 @@ void LinkSet::ResumeAt(uint64_t window) {
                                r.detail);
   }
   next_window_ = window;
+}
+
+void LinkSet::Hold(uint64_t window) {
+  if (barrier_) static_cast<void>(barrier_->Hold(window));  // a lost hold is repeated soon
 }
 
 LinkStepResult LinkSet::Step(uint64_t window) {

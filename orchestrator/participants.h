@@ -92,6 +92,9 @@ class LinkSet {
   uint64_t next_window() const { return next_window_; }
   /// After the participants' states were loaded: the next Step is `window`.
   void ResumeAt(uint64_t window);
+  /// While the loop is paused before `window` (= next_window()): keeps the DDS servers from
+  /// ending by their idle backstop (transport::Barrier::Hold). Call at least every second.
+  void Hold(uint64_t window);
 
   /// Ends the participants (Shutdown over DDS, then their final files, then the processes);
   /// returns a line per participant that misbehaved ("" if all ended cleanly).

@@ -110,6 +110,9 @@ bool TfChain::Run(uint64_t run_id, uint64_t window, int64_t t_ns) {
                sources_[s]->name() + "' for the TFs: " + why;
       return false;
     }
+  has_last_ = true;
+  last_window_ = window;
+  last_t_ns_ = t_ns;
   for (Link* l : sinks_) l->ClearInput();
   for (std::size_t n = 0; n < entries_.size(); ++n) {
     Entry& e = entries_[n];
@@ -266,8 +269,9 @@ bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
       return refuse(where + "cannot hash it: " + ex.what());
     }
     std::unique_ptr<tf::PluginInstance> fresh;
+    std::shared_ptr<const tf::PluginLibrary> library;
     try {
-      auto library = std::make_shared<const tf::PluginLibrary>(request.plugin);
+      library = std::make_shared<const tf::PluginLibrary>(request.plugin);
       fresh = std::make_unique<tf::PluginInstance>(
           library, request.tf, request.params_yaml.value_or(e.params_yaml),
           request.origin + ": params of plugin '" + request.tf + "'", log_);
@@ -284,11 +288,13 @@ bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
       return refuse(ex.what());
     }
     tf::PluginInstance& old = *e.instance;
+    std::optional<std::vector<uint8_t>> handed;
     if (old.has_state_extension() && fresh->has_state_extension()) {
       try {
-        const std::vector<uint8_t> state = old.SaveState();
+        std::vector<uint8_t> state = old.SaveState();
         fresh->LoadState(state);
         r.reason = "state handed over (" + std::to_string(state.size()) + " bytes)";
+        handed = std::move(state);
       } catch (const std::exception& ex) {
         return refuse(std::string("state handover failed: ") + ex.what());
       }
@@ -299,12 +305,70 @@ bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
     }
     r.ok = true;
     r.prepare_ms = MsSince(t0);
-    pending_.push_back(
-        {n, std::move(fresh), request.params_yaml.value_or(e.params_yaml), std::move(r)});
+    pending_.push_back({n, std::move(fresh), request.params_yaml.value_or(e.params_yaml),
+                        std::move(r), std::move(library), request.origin, std::move(handed),
+                        std::nullopt});
     return true;
   } catch (const std::exception& ex) {  // e.g. out of memory while building a message
     return refuse(std::string("swap failed: ") + ex.what());
   }
+}
+
+bool TfChain::DecideSwapNow(const std::string& tf, uint64_t run_id) {
+  const auto it = std::find_if(pending_.begin(), pending_.end(), [&](const PendingSwap& p) {
+    return names_[p.entry] == tf && !p.accepted;
+  });
+  if (it == pending_.end() || !has_last_ || last_window_ + 1 != it->record.window) return false;
+  const auto t0 = std::chrono::steady_clock::now();
+  const Entry& entry = entries_[it->entry];
+  const std::string trial = "the trial step (on the inputs of window " +
+                            std::to_string(last_window_) + ", the last one run)";
+  std::string failure;
+  std::unique_ptr<tf::PluginInstance> probe;
+  try {
+    probe = std::make_unique<tf::PluginInstance>(
+        it->library, tf, it->params_yaml, it->origin + ": params of plugin '" + tf + "'", log_);
+    probe->Bind(entry.in, entry.out);
+    if (it->state) probe->LoadState(*it->state);
+  } catch (const std::exception& ex) {
+    failure = "creating the instance for " + trial + " failed: " + ex.what();
+  }
+  int sig = 0;
+  if (failure.empty()) {
+    std::vector<std::vector<uint8_t>> copies;
+    std::vector<std::span<const uint8_t>> shadow;
+    for (std::size_t i = 0; i < entry.inputs.size(); ++i)
+      copies.emplace_back(source_cdr_[entry.inputs[i]].begin(), source_cdr_[entry.inputs[i]].end());
+    for (const auto& c : copies) shadow.emplace_back(c);
+    GuardedStep g{probe.get(), run_id, last_window_, last_t_ns_, shadow, false};
+    sig = RunGuarded(&GuardedStep::Run, &g);
+    if (sig != 0)
+      failure = trial + " crashed with " + SignalName(sig);
+    else if (!g.ok)
+      failure = trial + " failed: " + probe->last_error();
+  }
+  PendingSwap& p = *it;
+  p.record.first_step_ms = MsSince(t0);
+  if (!failure.empty()) {
+    // A crash leaves the library's memory untrusted: neither instance of it is destroyed.
+    if (sig != 0) {
+      probe->Abandon();
+      p.instance->Abandon();
+    }
+    p.record.ok = false;
+    p.record.reason = failure + "; the old plugin keeps running";
+    p.record.prepare_ms += p.record.first_step_ms;
+    SwapRecord r = std::move(p.record);
+    pending_.erase(it);
+    Finish(std::move(r));
+    return true;
+  }
+  probe.reset();
+  p.record.prepare_ms += p.record.first_step_ms;
+  p.record.reason += "; " + trial + " passed, used from window " + std::to_string(p.record.window);
+  p.accepted = swaps_.size();
+  Finish(p.record);
+  return true;
 }
 
 bool TfChain::TryPending(std::size_t e, uint64_t run_id, uint64_t window, int64_t t_ns) {
@@ -316,6 +380,21 @@ bool TfChain::TryPending(std::size_t e, uint64_t run_id, uint64_t window, int64_
   pending_.erase(it);
   Entry& entry = entries_[e];
   p.record.window = window;
+  // Accepted by DecideSwapNow (already reported): its record is updated in place; only a
+  // failure now is reported again.
+  const auto conclude = [&](bool replaced) {
+    if (!p.accepted) {
+      Finish(std::move(p.record));
+    } else if (!replaced) {
+      p.record.reason = "accepted for window " + std::to_string(window) +
+                        ", but then refused: " + p.record.reason;
+      swaps_[*p.accepted] = p.record;
+      if (on_swap_) on_swap_(swaps_[*p.accepted]);
+    } else {
+      swaps_[*p.accepted] = std::move(p.record);
+    }
+    return replaced;
+  };
   // The shadow inputs: copies, so that whatever the new plugin does to them (it gets const
   // pointers, but it is untested code) the old instance still steps on the real ones.
   std::vector<std::vector<uint8_t>> copies;
@@ -333,8 +412,7 @@ bool TfChain::TryPending(std::size_t e, uint64_t run_id, uint64_t window, int64_
     p.record.ok = false;
     p.record.reason = "the first step (window " + std::to_string(window) + ") crashed with " +
                       SignalName(sig) + "; the old plugin keeps running";
-    Finish(std::move(p.record));
-    return false;
+    return conclude(false);
   }
   if (!g.ok) {
     p.record.ok = false;
@@ -342,14 +420,12 @@ bool TfChain::TryPending(std::size_t e, uint64_t run_id, uint64_t window, int64_
         "the first step failed: " + p.instance->last_error() + "; the old plugin keeps running";
     p.instance.reset();
     p.record.apply_ms = MsSince(t_apply);
-    Finish(std::move(p.record));
-    return false;
+    return conclude(false);
   }
   entry.instance = std::move(p.instance);  // the old instance (and maybe its library) goes here
   p.record.apply_ms = MsSince(t_apply);
   entry.params_yaml = std::move(p.params_yaml);
-  Finish(std::move(p.record));
-  return true;
+  return conclude(true);
 }
 
 }  // namespace vorloop::orchestrator

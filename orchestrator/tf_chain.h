@@ -26,6 +26,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -72,6 +73,16 @@ class TfChain {
   /// is in the returned record, which is also listed in swaps() and given to the listener);
   /// true if the swap is pending: the outcome is decided in Run(window). Never throws.
   bool RequestSwap(const SwapRequest& request, uint64_t window);
+  /// [between windows, the loop paused before the pending swap's window k] Decides the pending
+  /// swap of TF `tf` now instead of in Run(k): a throwaway instance of the new plugin (created
+  /// and handed the state like the pending one) steps, crash signals caught, on copies of the
+  /// inputs of window k-1, the last one Run() evaluated; its outputs and the instance are thrown
+  /// away. A failure refuses the swap (listener, swaps()); a success reports it accepted for
+  /// window k (ok, listener) and Run(k) applies it, its first step again guarded (should that
+  /// still fail, the record becomes a refusal and the listener is told again). Returns false if
+  /// nothing could be decided now (no swap pending for `tf`, or Run() has not evaluated window
+  /// k-1, e.g. before the first window): the swap is then decided by its first step as usual.
+  bool DecideSwapNow(const std::string& tf, uint64_t run_id);
   /// Every swap attempt so far, in order, with its outcome (pending ones not yet).
   const std::vector<SwapRecord>& swaps() const { return swaps_; }
   /// Called (loop thread) with each swap outcome, refusals included, as soon as it is known.
@@ -104,12 +115,20 @@ class TfChain {
     std::unique_ptr<tf::PluginInstance> instance;
     std::string params_yaml;
     SwapRecord record;
+    std::shared_ptr<const tf::PluginLibrary> library;  // for DecideSwapNow's throwaway instance
+    std::string origin;
+    std::optional<std::vector<uint8_t>> state;  // handed over (if both have the extension)
+    std::optional<std::size_t> accepted;        // DecideSwapNow: its record's index in swaps_
   };
   void Finish(SwapRecord record);
   // Steps entry e's pending instance on a copy of its inputs; true if it replaced the old one.
   bool TryPending(std::size_t e, uint64_t run_id, uint64_t window, int64_t t_ns);
   tf::LogSink log_;
   std::vector<PendingSwap> pending_;
+  // The last window Run() evaluated: source_cdr_ still holds its inputs (for DecideSwapNow).
+  bool has_last_{false};
+  uint64_t last_window_{0};
+  int64_t last_t_ns_{0};
   std::vector<SwapRecord> swaps_;
   std::function<void(const SwapRecord&)> on_swap_;
 };

@@ -11,10 +11,11 @@
 #   DIR/<name>/permissions.xml + .smime
 #                                     what it may publish and subscribe (below)
 # Permissions (publish = write, subscribe = read), by role:
-#   orchestrator: writes vl/*/input, vl/*/state_request, vl/shutdown, vl/control/*, rt/clock;
+#   orchestrator: writes vl/*/input, vl/*/state_request, vl/shutdown, vl/hold, vl/control/*,
+#                 rt/clock;
 #                 reads every vl/* and rt/* topic.
 #   brain NAME:   writes vl/NAME/output, vl/NAME/hello, vl/NAME/state_reply; reads vl/NAME/*,
-#                 vl/shutdown.
+#                 vl/shutdown, vl/hold.
 #   body NAME:    the same for NAME, and writes rt/icub/joints (the ROS 2 JointState).
 # --ca CADIR signs with the CA of an earlier DIR (its ca_cert.pem and ca_key.pem) instead of making
 # a new one, e.g. to add a participant to existing material.
@@ -159,7 +160,7 @@ EOF
 }
 
 identity orchestrator \
-  "$(topics 'vl/*/input' 'vl/*/state_request' vl/shutdown 'vl/control/*' rt/clock)" \
+  "$(topics 'vl/*/input' 'vl/*/state_request' vl/shutdown vl/hold 'vl/control/*' rt/clock)" \
   "$(topics 'vl/*' 'rt/*')"
 for p in "${participants[@]}"; do
   name=${p%%:*}
@@ -170,7 +171,7 @@ for p in "${participants[@]}"; do
   fi
   pub=("vl/$name/output" "vl/$name/hello" "vl/$name/state_reply")
   [ "$role" = body ] && pub+=(rt/icub/joints)
-  identity "$name" "$(topics "${pub[@]}")" "$(topics "vl/$name/*" vl/shutdown)"
+  identity "$name" "$(topics "${pub[@]}")" "$(topics "vl/$name/*" vl/shutdown vl/hold)"
 done
 rm -f ca_cert.srl
 echo "make_security.sh: wrote $dir (CA, governance, identities: orchestrator ${participants[*]})"

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include "common/transport/hold.h"
 #include "common/transport/state_chunks.h"
 
 namespace vorloop::transport {
@@ -262,6 +263,11 @@ Barrier::Barrier(std::vector<ServerLink*> links, BarrierOptions opts)
   if (links_.empty()) throw DdsError("Barrier: needs at least one server");
   shutdown_ = links_[0]->participant_.MakeWriter<msg::Shutdown>(topics::kShutdown, {},
                                                                 RunPartition(links_[0]->run_id_));
+  // Keep-last: a hold never waits for a reader (a stopped server must not stall a paused loop).
+  hold_ = links_[0]->participant_.MakeWriter<ctl::RunHeld>(
+      topics::kHold, links_[0]->participant_.config().observer_writer_profile,
+      RunPartition(links_[0]->run_id_));
+  hold_sample_ = std::make_unique<ctl::RunHeld>();
   timings_.wait.resize(links_.size());
   timings_.compute.resize(links_.size());
   exited_at_ns_ = std::make_unique<std::atomic<int64_t>[]>(links_.size());
@@ -616,6 +622,13 @@ BarrierResult Barrier::ResumeAt(uint64_t window) {
   }
   next_window_ = window;
   return {true, window, {}, {}};
+}
+
+bool Barrier::Hold(uint64_t window) {
+  if (in_flight_ || failed_ || window != next_window_) return false;
+  hold_sample_->run_id(links_[0]->run_id_);
+  hold_sample_->window(window);
+  return hold_->Write(*hold_sample_);
 }
 
 std::vector<std::string> Barrier::Shutdown(const std::string& reason) {

@@ -38,6 +38,10 @@
 #include "common/transport/histogram.h"
 #include "common/transport/topics.h"
 
+namespace vorloop::ctl {
+class RunHeld;
+}  // namespace vorloop::ctl
+
 namespace vorloop::transport {
 
 const char* ToString(msg::StepStatus s);
@@ -235,6 +239,12 @@ class Barrier {
   /// (ok = false; the barrier stays usable) if a window is in flight, the barrier has failed, or
   /// a server last reported that it expects another window.
   BarrierResult ResumeAt(uint64_t window);
+  /// [between windows, while the run is paused before `window` = next_window()] Tells the servers
+  /// that the orchestrator still runs and holds them (ctl::RunHeld on vl/hold, never blocks): each
+  /// one counts it as activity for its idle backstop. Call it more often than that backstop
+  /// (RunController: every 500 ms). False if a window is in flight, the barrier failed, `window`
+  /// is not the next one or DDS refused the write.
+  bool Hold(uint64_t window);
   /// Asks every server to stop (Shutdown) and waits up to shutdown_timeout for their STOPPED
   /// announcements. Returns the names of the servers that did not confirm.
   std::vector<std::string> Shutdown(const std::string& reason);
@@ -272,6 +282,8 @@ class Barrier {
   bool in_flight_{false};  // Send(next_window_) done, Wait() pending
   std::chrono::steady_clock::time_point send_start_{}, sent_at_{};
   std::unique_ptr<Writer<msg::Shutdown>> shutdown_;
+  std::unique_ptr<Writer<ctl::RunHeld>> hold_;
+  std::unique_ptr<ctl::RunHeld> hold_sample_;
   dds::WaitSet waitset_;
   dds::GuardCondition process_exited_;
   std::vector<int> pidfds_;

@@ -6,6 +6,7 @@
 #include <exception>
 #include <iostream>
 
+#include "common/transport/hold.h"
 #include "common/transport/state_chunks.h"
 
 namespace vorloop::transport {
@@ -69,9 +70,14 @@ StepServerBase::StepServerBase(Participant& participant, StepServerOptions opts)
                                                             cfg.state_writer_profile, partition);
   state_requests_->WakeOn(true, false);
   waitset_.attach_condition(state_requests_->condition());
+  holds_ = participant_.MakeReader<ctl::RunHeld>(topics::kHold, "vl_observer", partition);
+  hold_ = std::make_unique<ctl::RunHeld>();
+  holds_->WakeOn(true, false);
+  waitset_.attach_condition(holds_->condition());
 }
 
 StepServerBase::~StepServerBase() {
+  waitset_.detach_condition(holds_->condition());
   waitset_.detach_condition(state_requests_->condition());
   waitset_.detach_condition(shutdown_->condition());
   if (step_condition_ != nullptr) waitset_.detach_condition(*step_condition_);
@@ -406,6 +412,11 @@ ServeResult StepServerBase::Serve() {
       HandleStateRequest(&expected);
       last_request = Clock::now();
     }
+
+    // A paused run: the orchestrator's loop runs and holds before our expected window.
+    while (holds_->Take(hold_.get()))
+      if (hold_->run_id() == opts_.run_id && hold_->window() == expected)
+        last_request = Clock::now();
 
     // The orchestrator is gone when its step writer was matched (alive) and no longer is:
     // a clean exit unmatches at once, a crash after the liveliness lease (1 s in our profiles)

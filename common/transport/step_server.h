@@ -13,6 +13,9 @@
 //   -> ends on Shutdown (publishes ServerHello{STOPPED}), when the orchestrator disappears
 //      (its step writer unmatched or not alive: DDS discovery/liveliness), or after
 //      `idle_timeout` without any request (backstop). A server never outlives its orchestrator.
+//      While the orchestrator holds a paused run it writes ctl::RunHeld{run, window} on vl/hold
+//      every 500 ms; one for this run and the expected window counts as activity, so a pause of
+//      any length is waited for, while an orchestrator that stopped running writes none.
 //
 // State requests (checkpoint/resume, docs/transport.md "Saving and restoring state"):
 //   SAVE{window}: refused (STEP_REFUSED_OUT_OF_ORDER) unless window == the expected window;
@@ -40,6 +43,10 @@
 #include "common/transport/dds.h"
 #include "common/transport/topics.h"
 #include "vorloop/version.h"
+
+namespace vorloop::ctl {
+class RunHeld;
+}  // namespace vorloop::ctl
 
 namespace vorloop::transport {
 
@@ -138,8 +145,10 @@ class StepServerBase {
 
   std::unique_ptr<Reader<msg::StateRequest>> state_requests_;
   std::unique_ptr<Writer<msg::StateReply>> state_replies_;
-  msg::StateRequest state_request_;  // the taken sample; reused
-  msg::StateReply state_reply_;      // scratch, reused
+  msg::StateRequest state_request_;              // the taken sample; reused
+  msg::StateReply state_reply_;                  // scratch, reused
+  std::unique_ptr<Reader<ctl::RunHeld>> holds_;  // vl/hold: the orchestrator holds a paused run
+  std::unique_ptr<ctl::RunHeld> hold_;           // the taken sample; reused
   bool state_reply_matched_{false};
   PendingLoad load_;
   // The request whose remaining chunks are dropped silently (it was already answered with a

@@ -1,5 +1,11 @@
 # End-to-end tests: the orchestrator binary with real server processes over real Fast DDS.
 vorloop_add_tf_plugin(vl_tf_test_wrong_port_type SOURCES wrong_port_type_plugin.c)
+# A rebuild of eye_twist for the --watch-plugins test (test_control.cpp): the same code, another
+# file whose bytes (its soname) and so its SHA-256 differ from the original's.
+vorloop_add_tf_plugin(vl_tf_test_eye_twist_rebuild
+                      SOURCES ${PROJECT_SOURCE_DIR}/transfer_functions/plugins/eye_twist.cpp)
+target_link_libraries(vl_tf_test_eye_twist_rebuild PRIVATE vorloop::tf vorloop::build_flags)
+target_link_options(vl_tf_test_eye_twist_rebuild PRIVATE "LINKER:-soname,libvl_tf_eye_twist_rebuild.so")
 
 # A DDS participant outside the run that tries to read and write its topics (test_security.cpp).
 add_executable(vl_test_rogue_participant rogue_participant.cpp)
@@ -87,3 +93,6 @@ add_test(NAME e2e_foreign_readers
 set_tests_properties(e2e_foreign_readers PROPERTIES LABELS "e2e" TIMEOUT 600 RESOURCE_LOCK e2e)
 # The control test checks cmd_head against the head_twist formula of vorloop::tf.
 target_link_libraries(e2e_control_tests PRIVATE vorloop::tf)
+add_dependencies(e2e_control_tests vl_tf_test_eye_twist_rebuild)
+target_compile_definitions(e2e_control_tests PRIVATE
+  VL_EYE_TWIST_REBUILD="$<TARGET_FILE:vl_tf_test_eye_twist_rebuild>")

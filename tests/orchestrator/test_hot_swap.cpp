@@ -170,6 +170,56 @@ TEST(HotSwap, RefusesEveryBrokenPluginKeepsTheOldOneAndChangesNothing) {
   }
 }
 
+// A paused run decides a swap at once (DecideSwapNow): a throwaway instance steps on the inputs of
+// the last window run; the pending instance is applied at the paused window with the state of
+// the old one as it was then, so the outputs equal those of a swap decided by its first step.
+TEST(HotSwap, DecideSwapNowAcceptsAtThePausedWindowWithoutChangingWhatRuns) {
+  const std::vector<Acc> ref = Reference(6);
+  Rig r;
+  std::vector<SwapRecord> heard;
+  r.chain->set_swap_listener([&](const SwapRecord& s) { heard.push_back(s); });
+  EXPECT_FALSE(r.chain->DecideSwapNow("acc", 1)) << "nothing pending";
+  for (uint64_t k = 0; k < 3; ++k) r.Run(k);
+  ASSERT_TRUE(r.chain->RequestSwap({"acc", VL_TF_C_ACCUMULATOR_V2_PLUGIN, {}, "test"}, 3));
+  ASSERT_TRUE(r.chain->DecideSwapNow("acc", 1));
+  ASSERT_EQ(heard.size(), 1u) << "not answered at once";
+  EXPECT_TRUE(heard[0].ok) << heard[0].reason;
+  EXPECT_EQ(heard[0].window, 3u);
+  EXPECT_HAS(heard[0].reason, "trial step (on the inputs of window 2");
+  EXPECT_FALSE(r.chain->DecideSwapNow("acc", 1)) << "decided twice";
+  for (uint64_t k = 3; k < 6; ++k) {
+    const Acc got = r.Run(k);
+    EXPECT_EQ(got.hash, ref[k].hash) << "window " << k << ": the trial step changed the state";
+    EXPECT_EQ(got.count, ref[k].count + 1000) << "window " << k << ": v2 is not running";
+  }
+  EXPECT_EQ(heard.size(), 1u) << "reported again after an accepted swap";
+  ASSERT_EQ(r.chain->swaps().size(), 1u);
+  EXPECT_TRUE(r.chain->swaps()[0].ok);
+  EXPECT_GT(r.chain->swaps()[0].apply_ms, 0.0) << "the record was not completed in Run";
+}
+
+TEST(HotSwap, DecideSwapNowRefusesAFailingOrCrashingTrialStepAndChangesNothing) {
+  const std::vector<Acc> ref = Reference(5);
+  for (const char* plugin :
+       {VL_TF_C_ACCUMULATOR_STEP_ERROR_PLUGIN, VL_TF_C_ACCUMULATOR_SEGV_STEP_PLUGIN}) {
+    SCOPED_TRACE(plugin);
+    Rig r;
+    for (uint64_t k = 0; k < 2; ++k) r.Run(k);
+    ASSERT_TRUE(r.chain->RequestSwap({"acc", plugin, {}, "test"}, 2));
+    ASSERT_TRUE(r.chain->DecideSwapNow("acc", 1));
+    ASSERT_EQ(r.chain->swaps().size(), 1u);
+    EXPECT_FALSE(r.chain->swaps()[0].ok);
+    EXPECT_EQ(r.chain->swaps()[0].window, 2u);
+    EXPECT_HAS(r.chain->swaps()[0].reason, "the old plugin keeps running");
+    for (uint64_t k = 2; k < 5; ++k) {
+      const Acc got = r.Run(k);
+      EXPECT_EQ(got.hash, ref[k].hash) << "window " << k;
+      EXPECT_EQ(got.count, ref[k].count) << "window " << k;
+    }
+    EXPECT_EQ(r.chain->swaps().size(), 1u);
+  }
+}
+
 TEST(HotSwap, RefusesAnUnknownTfAndASecondSwapWhileOneIsPending) {
   Rig r;
   r.Run(0);
