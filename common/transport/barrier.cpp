@@ -431,7 +431,28 @@ BarrierResult Barrier::WaitReady() {
       // The state endpoints too, so that a SaveState/LoadState right after does not wait.
       const bool matched = l.step_matched_readers() > 0 && l.result_matched_writers() > 0 &&
                            l.state_endpoints_matched();
-      if (l.ready_ && matched) ++ready;
+      if (!l.ready_ || !matched) continue;
+      // Matched counts include any reader or writer in the run partition: only the answer to a
+      // join probe proves the path to this server and back (the answer is taken here or in
+      // ClearStatuses).
+      if (!l.joined_) {
+        msg::StepReply reply;
+        if (l.TakeResult(topics::kJoinProbeWindow, &reply) && reply.status() == msg::STEP_OK &&
+            reply.server() == l.name_) {
+          l.joined_ = true;
+        }
+      }
+      if (!l.joined_) {
+        const auto now = Clock::now();
+        if (now >= l.next_probe_) {
+          // Window duration 0: the probe's t_start_ns is 0 (kJoinProbeWindow * duration would
+          // overflow). A failed write is retried with the next probe.
+          static_cast<void>(l.WriteStep(topics::kJoinProbeWindow, 0));
+          l.next_probe_ = now + kJoinProbePeriod;
+        }
+        continue;
+      }
+      ++ready;
     }
     if (ready == links_.size() && shutdown_->matched_readers() >= static_cast<int>(links_.size())) {
       for (size_t i = 0; i + 1 < links_.size(); ++i) {
@@ -453,6 +474,20 @@ BarrierResult Barrier::WaitReady() {
           return {false, next_window_, l->name_,
                   "server '" + l->name_ + "' did not announce READY for run " +
                       std::to_string(l->run_id_) + " within " + Ms(opts_.ready_timeout)};
+        }
+      }
+      for (ServerLink* l : links_) {
+        if (!l->joined_ && l->next_probe_ != Clock::time_point{}) {
+          failed_ = true;
+          return {false, next_window_, l->name_,
+                  "server '" + l->name_ + "' announced READY for run " +
+                      std::to_string(l->run_id_) + " but did not answer the join probe on " +
+                      topics::Input(l->name_) + " -> " + topics::Output(l->name_) + " within " +
+                      Ms(opts_.ready_timeout) +
+                      " (matched: " + std::to_string(l->step_matched_readers()) +
+                      " step reader(s), " + std::to_string(l->result_matched_writers()) +
+                      " result writer(s), which may be other participants of the run partition; "
+                      "is the server of an older version or its network one-way?)"};
         }
       }
       std::string state;
@@ -481,8 +516,11 @@ BarrierResult Barrier::WaitReady() {
 // discovery statuses read, so that the WaitSet does not stay triggered.
 void Barrier::ClearStatuses() {
   for (ServerLink* l : links_) {
-    msg::StepReply ignored;
-    l->TakeResult(UINT64_MAX, &ignored);
+    msg::StepReply reply;
+    if (l->TakeResult(topics::kJoinProbeWindow, &reply) && reply.status() == msg::STEP_OK &&
+        reply.server() == l->name_) {
+      l->joined_ = true;
+    }
     static_cast<void>(l->result_matched_writers());
     static_cast<void>(l->result_alive_writers());
   }

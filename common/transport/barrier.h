@@ -114,6 +114,8 @@ class ServerLink {
   std::unique_ptr<Reader<msg::ServerHello>> hello_reader_;
   msg::ServerHello hello_;
   bool ready_{false};
+  bool joined_{false};              // a join probe of this run was answered (see WaitReady)
+  Clock::time_point next_probe_{};  // when WaitReady sends the next join probe
   bool stopped_{false};
   msg::StepReply last_reply_;
   bool have_last_reply_{false};
@@ -169,7 +171,10 @@ class ServerClient final : public ServerLink {
       if (r.run_id() != run_id() || r.window() != window) continue;  // stale
       found = true;
       std::swap(*reply, scratch_.reply());
-      if (reply->status() == msg::STEP_OK) std::swap(result_, scratch_);
+      // A join probe's answer has an empty output: output() stays the last window's.
+      if (reply->status() == msg::STEP_OK && window != topics::kJoinProbeWindow) {
+        std::swap(result_, scratch_);
+      }
     }
     return found;
   }
@@ -220,7 +225,12 @@ class Barrier {
   Barrier(const Barrier&) = delete;
   Barrier& operator=(const Barrier&) = delete;
 
-  /// Waits until every server announced READY for this run and all endpoint pairs are matched.
+  /// Waits until every server announced READY for this run, all endpoint pairs are matched, and
+  /// every server answered a join probe (topics::kJoinProbeWindow) sent on its step topic: only
+  /// that answer proves that this barrier's step writer reaches the server's own reader and its
+  /// result comes back, since a tool's reader or writer in the run partition also counts as
+  /// matched. Probes are re-sent every kJoinProbePeriod (a probe written before the server's
+  /// reader matched is lost: the step topic is volatile).
   BarrierResult WaitReady();
   /// Advances all servers through window `window` (must be the next window): Send + Wait.
   BarrierResult Step(uint64_t window);
@@ -262,7 +272,10 @@ class Barrier {
   static constexpr std::chrono::milliseconds kStallGrace{1000};
   /// Sleeps in the WaitSet until a result, a discovery change, a process exit or `deadline`.
   void Sleep(std::chrono::steady_clock::time_point deadline);
-  void ClearStatuses();  // reads the discovery statuses so that the WaitSet does not stay awake
+  // Reads the discovery statuses so that the WaitSet does not stay awake, and takes pending
+  // results: a join probe's answer marks its server joined, anything else is dropped.
+  void ClearStatuses();
+  static constexpr std::chrono::milliseconds kJoinProbePeriod{50};
   void WatchProcesses();
 
   std::vector<ServerLink*> links_;

@@ -370,6 +370,13 @@ ServeResult StepServerBase::Serve() {
                                r.server() + "' refused by server '" + opts_.server + "' of run " +
                                std::to_string(opts_.run_id),
                            0, expected, false);
+      } else if (r.window() == topics::kJoinProbeWindow) {
+        // The orchestrator's proof that both directions reach the other side (topics.h).
+        published =
+            Answer(msg::STEP_OK,
+                   "join probe of run " + std::to_string(opts_.run_id) + " answered by server '" +
+                       opts_.server + "' (pid " + std::to_string(::getpid()) + ")",
+                   0, expected, false);
       } else if (r.window() != expected) {
         published =
             Answer(msg::STEP_REFUSED_OUT_OF_ORDER,

@@ -5,6 +5,7 @@
 // are in the default partition, for outside tools.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <string_view>
 
@@ -17,6 +18,13 @@ inline std::string Input(std::string_view server) { return "vl/" + std::string(s
 inline std::string Output(std::string_view server) {
   return "vl/" + std::string(server) + "/output";
 }
+/// The window of a join probe: a step on Input(server) with this window (and this run id and
+/// server name) is answered on Output(server) with STEP_OK, this window, the server's expected
+/// window and an empty output, and changes nothing. The orchestrator sends it until the answer
+/// comes back: the proof that its step writer reaches this server's reader and the server's
+/// result writer reaches its reader (matched counts can be satisfied by any reader or writer in
+/// the run partition). Tools reading step topics should skip this window.
+inline constexpr uint64_t kJoinProbeWindow = UINT64_MAX;
 /// Orchestrator -> server: save or load the server's state between windows (StateRequest).
 inline std::string StateRequest(std::string_view server) {
   return "vl/" + std::string(server) + "/state_request";

@@ -16,6 +16,7 @@
  *   Exits 0 once it has EXPECTED_WINDOWS samples of each topic, 3 after TIMEOUT_S without, 2 on
  *   a DDS error (message on stderr).
  */
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -109,6 +110,11 @@ int main(int argc, char** argv) {
       Check(n, "dds_take");
       for (int s = 0; s < n; ++s) {
         if (!infos[s].valid_data) continue;
+        /* The answer to the orchestrator's join probe (window 2^64-1, before window 0) is not a
+         * window (common/transport/topics.h kJoinProbeWindow). */
+        if (i == 2 && ((const vorloop_msg_BodyStepResult*)samples[s])->reply.window == UINT64_MAX) {
+          continue;
+        }
         ++counts[i];
         if (i == 0) {
           const rosgraph_msgs_msg_dds__Clock_* c = samples[s];

@@ -46,7 +46,16 @@ if(VL_FASTDDS_CLI)
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
                ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake)
 endif()
-foreach(t transport_lockstep_tests transport_state_tests)
+# The lockstep transport across three network namespaces (UDP with initial peers, no shared
+# memory): needs root and `ip netns`, skips otherwise.
+vl_add_gtest(transport_netns_tests
+  SOURCES test_netns.cpp
+  LIBS vorloop::transport
+  LABELS "e2e;dds"
+  TIMEOUT 120)
+add_dependencies(transport_netns_tests transport_test_peer)
+
+foreach(t transport_lockstep_tests transport_state_tests transport_netns_tests)
   target_compile_definitions(${t} PRIVATE VL_TEST_PEER="$<TARGET_FILE:transport_test_peer>")
 endforeach()
 

@@ -4,6 +4,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -82,6 +83,18 @@ class LockstepTest : public ::testing::TestWithParam<std::string> {
   fs::path run_dir_;
   std::unique_ptr<vt::Participant> participant_;
 };
+
+// The next result on `r` that is not the answer to a join probe: Barrier::WaitReady's probes are
+// answered to every reader of the output topic in the run partition, raw test readers included.
+template <class Result>
+bool WaitTakeSkippingProbes(vt::Reader<Result>& r, Result* out, std::chrono::nanoseconds timeout) {
+  const auto deadline = Clock::now() + timeout;
+  for (;;) {
+    const auto left = deadline - Clock::now();
+    if (left <= 0s || !r.WaitTake(out, left)) return false;
+    if (out->reply().window() != vt::topics::kJoinProbeWindow) return true;
+  }
+}
 
 // Fills the brain input of window k with values that depend on k.
 void FillBrainInput(uint64_t k, msg::BrainInput* in) {
@@ -242,6 +255,76 @@ TEST_P(LockstepTest, EndpointsOutsideTheRunPartitionNeverMatch) {
   EXPECT_TRUE(st->ok()) << st->Describe();
 }
 
+// Issue 13, defect 3: an intruder in the run partition that has every endpoint of a server
+// (hello writer announcing READY for this run, step reader, result writer, state and shutdown
+// endpoints) but is not one must not make the barrier ready: before, WaitReady returned at once
+// and window 0 went to the intruder only. Readiness now needs the answer to a join probe, which
+// only the real server gives; the run then proceeds normally.
+TEST_P(LockstepTest, IntruderInTheRunPartitionCannotMakeAServerReady) {
+  vt::Participant& p = Orchestrator();
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
+  vt::Barrier barrier({&brain});
+
+  // The intruder's endpoints are on the test's own participant (endpoints of one participant
+  // match each other): a second participant in this process can get a participant id beyond
+  // the initial peers' range of udp_loopback after the earlier tests and would not be found.
+  vt::Participant& intruder = p;
+  const std::string part = vt::RunPartition(run_id_);
+  auto i_hello =
+      intruder.MakeWriter<msg::ServerHello>(vt::topics::Hello("brain"), "vl_latched", part);
+  auto i_step = intruder.MakeReader<msg::BrainStep>(vt::topics::Input("brain"), {}, part);
+  auto i_result = intruder.MakeWriter<msg::BrainStepResult>(vt::topics::Output("brain"), {}, part);
+  auto i_state_request = intruder.MakeReader<msg::StateRequest>(
+      vt::topics::StateRequest("brain"), intruder.config().state_reader_profile, part);
+  auto i_state_reply = intruder.MakeWriter<msg::StateReply>(
+      vt::topics::StateReply("brain"), intruder.config().state_writer_profile, part);
+  auto i_shutdown = intruder.MakeReader<msg::Shutdown>(vt::topics::kShutdown, {}, part);
+  msg::ServerHello h;
+  h.run_id(run_id_);
+  h.server("brain");
+  h.role("brain");
+  h.state(msg::SERVER_READY);
+  h.next_window(0);
+  ASSERT_TRUE(i_hello->Write(h));
+  const auto t0 = Clock::now();
+  while (i_step->matched_writers() == 0 || i_result->matched_readers() == 0 ||
+         i_state_request->matched_writers() == 0 || i_state_reply->matched_readers() == 0 ||
+         i_shutdown->matched_writers() == 0) {
+    ASSERT_LT(Clock::now() - t0, 10s) << "the intruder's endpoints did not match";
+    std::this_thread::sleep_for(5ms);
+  }
+
+  // WaitReady in another thread (the barrier is used by one thread at a time: joined below);
+  // the server is started from this thread (PR_SET_PDEATHSIG follows the forking thread).
+  std::atomic<bool> done{false};
+  vt::BarrierResult ready;
+  std::thread waiter([&] {
+    ready = barrier.WaitReady();
+    done = true;
+  });
+  std::this_thread::sleep_for(1500ms);
+  const bool fooled = done.load();
+  auto proc = fooled ? nullptr : StartPeer("serve", "brain", "brain");
+  waiter.join();
+  ASSERT_FALSE(fooled) << "WaitReady returned before the server was started: " << ready.detail;
+  ASSERT_TRUE(ready.ok) << ready.detail;
+  for (uint64_t k = 0; k < 5; ++k) {
+    FillBrainInput(k, &brain.next_input());
+    const vt::BarrierResult r = barrier.Step(k);
+    ASSERT_TRUE(r.ok) << r.detail;
+    ExpectBrainOutput(k, brain.next_input(), brain.output());
+  }
+  // The intruder's reader did get the probes (it is in the partition): counted, not trusted.
+  msg::BrainStep step;
+  int probes = 0;
+  while (i_step->Take(&step)) probes += step.request().window() == vt::topics::kJoinProbeWindow;
+  EXPECT_GT(probes, 1) << "the barrier should have probed the intruder-only path repeatedly";
+  EXPECT_TRUE(barrier.Shutdown("test done").empty());
+  const auto st = proc->WaitFor(5s);
+  ASSERT_TRUE(st);
+  EXPECT_TRUE(st->ok()) << st->Describe();
+}
+
 // Raw steps for the wrong window, run or server are refused (nothing is simulated, the result's
 // output is empty); a repeated past window is refused too. The server then still serves the
 // expected window normally.
@@ -271,7 +354,7 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
   step.request().server("brain");
   ASSERT_TRUE(raw_step->Write(step));
   msg::BrainStepResult result;
-  ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+  ASSERT_TRUE(WaitTakeSkippingProbes(*raw_result, &result, 5s));
   EXPECT_EQ(result.reply().status(), msg::STEP_REFUSED_OUT_OF_ORDER);
   EXPECT_EQ(result.reply().window(), 5u);
   EXPECT_EQ(result.reply().expected_window(), 0u);
@@ -285,7 +368,7 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
   step.request().run_id(run_id_ + 1);  // another run's request
   step.request().window(0);
   ASSERT_TRUE(raw_step->Write(step));
-  ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+  ASSERT_TRUE(WaitTakeSkippingProbes(*raw_result, &result, 5s));
   EXPECT_EQ(result.reply().status(), msg::STEP_REFUSED_WRONG_RUN);
   // Addressed to another server. (Window 7: the barrier's reader sees this result too, and a
   // refusal for the run and window it is waiting for would fail its step.)
@@ -293,7 +376,7 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
   step.request().window(7);
   step.request().server("body");
   ASSERT_TRUE(raw_step->Write(step));
-  ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+  ASSERT_TRUE(WaitTakeSkippingProbes(*raw_result, &result, 5s));
   EXPECT_EQ(result.reply().status(), msg::STEP_REFUSED_WRONG_RUN);
   EXPECT_NE(result.reply().detail().find("server 'body'"), std::string::npos)
       << result.reply().detail();
@@ -306,7 +389,7 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
   }
   // The raw reader also saw the three results of the barrier's windows.
   for (uint64_t k = 0; k < 3; ++k) {
-    ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+    ASSERT_TRUE(WaitTakeSkippingProbes(*raw_result, &result, 5s));
     EXPECT_EQ(result.reply().status(), msg::STEP_OK);
     EXPECT_EQ(result.reply().window(), k);
     EXPECT_EQ(result.reply().expected_window(), k + 1);
@@ -314,7 +397,7 @@ TEST_P(LockstepTest, OutOfOrderRequestIsRefused) {
   step.request().server("brain");  // a replay of window 1
   step.request().window(1);
   ASSERT_TRUE(raw_step->Write(step));
-  ASSERT_TRUE(raw_result->WaitTake(&result, 5s));
+  ASSERT_TRUE(WaitTakeSkippingProbes(*raw_result, &result, 5s));
   EXPECT_EQ(result.reply().status(), msg::STEP_REFUSED_OUT_OF_ORDER);
   EXPECT_EQ(result.reply().expected_window(), 3u);
 

@@ -4,6 +4,8 @@
 //                       --run-id R [--idle-timeout-ms T] [--work-us U] [--fail-at-window W]
 //                       [--state-bytes N]
 //   transport_test_peer --mode client --name NAME --domain D --profile P --run-id R --windows N
+//                       [--body NAME] [--keep-stepping 1] [--reply-timeout-ms T]
+//   Both modes: [--profiles XML] (default: configs/dds/vorloop_profiles.xml).
 //
 // serve: a StepServer whose handler is deterministic arithmetic on its input (the tests recompute
 //        the expected output from the input they sent; see ExpectedBrainOutput in the tests):
@@ -17,8 +19,11 @@
 //   --state-bytes N: the server can save and load its state, an opaque blob of N bytes
 //          (initially byte i = i % 251) that load_state replaces with whatever it is given
 //          (for the state transfer timings). Without it the server has no save_state/load_state.
-// client: an orchestrator with one brain server NAME: waits READY, steps N windows, prints
-//         "stepped N" and then blocks until killed (the test kills it with SIGKILL).
+// client: an orchestrator with one brain server NAME (and a body server if --body): waits READY,
+//         steps N windows, prints "stepped N" and the barrier timings ("timings {...}") and then
+//         blocks until killed (the test kills it with SIGKILL). With --keep-stepping 1 it then
+//         steps on until the barrier fails, prints "client failed at window K: DETAIL" and
+//         exits with 1 (the network fault tests).
 // Exit codes: 0 Shutdown, 3 orchestrator lost, 4 idle timeout, 5 transport error, 2 bad usage,
 // 1 any other error.
 #include <signal.h>
@@ -218,15 +223,32 @@ int ServeBody(const Args& a, vt::Participant& p) {
 int RunClient(const Args& a, vt::Participant& p) {
   const auto run_id = static_cast<uint64_t>(a.GetInt("run-id", 0, INT64_MAX));
   const int64_t windows = a.GetInt("windows", 0, 1'000'000);
+  const std::string body_name = a.Get("body", "-");
+  const bool keep_stepping = a.GetInt("keep-stepping", 0, 1, "0") == 1;
+  vt::BarrierOptions opts;
+  opts.reply_timeout = std::chrono::milliseconds(a.GetInt("reply-timeout-ms", 1, 600'000, "5000"));
   vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, a.Get("name"), run_id);
-  vt::Barrier barrier({&brain});
+  std::unique_ptr<vt::ServerClient<msg::JointCommands, msg::JointState>> body;
+  std::vector<vt::ServerLink*> links{&brain};
+  if (body_name != "-") {
+    body = std::make_unique<vt::ServerClient<msg::JointCommands, msg::JointState>>(p, body_name,
+                                                                                   run_id);
+    links.push_back(body.get());
+  }
+  vt::Barrier barrier(links, opts);
   vt::BarrierResult r = barrier.WaitReady();
-  for (int64_t k = 0; r.ok && k < windows; ++k) r = barrier.Step(static_cast<uint64_t>(k));
+  int64_t k = 0;
+  for (; r.ok && k < windows; ++k) r = barrier.Step(static_cast<uint64_t>(k));
+  if (r.ok) {
+    std::cout << "stepped " << windows << std::endl;
+    std::cout << "timings " << barrier.TimingsJson() << std::endl;
+  }
+  while (r.ok && keep_stepping) r = barrier.Step(static_cast<uint64_t>(k++));
   if (!r.ok) {
-    std::cout << "client failed: " << r.detail << std::endl;
+    std::cout << "client failed at window " << (k - 1) << ": " << r.detail << std::endl;
+    barrier.Shutdown("client failed");
     return 1;
   }
-  std::cout << "stepped " << windows << std::endl;
   for (;;) ::pause();  // until the test kills us
 }
 
