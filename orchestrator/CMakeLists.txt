@@ -17,6 +17,7 @@ add_library(vorloop_orchestrator STATIC
   recording/run_recording.cpp
   recording/tools.cpp
   replay.cpp
+  replay_publish.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/recording/idl_texts.cpp
   closed_loop.cpp)
 add_library(vorloop::orchestrator ALIAS vorloop_orchestrator)

@@ -210,7 +210,8 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   std::unique_ptr<RunContext> ctx;
   std::vector<std::unique_ptr<RunObserver>> observers;
   std::unique_ptr<TfChain> tf_chain;
-  std::unique_ptr<RunController> controller;  // after tf_chain: destroyed before it
+  std::unique_ptr<RunController> controller;    // after tf_chain: destroyed before it
+  std::unique_ptr<LoopControl> replay_control;  // options.loop_control's (after tf_chain too)
   uint64_t first = 0;
   int64_t k = 0;
   try {
@@ -339,15 +340,19 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
             j["swap"] = {{"tf", e.swap->tf},
                          {"plugin", e.swap->plugin},
                          {"sha256", e.swap->sha256},
+                         {"params", e.swap->params_yaml},
                          {"result", e.swap->ok ? "swapped" : "refused"}};
           if (recorder) recorder->Event(e.window, j.dump());
         };
     }
 
+    if (!controller && options.loop_control) replay_control = options.loop_control(tfs);
+
     ctx->loop_start = Clock::now();
     RunWindows(*links, tfs, observers, run_id, first, static_cast<uint64_t>(n_windows),
                config.windows_per_trial, config.window_ns, at_trial_end, &timings, &k,
-               options.stop_signal, options.replace_tfs, controller.get());
+               options.stop_signal, options.replace_tfs,
+               controller ? static_cast<LoopControl*>(controller.get()) : replay_control.get());
     if (recorder) {
       recorder->Event(static_cast<uint64_t>(n_windows),
                       nlohmann::json{{"event", "run_end"}, {"window", n_windows}}.dump());

@@ -19,7 +19,9 @@
 namespace vorloop::orchestrator {
 
 class Link;
+class LoopControl;
 class StepTap;
+class TfChain;
 
 struct RunOptions {
   std::filesystem::path out_dir;    // the run directory (created)
@@ -45,6 +47,10 @@ struct RunOptions {
   // swap in a loaded TF's .so when it is rebuilt.
   bool control_topic{false};
   bool watch_plugins{false};
+  // Replay of the recorded hot swaps (orchestrator/replay.cpp): called once the TF chain exists;
+  // the LoopControl it returns is asked before and after every window. Only used when neither
+  // control_topic nor watch_plugins is set (a replay takes no control requests).
+  std::function<std::unique_ptr<LoopControl>(TfChain&)> loop_control;
 };
 
 struct RunOutcome {

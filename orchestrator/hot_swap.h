@@ -22,8 +22,9 @@ struct SwapRequest {
 struct SwapRecord {
   uint64_t window{0};  ///< the window whose TF step was the new plugin's first (ok) or was asked
   std::string tf;
-  std::string plugin;  ///< the file as given
-  std::string sha256;  ///< of that file when it was loaded ("" if it could not be read)
+  std::string plugin;       ///< the file as given
+  std::string sha256;       ///< of that file when it was loaded ("" if it could not be read)
+  std::string params_yaml;  ///< the params the new instance is created with (for the recording)
   bool ok{false};
   std::string reason;         ///< why it was refused ("" if ok); what happened to the state if ok
   double prepare_ms{0.0};     ///< load, check, create and state handover (between windows)

@@ -48,7 +48,12 @@ constexpr const char* kUsage =
     "F]\n"
     "       orchestrator replay REC --as body|brain|tfs [--out DIR] [--from K] [--to K] [--rate "
     "X]\n"
-    "                           [--config FILE] [--in-process] [--quiet]\n"
+    "                           [--config FILE] [--plugin-path DIR]... [--topic T]...\n"
+    "                           [--in-process] [--quiet]\n"
+    "       orchestrator replay REC --publish [--rate X] [--domain N] [--profile "
+    "udp_loopback|shm]\n"
+    "                           [--profiles XML] [--topic T]... [--from K] [--to K] [--wait-ms "
+    "M]\n"
     "       orchestrator --version\n"
     "  run     Runs the experiment CONFIG (e.g. configs/experiments/rvor.yaml): launches its\n"
     "          participants (brain_server, body_server), advances them in 10 ms windows, "
@@ -74,7 +79,12 @@ constexpr const char* kUsage =
     "  inspect / export / recover  a run's recording.mcap (docs/recording.md)\n"
     "  replay  Runs the recording's experiment with one side (a participant, or the TFs) replaced\n"
     "          by the recording and compares every live message with the recorded one\n"
-    "          (exit 0: no mismatches, 3: mismatches; summary.json \"replay\").\n";
+    "          (exit 0: no mismatches, 3: mismatches; summary.json \"replay\"). Recorded hot\n"
+    "          swaps are applied at their windows, the plugin found by its SHA-256 at the\n"
+    "          recorded path or in a --plugin-path DIR. --topic T (exact or glob, repeatable):\n"
+    "          compare (or publish) only those recorded topics. --publish plays the recording\n"
+    "          onto DDS domain N (default 0) with the live run's topic and type names, paced\n"
+    "          by log time (--rate X, default 1; 0: as fast as possible).\n";
 
 // SIGINT/SIGTERM: the first asks the loop to stop at the next barrier (then everything is
 // flushed, summary.json says "interrupted" and the servers are shut down cleanly); a second one
@@ -353,16 +363,25 @@ int RecordingTool(const std::vector<std::string>& args) {
 
 int Replay(const std::vector<std::string>& args) {
   vorloop::orchestrator::ReplayArgs a;
-  a.recording = args[1];
+  vorloop::orchestrator::PublishArgs pub;
+  a.recording = pub.recording = args[1];
+  pub.profiles_xml = fs::path(VL_SOURCE_DIR) / "configs" / "dds" / "vorloop_profiles.xml";
+  bool publish = false, rate_given = false;
+  std::vector<std::string> replay_only, publish_only;  // options given, for conflicts
   for (std::size_t i = 2; i < args.size(); ++i) {
     const std::string& k = args[i];
     const bool has = i + 1 < args.size();
-    if (k == "--as" && has) {
+    if (k == "--publish") {
+      publish = true;
+    } else if (k == "--as" && has) {
       a.as = args[++i];
+      replay_only.push_back(k);
     } else if (k == "--out" && has) {
       a.out_dir = args[++i];
+      replay_only.push_back(k);
     } else if (k == "--config" && has) {
       a.config = fs::absolute(args[++i]);
+      replay_only.push_back(k);
     } else if ((k == "--from" || k == "--to") && has) {
       int64_t v = 0;
       if (!ParseNumber(args[++i], &v) || v < 0) {
@@ -370,27 +389,81 @@ int Replay(const std::vector<std::string>& args) {
         return 2;
       }
       (k == "--from" ? a.from : a.to) = v;
+      (k == "--from" ? pub.from : pub.to) = v;
     } else if (k == "--rate" && has) {
+      double r = -1;
       try {
-        a.rate = std::stod(args[++i]);
+        r = std::stod(args[++i]);
       } catch (const std::exception&) {
-        a.rate = -1;
+        r = -1;
       }
-      if (!(a.rate > 0)) {
-        std::cerr << "error: --rate needs a positive factor of real time\n";
+      if (!(r >= 0)) {
+        std::cerr << "error: --rate needs a factor of real time >= 0 (0: as fast as possible)\n";
         return 2;
       }
+      a.rate = pub.rate = r;
+      rate_given = true;
+    } else if (k == "--topic" && has) {
+      a.topics.push_back(args[++i]);
+      pub.topics.push_back(a.topics.back());
+    } else if (k == "--domain" && has) {
+      if (!ParseNumber(args[++i], &pub.domain_id) || pub.domain_id < 0 || pub.domain_id > 232) {
+        std::cerr << "error: --domain needs a DDS domain id 0..232\n";
+        return 2;
+      }
+      publish_only.push_back(k);
+    } else if (k == "--profile" && has) {
+      pub.participant_profile = args[++i];
+      publish_only.push_back(k);
+    } else if (k == "--profiles" && has) {
+      pub.profiles_xml = fs::absolute(args[++i]);
+      publish_only.push_back(k);
+    } else if (k == "--wait-ms" && has) {
+      if (!ParseNumber(args[++i], &pub.wait_ms) || pub.wait_ms < 0) {
+        std::cerr << "error: --wait-ms needs a number of milliseconds >= 0\n";
+        return 2;
+      }
+      publish_only.push_back(k);
+    } else if (k == "--plugin-path" && has) {
+      a.plugin_paths.push_back(fs::absolute(args[++i]));
+      if (!fs::is_directory(a.plugin_paths.back())) {
+        std::cerr << "error: --plugin-path " << a.plugin_paths.back().string()
+                  << ": not a directory\n";
+        return 2;
+      }
+      replay_only.push_back(k);
     } else if (k == "--in-process") {
       a.in_process = true;
+      replay_only.push_back(k);
     } else if (k == "--quiet") {
-      a.quiet = true;
+      a.quiet = pub.quiet = true;
     } else {
       std::cerr << "error: replay: unknown argument '" << k << "'\n" << kUsage;
       return 2;
     }
   }
+  if (publish) {
+    if (!replay_only.empty()) {
+      std::cerr << "error: replay --publish: " << replay_only.front()
+                << " is an option of replay --as (a publisher runs no participant)\n";
+      return 2;
+    }
+    if (!fs::is_regular_file(pub.profiles_xml)) {
+      std::cerr << "error: --profiles " << pub.profiles_xml.string() << ": no such file\n";
+      return 2;
+    }
+    return vorloop::orchestrator::PublishMain(pub, std::cerr);
+  }
+  if (!publish_only.empty()) {
+    std::cerr << "error: replay: " << publish_only.front() << " is an option of replay --publish\n";
+    return 2;
+  }
   if (a.as.empty()) {
-    std::cerr << "error: replay needs --as body|brain|tfs\n";
+    std::cerr << "error: replay needs --as body|brain|tfs or --publish\n";
+    return 2;
+  }
+  if (rate_given && !(a.rate > 0)) {
+    std::cerr << "error: replay --as: --rate needs a positive factor of real time\n";
     return 2;
   }
   const fs::path bin_dir = fs::canonical("/proc/self/exe").parent_path();

@@ -1,5 +1,6 @@
 #include "orchestrator/replay.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -12,9 +13,11 @@
 #include "common/mcap/mcap.h"
 #include "common/sha256.h"
 #include "orchestrator/closed_loop.h"
+#include "orchestrator/control.h"
 #include "orchestrator/participants.h"
 #include "orchestrator/recording/recorder.h"
 #include "orchestrator/roles.h"
+#include "orchestrator/tf_chain.h"
 #include "ros2/ros2_msgs.h"
 
 namespace vorloop::orchestrator {
@@ -51,6 +54,10 @@ RecordedRun LoadRecordedRun(const fs::path& file) {
     if (s != r.schemas().end()) run.types[c.topic] = s->second.name;
   }
   for (const mcap::Message& m : r.Messages()) {
+    if (m.channel->topic == recording::kEventsTopic) {
+      run.events.emplace_back(m.sequence, std::string(m.data.begin(), m.data.end()));
+      continue;
+    }
     if (m.channel->message_encoding != "cdr") continue;
     if (m.sequence < run.first_window)
       throw std::runtime_error(file.string() + ": message of window " + std::to_string(m.sequence) +
@@ -64,6 +71,83 @@ RecordedRun LoadRecordedRun(const fs::path& file) {
     run.end_window = std::max<uint64_t>(run.end_window, m.sequence + 1);
   }
   return run;
+}
+
+std::vector<RecordedSwap> RecordedSwaps(const RecordedRun& run) {
+  std::vector<RecordedSwap> out;
+  for (const auto& [window, text] : run.events) {
+    const std::string where = run.file.string() + ": " + recording::kEventsTopic + " window " +
+                              std::to_string(window) + ": ";
+    const nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
+    if (j.is_discarded() || !j.is_object())
+      throw std::runtime_error(where + "not a JSON object: " + text.substr(0, 80));
+    if (j.value("event", "") != "control" || j.value("command", "") != "swap") continue;
+    const auto field = [&](const nlohmann::json& o, const char* key) -> std::string {
+      if (!o.contains(key) || !o[key].is_string())
+        throw std::runtime_error(where + "swap event without the string field \"" + key + "\"");
+      return o[key].get<std::string>();
+    };
+    if (!j.contains("swap") || !j["swap"].is_object())
+      throw std::runtime_error(where + "swap event without the object \"swap\"");
+    const nlohmann::json& sw = j["swap"];
+    if (field(sw, "result") != "swapped") continue;  // a refused swap changed nothing
+    RecordedSwap r;
+    r.window = window;
+    r.tf = field(sw, "tf");
+    r.plugin = field(sw, "plugin");
+    r.sha256 = field(sw, "sha256");
+    if (r.sha256.size() != 64)
+      throw std::runtime_error(where + "swap of '" + r.tf + "': sha256 \"" + r.sha256 +
+                               "\" is not 64 hex digits");
+    if (sw.contains("params")) r.params_yaml = field(sw, "params");
+    out.push_back(std::move(r));
+  }
+  std::stable_sort(out.begin(), out.end(), [](const RecordedSwap& a, const RecordedSwap& b) {
+    return a.window < b.window;
+  });
+  return out;
+}
+
+fs::path FindPlugin(const RecordedSwap& swap, const std::vector<fs::path>& dirs,
+                    std::map<fs::path, std::string>* hashes, std::string* searched) {
+  const auto hash_of = [&](const fs::path& f) -> std::string {
+    const auto it = hashes->find(f);
+    if (it != hashes->end()) return it->second;
+    std::string h;
+    try {
+      h = Sha256OfFile(f);
+    } catch (const std::exception&) {  // unreadable: not the file we look for
+    }
+    return (*hashes)[f] = h;
+  };
+  searched->clear();
+  std::error_code ec;
+  const fs::path recorded = swap.plugin;
+  if (fs::is_regular_file(recorded, ec)) {
+    const std::string h = hash_of(recorded);
+    if (h == swap.sha256) return recorded;
+    *searched = "the recorded path " + recorded.string() + " (a different file: SHA-256 " +
+                (h.empty() ? std::string("unreadable") : h) + ")";
+  } else {
+    *searched = "the recorded path " + recorded.string() + " (no such file)";
+  }
+  if (dirs.empty()) *searched += "; no --plugin-path DIR given";
+  for (const fs::path& dir : dirs) {
+    std::vector<fs::path> files;
+    for (const auto& e : fs::directory_iterator(dir, ec))
+      if (e.is_regular_file(ec)) files.push_back(e.path());
+    if (ec) {
+      *searched += "; --plugin-path " + dir.string() + " (cannot be listed: " + ec.message() + ")";
+      ec.clear();
+      continue;
+    }
+    std::sort(files.begin(), files.end());
+    for (const fs::path& f : files)
+      if (hash_of(f) == swap.sha256) return f;
+    *searched += "; --plugin-path " + dir.string() + " (" + std::to_string(files.size()) +
+                 (files.size() == 1 ? " file" : " files") + ", none with that SHA-256)";
+  }
+  return {};
 }
 
 namespace {
@@ -203,12 +287,56 @@ class ReplayLink final : public RoleLink<Role> {
   typename Role::Out out_;
 };
 
+/// Applies the recorded swaps: RequestSwap before window k (as the run's controller did when the
+/// request arrived), so that window k's TF step is the new plugin's first, as recorded. A swap
+/// that the replay cannot make, or whose first step fails, ends the replay (aborted): the live
+/// side would no longer be the recorded one.
+class ReplaySwaps final : public LoopControl {
+ public:
+  struct Planned {
+    RecordedSwap swap;
+    fs::path file;  // the file found with the recorded SHA-256
+  };
+  ReplaySwaps(TfChain& tfs, std::vector<Planned> plan, std::string origin)
+      : tfs_(tfs), plan_(std::move(plan)), origin_(std::move(origin)) {}
+
+  bool BeforeWindow(uint64_t k) override {
+    for (; next_ < plan_.size() && plan_[next_].swap.window == k; ++next_) {
+      const Planned& p = plan_[next_];
+      if (!tfs_.RequestSwap({p.swap.tf, p.file, p.swap.params_yaml, origin_}, k))
+        throw std::runtime_error(Describe(p) + " was refused: " + tfs_.swaps().back().reason);
+    }
+    return true;
+  }
+  void AfterWindow(uint64_t k) override {
+    // Every swap requested before window k was decided by its TF step.
+    const std::vector<SwapRecord>& done = tfs_.swaps();
+    for (std::size_t i = checked_; i < done.size(); ++i)
+      if (!done[i].ok)
+        throw std::runtime_error(Describe(plan_[i]) + " failed at window " + std::to_string(k) +
+                                 ": " + done[i].reason);
+    checked_ = done.size();
+  }
+
+ private:
+  std::string Describe(const Planned& p) const {
+    return "the recorded swap of TF '" + p.swap.tf + "' at window " +
+           std::to_string(p.swap.window) + " (plugin " + p.file.string() + ", SHA-256 " +
+           p.swap.sha256 + ")";
+  }
+  TfChain& tfs_;
+  std::vector<Planned> plan_;
+  std::string origin_;
+  std::size_t next_{0}, checked_{0};
+};
+
 /// Compares every live message with the recorded one; paces the run if asked.
 class ReplayCheck final : public StepTap {
  public:
   ReplayCheck(const RecordedRun& rec, uint64_t from, uint64_t to, int windows_per_trial,
-              int64_t window_ns, double rate)
+              int64_t window_ns, double rate, std::vector<std::string> topics)
       : rec_(rec),
+        topics_(std::move(topics)),
         from_(from),
         to_(to),
         wpt_(windows_per_trial),
@@ -220,16 +348,20 @@ class ReplayCheck final : public StepTap {
     if (k >= from_ && k < to_) {
       for (Link* l : links) {
         std::string why;
-        live_.clear();  // zero padding, as the recorder writes it
-        if (!l->EncodeInput(&live_, &why))
-          throw std::runtime_error("replay: cannot encode the input of '" + l->name() +
-                                   "': " + why);
-        Compare(k, InputTopic(l->name()));
-        live_.clear();
-        if (!l->EncodeOutput(&live_, &why))
-          throw std::runtime_error("replay: cannot encode the output of '" + l->name() +
-                                   "': " + why);
-        Compare(k, OutputTopic(l->name()));
+        if (const std::string t = InputTopic(l->name()); TopicSelected(topics_, t)) {
+          live_.clear();  // zero padding, as the recorder writes it
+          if (!l->EncodeInput(&live_, &why))
+            throw std::runtime_error("replay: cannot encode the input of '" + l->name() +
+                                     "': " + why);
+          Compare(k, t);
+        }
+        if (const std::string t = OutputTopic(l->name()); TopicSelected(topics_, t)) {
+          live_.clear();
+          if (!l->EncodeOutput(&live_, &why))
+            throw std::runtime_error("replay: cannot encode the output of '" + l->name() +
+                                     "': " + why);
+          Compare(k, t);
+        }
       }
     }
     if (rate_ > 0) {
@@ -245,6 +377,7 @@ class ReplayCheck final : public StepTap {
     j["as"] = as;
     j["compared_windows"] = {from_, to_};
     j["compared_messages"] = compared_;
+    j["topics"] = topics_.empty() ? nlohmann::json("all") : nlohmann::json(topics_);
     j["replay_mismatches"] = mismatches_;
     j["configs_changed"] = changed;
     if (first_.is_null())
@@ -312,6 +445,7 @@ class ReplayCheck final : public StepTap {
   }
 
   const RecordedRun& rec_;
+  std::vector<std::string> topics_;  // compared topics (exact or glob); all if empty
   uint64_t from_, to_;
   int wpt_;
   int64_t window_ns_;
@@ -361,6 +495,50 @@ int ReplayMain(const ReplayArgs& a, const fs::path& bin_dir, const fs::path& plo
   const uint64_t from = static_cast<uint64_t>(std::max<int64_t>(a.from, 0));
 
   const bool tfs = a.as == "tfs";
+
+  // The recorded swaps, each with its plugin file found by SHA-256 before anything is launched.
+  std::vector<ReplaySwaps::Planned> plan;
+  std::vector<RecordedSwap> swaps;
+  try {
+    swaps = RecordedSwaps(rec);
+  } catch (const std::exception& e) {
+    err << "error: " << e.what() << "\n";
+    return 2;
+  }
+  const uint64_t live_windows = static_cast<uint64_t>(config.trials) * static_cast<uint64_t>(wpt);
+  if (tfs && !swaps.empty())
+    err << "orchestrator replay: " << swaps.size()
+        << " recorded swap(s) not applied: with --as tfs the recording stands in for the "
+           "transfer functions\n";
+  if (!tfs) {
+    std::map<fs::path, std::string> hashes;
+    std::string missing;
+    for (const RecordedSwap& s : swaps) {
+      if (s.window >= live_windows) continue;  // after --to: that part is not run
+      const bool known = std::any_of(config.plugins.begin(), config.plugins.end(),
+                                     [&](const PluginSpec& p) { return p.name == s.tf; });
+      if (!known) {
+        missing += "error: " + a.recording.string() + ": the recorded swap of TF '" + s.tf +
+                   "' at window " + std::to_string(s.window) + ": the experiment config " +
+                   config.file.string() + " has no transfer function of that name\n";
+        continue;
+      }
+      std::string searched;
+      const fs::path file = FindPlugin(s, a.plugin_paths, &hashes, &searched);
+      if (file.empty()) {
+        missing += "error: " + a.recording.string() + ": the recorded swap of TF '" + s.tf +
+                   "' at window " + std::to_string(s.window) +
+                   " needs the plugin file with SHA-256 " + s.sha256 + "; not found in " +
+                   searched + " (give --plugin-path DIR with that build)\n";
+        continue;
+      }
+      plan.push_back({s, file});
+    }
+    if (!missing.empty()) {
+      err << missing << "orchestrator replay: refused before the first window\n";
+      return 2;
+    }
+  }
   const ParticipantSpec* replaced = nullptr;
   if (!tfs) {
     for (const ParticipantSpec& p : config.participants)
@@ -379,7 +557,19 @@ int ReplayMain(const ReplayArgs& a, const fs::path& bin_dir, const fs::path& plo
   o.plot_tool = plot_tool;
   o.progress = !a.quiet;
   o.record = false;
-  ReplayCheck check(rec, from, to, config.windows_per_trial, config.window_ns, a.rate);
+  if (!a.topics.empty()) {
+    bool any = false;
+    for (const ParticipantSpec& p : config.participants)
+      any = any || TopicSelected(a.topics, InputTopic(p.name)) ||
+            TopicSelected(a.topics, OutputTopic(p.name));
+    if (!any) {
+      err << "error: --topic selects none of the compared topics (/<participant>/input, "
+             "/<participant>/output; see orchestrator inspect "
+          << a.recording.string() << ")\n";
+      return 2;
+    }
+  }
+  ReplayCheck check(rec, from, to, config.windows_per_trial, config.window_ns, a.rate, a.topics);
   o.tap = &check;
   const std::string replaced_name = replaced ? replaced->name : "";
   if (replaced) {
@@ -432,13 +622,29 @@ int ReplayMain(const ReplayArgs& a, const fs::path& bin_dir, const fs::path& plo
   both.a = &grab;
   both.b = &check;
   o.tap = &both;
+  if (!plan.empty())
+    o.loop_control = [&](TfChain& chain) -> std::unique_ptr<LoopControl> {
+      return std::make_unique<ReplaySwaps>(chain, plan, "replay of " + a.recording.string());
+    };
   o.summary_replay = [&] {
     for (Link* l : links) {
       const auto it = rec.provenance.find("participant." + l->name() + ".config_sha256");
       if (it != rec.provenance.end() && it->second != l->config_sha256())
         changed.push_back(l->name());
     }
-    return check.Json(a.as, changed);
+    nlohmann::json j = nlohmann::json::parse(check.Json(a.as, changed));
+    // What the recording holds and what this replay applied (summary.json's "swaps" lists the
+    // outcome of each applied one, as for a live run).
+    j["recorded_swaps"] = swaps.size();
+    nlohmann::json applied = nlohmann::json::array();
+    for (const ReplaySwaps::Planned& p : plan)
+      applied.push_back({{"window", p.swap.window},
+                         {"tf", p.swap.tf},
+                         {"sha256", p.swap.sha256},
+                         {"recorded_plugin", p.swap.plugin},
+                         {"file", p.file.string()}});
+    j["applied_swaps"] = applied;
+    return j.dump();
   };
   std::error_code ec;
   fs::create_directories(o.out_dir, ec);

@@ -257,6 +257,7 @@ bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
         return refuse("a swap of '" + request.tf + "' is already pending for window " +
                       std::to_string(p.record.window));
     Entry& e = entries_[n];
+    r.params_yaml = request.params_yaml.value_or(e.params_yaml);
     const std::string where = "plugin " + request.plugin.string() + ": ";
     if (const std::string bad = CheckSharedObjectFile(request.plugin); !bad.empty())
       return refuse(where + bad);

@@ -30,7 +30,8 @@ std::string ReadText(const std::filesystem::path& p) {
 }
 
 constexpr const char* kEventSchema =
-    R"js({"type":"object","description":"vorloop control event (checkpoint, run end)",)js"
+    R"js({"type":"object","description":"vorloop event (checkpoint, control: pause, resume, )js"
+    R"js(step, stop, swap; run end)",)js"
     R"js("properties":{"event":{"type":"string"},"window":{"type":"integer"}}})js";
 
 /// Adds the lifetime of this object to *total (the recorder's share of the run's wall time).

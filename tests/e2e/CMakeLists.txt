@@ -6,7 +6,7 @@ add_executable(vl_test_rogue_participant rogue_participant.cpp)
 target_link_libraries(vl_test_rogue_participant PRIVATE vorloop::transport vorloop::build_flags
                                                         nlohmann_json::nlohmann_json)
 
-foreach(t closed_loop learning checkpoint security faults recording control)
+foreach(t closed_loop learning checkpoint security faults recording control replay)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
@@ -87,3 +87,15 @@ add_test(NAME e2e_foreign_readers
 set_tests_properties(e2e_foreign_readers PROPERTIES LABELS "e2e" TIMEOUT 600 RESOURCE_LOCK e2e)
 # The control test checks cmd_head against the head_twist formula of vorloop::tf.
 target_link_libraries(e2e_control_tests PRIVATE vorloop::tf)
+# The replay test swaps eye_twist for a variant build (eye_twist plus a bias) and back.
+vorloop_add_tf_plugin(vl_tf_test_eye_twist_variant SOURCES eye_twist_variant_plugin.cpp)
+target_link_libraries(vl_tf_test_eye_twist_variant PRIVATE vorloop::tf vorloop::build_flags)
+add_dependencies(e2e_replay_tests vl_tf_test_eye_twist_variant)
+# The 60-trial determinism replay takes minutes on the shared 2-core machine (docs/recording.md):
+# label "slow" (still run by scripts/test.sh), its own timeout.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/e2e_replay_slow.cmake
+     "set_tests_properties(ReplayDeterminism.SixtyTrialsReplayAsBodyBrainAndTfsWithNoMismatches "
+     "PROPERTIES LABELS \"e2e;slow\" TIMEOUT 1500)\n")
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/e2e_replay_slow.cmake)
+target_compile_definitions(e2e_replay_tests PRIVATE
+  VL_EYE_VARIANT_PLUGIN="$<TARGET_FILE:vl_tf_test_eye_twist_variant>")
