@@ -1,5 +1,7 @@
 #include "orchestrator/participants.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <fstream>
 #include <optional>
@@ -158,6 +160,15 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
       throw std::runtime_error("participants did not become ready: " + ready.detail + said +
                                " (server logs: " + logs + ")");
     }
+    // What the run's processes own in /dev/shm, while they all live: the only files the
+    // clean-up after a killed server may remove (shm_cleanup.h). Every participant has created
+    // its segment and its listening ports by now.
+    shm_owned_ = transport::OwnedShmFiles(::getpid());
+    for (auto& l : links_)
+      if (const transport::ChildProcess* p = l->process(); p != nullptr) {
+        std::vector<transport::ShmFile> f = transport::OwnedShmFiles(p->pid());
+        shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
+      }
   }
 }
 
@@ -173,9 +184,9 @@ LinkSet::~LinkSet() {
   clock_writer_.reset();
   links_.clear();  // the DDS clients before the participant they belong to (reaps the servers)
   participant_.reset();
-  // A server that was killed left its shared memory behind; we are the last user of the run's
-  // domain now (our participant is gone too).
-  if (server_killed_ && domain_id_ >= 0) transport::RemoveDeadShmFiles(domain_id_);
+  // A server that was killed left its shared memory behind; our participant is gone too, so of
+  // what the run owned, whatever nobody else uses now is dead.
+  if (server_killed_) transport::RemoveDeadShmFiles(shm_owned_);
 }
 
 int64_t PeerLeaseMs(int64_t barrier_timeout_ms) {

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "common/transport/shm_cleanup.h"
 #include "orchestrator/experiment_config.h"
 #include "orchestrator/link.h"
 
@@ -116,6 +117,8 @@ class LinkSet {
   bool stopped_{false};
   int domain_id_{-1};          // of the DDS participants, -1 without DDS links
   bool server_killed_{false};  // a server process ended by a signal (see ~LinkSet)
+  // The Fast DDS files that this process and its servers owned once all were ready (~LinkSet).
+  std::vector<transport::ShmFile> shm_owned_;
 };
 
 /// The DDS lease (participant and liveliness, ms) of a run with this barrier timeout: longer than

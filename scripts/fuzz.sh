@@ -13,8 +13,8 @@ here=$(cd "$(dirname "$0")/.." && pwd)
 build=${VL_FUZZ_BUILD_DIR:-$here/build-fuzz}
 seconds=${1:-15}
 shift || true
-# brain_rates_csv and brain_spikes_csv are not built by clang yet (tests/fuzz/README.md).
-all=(brain_config body_config experiment_config urdf body_commands_csv tf_ports mcap_reader)
+all=(brain_config body_config experiment_config urdf body_commands_csv brain_rates_csv
+  brain_spikes_csv tf_ports mcap_reader)
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=("${all[@]}")
 

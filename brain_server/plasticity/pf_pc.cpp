@@ -232,9 +232,17 @@ namespace {
 typedef double V8 __attribute__((vector_size(64)));
 }  // namespace
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
-               optimize("fp-contract=off"))) void
-PfPcPlasticity::KernelActivities(const double* x, int64_t first_lag, int64_t last_lag) {
+// clang refuses to make a member function multiversioned after its first use in this file (and
+// has no optimize attribute; -ffp-contract=off of vorloop::build_flags applies anyway). clang
+// builds only the fuzz targets, which need the brain library but not its speed: one version there.
+#if defined(__clang__)
+#define VL_PFPC_KERNEL_DISPATCH
+#else
+#define VL_PFPC_KERNEL_DISPATCH \
+  __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"), optimize("fp-contract=off")))
+#endif
+VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, int64_t first_lag,
+                                                              int64_t last_lag) {
   const size_t rows = static_cast<size_t>(tables_.cutoff_ticks) + 1;
   double* out = activity_.data();
   const double* col0 = readout_by_coeff_.data();

@@ -1,8 +1,7 @@
 #!/usr/bin/env bash
-# Full file system (issue 11, defect 1): the orchestrator and both servers' offline modes write
-# into a 1 MiB tmpfs that this test mounts itself (needs root). Each must exit != 0 with a message
-# that names the file and the reason; the orchestrator must leave summary.json with status
-# "aborted" and cycles.csv/trials.csv cut back to whole rows.
+# Full file system (issue 11, defect 1): both servers' offline modes write into a 1 MiB tmpfs that
+# this test mounts itself (needs root). Each must exit != 0 with a message that names the file and
+# the reason.
 # A failed mount fails the test: a test that silently skips would prove nothing.
 # Usage: full_disk.sh BIN_DIR SOURCE_DIR
 set -uo pipefail
@@ -17,34 +16,10 @@ trap cleanup EXIT
 mount -t tmpfs -o size=1m tmpfs "$mnt" || fail "cannot mount a 1 MiB tmpfs on $mnt (the test needs root)"
 findmnt "$mnt" >/dev/null || fail "$mnt is not a mount point after mount"
 
-# 1. orchestrator, in-process (no DDS): spikes.bin outgrows 1 MiB within the first trials.
-"$bin/orchestrator" run "$src/configs/experiments/rvor.yaml" --in-process --trials 4 --no-figures \
-  --quiet --out "$mnt/run" >"$logs/orch.log" 2>&1
-rc=$?
-log=$(cat "$logs/orch.log")
-echo "$log" | tail -5
-[ "$rc" -ne 0 ] || fail "orchestrator exited 0 on a full disk"
-echo "$log" | grep -q "No space left on device" || fail "orchestrator message does not give the reason"
-echo "$log" | grep -q "completed" && fail "orchestrator claims completed"
-[ -s "$mnt/run/summary.json" ] || fail "no summary.json (the recorder should have freed space for it)"
-python3 - "$mnt/run" <<'PY' || fail "summary/cycles check"
-import json, sys, os
-d = sys.argv[1]
-s = json.load(open(os.path.join(d, "summary.json")))
-assert s["status"] == "aborted", s["status"]
-assert "No space left on device" in s["error"], s["error"]
-for f in ("cycles.csv", "trials.csv"):
-    data = open(os.path.join(d, f), "rb").read()
-    assert data == b"" or data.endswith(b"\n"), f + " ends mid-row"
-    rows = data.decode().splitlines()
-    if len(rows) > 1:
-        n = len(rows[0].split(","))
-        assert all(len(r.split(",")) == n for r in rows), f + " has a short row"
-print("summary status", s["status"], "| trials in summary", s.get("trials"), "|", s["error"])
-PY
-rm -rf "${mnt:?}"/*
+# The orchestrator on a full disk (a run over DDS) is the full_disk case of the fault matrix
+# (tests/e2e/test_faults.cpp).
 
-# 2. brain_server --offline: spikes.csv, spikes.bin and rates.csv of 5 s do not fit.
+# 1. brain_server --offline: spikes.csv, spikes.bin and rates.csv of 5 s do not fit.
 "$bin/brain_server" --offline --config "$src/configs/brain/cerebellum.yaml" --drive open-loop-vor \
   --duration-s 5 --out "$mnt/brain" >/dev/null 2>"$logs/brain.err"
 rc=$?
@@ -54,7 +29,7 @@ echo "brain: rc $rc: $(echo "$err" | tail -1)"
 echo "$err" | grep -q "No space left on device" || fail "brain_server message does not give the reason"
 rm -rf "${mnt:?}"/*
 
-# 3. body_server --offline: joint_states.csv of 20000 windows (about 7 MB) does not fit.
+# 2. body_server --offline: joint_states.csv of 20000 windows (about 7 MB) does not fit.
 printf 'window,joint,mode,value\n0,neck_yaw,velocity,1\n' >"$logs/c.csv"
 "$bin/body_server" --offline --config "$src/configs/body/icub_vor_head.yaml" --commands "$logs/c.csv" \
   --windows 20000 --out "$mnt/body" >/dev/null 2>"$logs/body.err"

@@ -5,19 +5,6 @@
 set(vl_fuzz_targets brain_config body_config experiment_config urdf body_commands_csv
                     brain_rates_csv brain_spikes_csv tf_ports mcap_reader)
 set(vl_fuzz_libs_brain_config vorloop::brain)
-if(VL_FUZZ)
-  # clang does not compile the plasticity kernels (brain_server/plasticity/pf_pc.cpp: a
-  # target_clones function used before its declaration), so the fuzz build compiles the config
-  # reader's own sources instead of vorloop::brain, and the two brain CSV readers, which need a
-  # whole Network, are fuzzed only through their replay tests until then (tests/fuzz/README.md).
-  set(vl_fuzz_libs_brain_config vorloop::common)
-  set(vl_fuzz_srcs_brain_config ${PROJECT_SOURCE_DIR}/brain_server/network_spec.cpp
-      ${PROJECT_SOURCE_DIR}/brain_server/plasticity_config.cpp
-      ${PROJECT_SOURCE_DIR}/brain_server/neurons.cpp
-      ${PROJECT_SOURCE_DIR}/brain_server/plasticity/rule_common.cpp
-      ${PROJECT_SOURCE_DIR}/brain_server/plasticity/stamp_log.cpp)
-  list(REMOVE_ITEM vl_fuzz_targets brain_rates_csv brain_spikes_csv)
-endif()
 set(vl_fuzz_libs_body_config vorloop::body)
 set(vl_fuzz_libs_experiment_config vorloop::common)
 set(vl_fuzz_srcs_experiment_config ${PROJECT_SOURCE_DIR}/orchestrator/experiment_config.cpp)

@@ -19,6 +19,14 @@ inline std::filesystem::path WriteInput(const uint8_t* data, size_t size, const 
                                         ? "/dev/shm"
                                         : std::filesystem::temp_directory_path();
   const std::filesystem::path p = dir / ("vl_fuzz_" + std::to_string(::getpid()) + suffix);
+  // Removed when the process exits (a crash leaves it: it is the crasher's input).
+  static const struct RemoveAtExit {
+    std::filesystem::path path;
+    ~RemoveAtExit() {
+      std::error_code ec;
+      std::filesystem::remove(path, ec);
+    }
+  } remove_at_exit{p};
   std::ofstream os(p, std::ios::binary | std::ios::trunc);
   os.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
   return p;

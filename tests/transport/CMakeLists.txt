@@ -5,6 +5,7 @@ target_link_libraries(transport_test_peer PRIVATE vorloop::transport vorloop::bu
 
 vl_add_gtest(transport_unit_tests
   SOURCES test_histogram.cpp test_child_process.cpp test_transport_config.cpp
+          test_shm_cleanup.cpp
   LIBS vorloop::transport
   LABELS "unit;fast"
   TIMEOUT 60)
