@@ -91,8 +91,8 @@ struct ReadoutSpec {
 struct NetworkSpec {
   double h_ms{0.5};
   int steps_per_window{20};
-  int substeps{10};
-  int threads{1};  ///< worker threads of the step loop (results are identical for any count)
+  int substeps{1};  ///< membrane steps per grid step (docs/model.md §3.6, "In vorloop")
+  int threads{1};   ///< worker threads of the step loop (results are identical for any count)
   uint64_t seed{1};
   std::vector<PopulationSpec> populations;
   std::vector<ProjectionSpec> projections;

@@ -108,12 +108,8 @@ Population::Population(std::string name, NeuronModel model, int size, const LifP
   dt_sub_ms_ = h_ms_ / substeps_;
   n_ref_steps_ = static_cast<int>(std::floor(params_.t_ref_ms / h_ms_ + 0.5));
   const double tau[kNumChannels] = {params_.tau_ex_ms, params_.tau_in_ms, params_.tau_3_ms};
-  for (int c = 0; c < kNumChannels; ++c) {
-    decay_sub_[c] = std::exp(-dt_sub_ms_ / tau[c]);
-    decay_half_[c] = std::exp(-0.5 * dt_sub_ms_ / tau[c]);
-    decay_step_[c] = std::exp(-h_ms_ / tau[c]);
-    alpha_jump_[c] = std::exp(1.0) / tau[c];
-  }
+  for (int c = 0; c < kNumChannels; ++c) alpha_jump_[c] = std::exp(1.0) / tau[c];
+  if (IsLif(model)) BuildUscTables();
   leak_decay_step_ = std::exp(-h_ms_ * params_.g_L_nS / params_.C_m_pF);
   // A neuron is "quiet" when its remaining synaptic drive cannot move V by more than 1e-12 mV in
   // one step: drive * h * 200 mV / C_m < 1e-12 mV, drive = sum(g) + sum(gamma tau) (200 mV bounds
@@ -125,6 +121,96 @@ Population::Population(std::string name, NeuronModel model, int size, const LifP
   const int channels = IsLif(model) ? (IsAlpha(model) ? 2 : 3) : 1;
   input_.Init(ring_slots, size_, channels);
   Reset();
+}
+
+// Shapes of the membrane scheme (docs/model.md §3.6, "In vorloop"): over a sub-step s in [0, delta]
+// every conductance is a coefficient (its value at s = 0) times one of: 1 (leak), e^{-s/tau}
+// (exponential channel, and the g part of an alpha channel) or s e^{-s/tau} (the gamma part).
+namespace {
+
+struct Shape {
+  double tau;   // 0: the constant leak shape
+  bool linear;  // s e^{-s/tau}
+  double Value(double s) const {
+    if (tau == 0.0) return 1.0;
+    return (linear ? s : 1.0) * std::exp(-s / tau);
+  }
+  double Slope(double s) const {
+    if (tau == 0.0) return 0.0;
+    return linear ? (1.0 - s / tau) * std::exp(-s / tau) : -std::exp(-s / tau) / tau;
+  }
+  // int_0^s of the shape.
+  double Integral(double s) const {
+    if (tau == 0.0) return s;
+    if (!linear) return tau * (1.0 - std::exp(-s / tau));
+    return tau * tau * (1.0 - std::exp(-s / tau) * (1.0 + s / tau));
+  }
+};
+
+// int_0^delta (int_s^delta q) p(s) ds by composite Simpson's rule (4096 intervals: the shapes vary
+// on >= 0.5 ms and delta <= 0.5 ms, so the rule's error is far below double rounding of the sum).
+double MomentIntegral(const Shape& q, const Shape& p, double delta) {
+  constexpr int kIntervals = 4096;
+  const double dx = delta / kIntervals;
+  const double q_total = q.Integral(delta);
+  double sum = 0.0;
+  for (int i = 0; i <= kIntervals; ++i) {
+    const double s = i * dx;
+    const double f = (q_total - q.Integral(s)) * p.Value(s);
+    sum += f * (i == 0 || i == kIntervals ? 1.0 : (i % 2 == 1 ? 4.0 : 2.0));
+  }
+  return sum * dx / 3.0;
+}
+
+}  // namespace
+
+void Population::BuildUscTables() {
+  const LifParams& p = params_;
+  UscTables& t = usc_;
+  t = UscTables{};
+  t.substeps = substeps_;
+  t.dt_ms = dt_sub_ms_;
+  const double tau[kNumChannels] = {p.tau_ex_ms, p.tau_in_ms, p.tau_3_ms};
+  const double e_rev[kNumChannels] = {p.E_ex_mV, p.E_in_mV, p.E_3_mV};
+  for (int c = 0; c < kNumChannels; ++c) t.decay[c] = std::exp(-dt_sub_ms_ / tau[c]);
+  // Shape p, its coefficient scale k (coefficient = x k: x = 1 for the leak, else x = g or gamma
+  // in nS or nS/ms) and its reversal potential (the leak's includes I_e).
+  Shape shape[UscTables::kMaxShapes];
+  double k[UscTables::kMaxShapes];
+  double e[UscTables::kMaxShapes];
+  shape[0] = Shape{0.0, false};
+  k[0] = p.g_L_nS / p.C_m_pF;
+  e[0] = p.E_L_mV + p.I_e_pA / p.g_L_nS;
+  int n = 1;
+  for (int c = 0; c < (IsAlpha(model_) ? 2 : 3); ++c) {
+    shape[n] = Shape{tau[c], false};
+    k[n] = 1.0 / p.C_m_pF;
+    e[n] = e_rev[c];
+    ++n;
+    if (IsAlpha(model_)) {
+      shape[n] = Shape{tau[c], true};
+      k[n] = 1.0 / p.C_m_pF;
+      e[n] = e_rev[c];
+      ++n;
+    }
+  }
+  const double d = dt_sub_ms_;
+  for (int i = 0; i < n; ++i) {
+    t.integral[i] = k[i] * shape[i].Integral(d);
+    t.integral_e[i] = t.integral[i] * e[i];
+    t.end[i] = k[i] * shape[i].Value(d);
+    t.end_e[i] = t.end[i] * e[i];
+    t.slope[i] = k[i] * shape[i].Slope(d);
+    t.slope_e[i] = t.slope[i] * e[i];
+    for (int j = 0; j < n; ++j)
+      t.moment[i][j] = k[i] * k[j] * e[j] * MomentIntegral(shape[i], shape[j], d);
+  }
+  double factorial = 1.0;
+  for (int m = 0; m < UscTables::kSeriesTerms; ++m) {
+    if (m > 0) factorial *= m;
+    t.series2[m] = 1.0 / (factorial * (m + 3));
+    t.series3[m] = 1.0 / (factorial * (m + 4));
+  }
 }
 
 void Population::Reset() {
@@ -210,74 +296,109 @@ void Population::EvolveParrot(int64_t step, StepSpikes& out) {
 
 namespace {
 
-// Membrane integration of the active neurons of one step, SoA over neurons with the sub-step loop
-// outside so that the neuron loop vectorises (ExpNonPositive has no branches). target_clones lets
-// the same source run with AVX-512 / AVX2 where available. Caveat (measured, see docs/brain.md):
-// g++ 12 contracts a*b+c into FMA in the x86-64-v4 clone even with -std=c++20, so on AVX-512
-// machines V can differ in the last bits from the avx2/default clones (which have no FMA); the
-// results are deterministic on one machine for any thread count. The helper kernels below are
-// built with fp-contract=off and match the scalar code bit for bit.
-struct SubstepConsts {
-  int substeps;
-  double dt_ms, half_dt_ms, dt_over_c, g_l, gl_el_ie;
-  double e_rev[kNumChannels];
-  double decay_sub[kNumChannels];
-  double decay_half[kNumChannels];
-};
+// Membrane integration of the active neurons of one step (docs/model.md §3.6, "In vorloop"): SoA
+// over neurons with the sub-step loop outside so that the neuron loop vectorises (no branches, no
+// libm call). target_clones lets the same source run with AVX-512 / AVX2 where available; the
+// project is built with -ffp-contract=off, so every clone computes the same IEEE operations.
+//
+// The scheme, per (sub-)step of length delta with the conductances known in closed form: with
+// a(s) = total conductance / C_m and b(s) = (sum of conductance * reversal) / C_m, the exact
+// solution is V(delta) = e^{-A} V(0) + int_0^A e^{-u} V_inf(u) du, where u is the membrane time
+// still to go (u(s) = int_s^delta a, A = u(0)) and V_inf = b / a. V_inf(u) is replaced by the
+// cubic that has V_inf's value and slope at the end of the step (u = 0) and V_inf's two exact
+// moments int V_inf du = int b ds and int u V_inf du = int u b ds; the integral of e^{-u} times a
+// cubic is closed-form. Every moment is a sum over the conductance shapes of a coefficient (the
+// neuron's g or gamma at the start of the step) times a per-population constant (UscTables).
+template <int NB>
+[[gnu::always_inline]] inline double UscStep(const UscTables& t, const double (&x)[NB], double v) {
+  double A = 0.0, S = 0.0, a_h = 0.0, b_h = 0.0, da_h = 0.0, db_h = 0.0, M = 0.0;
+#pragma GCC unroll 8
+  for (int p = 0; p < NB; ++p) {
+    A += x[p] * t.integral[p];
+    S += x[p] * t.integral_e[p];
+    a_h += x[p] * t.end[p];
+    b_h += x[p] * t.end_e[p];
+    da_h += x[p] * t.slope[p];
+    db_h += x[p] * t.slope_e[p];
+  }
+#pragma GCC unroll 8
+  for (int q = 0; q < NB; ++q) {
+    double row = 0.0;
+#pragma GCC unroll 8
+    for (int p = 0; p < NB; ++p) row += x[p] * t.moment[q][p];
+    M += x[q] * row;
+  }
+  const double inv_a = 1.0 / a_h;
+  const double v_end = b_h * inv_a;                            // V_inf at the end of the step
+  const double slope = (v_end * da_h - db_h) * inv_a * inv_a;  // dV_inf/du there
+  const double inv_A = 1.0 / A;
+  const double A2 = A * A, A3 = A2 * A;
+  const double r0 = S - A * v_end - 0.5 * slope * A2;
+  const double r1 = M - 0.5 * v_end * A2 - slope * A3 * (1.0 / 3.0);
+  const double e = ExpNonPositive(-A);
+  const double i0 = 1.0 - e;
+  const double i1 = 1.0 - e * (1.0 + A);
+  // j2 = int_0^A u^2 e^{-u} du / A^3, j3 = int_0^A u^3 e^{-u} du / A^4: closed form, or for small A
+  // (where the closed form cancels) the series sum_n (-A)^n / (n! (n + 3)) and (n + 4).
+  const double inv_A3 = inv_A * inv_A * inv_A;
+  const double j2_closed = (2.0 - e * (2.0 + 2.0 * A + A2)) * inv_A3;
+  const double j3_closed = (6.0 - e * (6.0 + 6.0 * A + 3.0 * A2 + A3)) * inv_A3 * inv_A;
+  double j2_series = 0.0, j3_series = 0.0, term = 1.0;
+#pragma GCC unroll 10
+  for (int n = 0; n < 10; ++n) {
+    j2_series += term * t.series2[n];
+    j3_series += term * t.series3[n];
+    term *= -A;
+  }
+  const bool small = A < 0.05;
+  const double j2 = small ? j2_series : j2_closed;
+  const double j3 = small ? j3_series : j3_closed;
+  return e * v + v_end * i0 + slope * i1 + (48.0 * j2 - 60.0 * j3) * r0 +
+         (80.0 * j3 - 60.0 * j2) * r1 * inv_A;
+}
 
+// Alpha model: shapes leak, e^{-s/tau_ex}, s e^{-s/tau_ex}, e^{-s/tau_in}, s e^{-s/tau_in}.
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateAlpha(
-    const SubstepConsts c, int n, double* __restrict v, double* __restrict g0,
-    double* __restrict g1, double* __restrict gam0, double* __restrict gam1) {
-  for (int s = 0; s < c.substeps; ++s) {
+    const UscTables t, int n, double* __restrict v, double* __restrict g0, double* __restrict g1,
+    double* __restrict gam0, double* __restrict gam1) {
+  for (int s = 0; s < t.substeps; ++s) {
     for (int j = 0; j < n; ++j) {
-      // g(t + u) = (g + gamma u) e^{-u/tau}, gamma(t + u) = gamma e^{-u/tau}; midpoint u = delta/2.
-      const double g_ex_mid = (g0[j] + gam0[j] * c.half_dt_ms) * c.decay_half[0];
-      const double g_in_mid = (g1[j] + gam1[j] * c.half_dt_ms) * c.decay_half[1];
-      g0[j] = (g0[j] + gam0[j] * c.dt_ms) * c.decay_sub[0];
-      g1[j] = (g1[j] + gam1[j] * c.dt_ms) * c.decay_sub[1];
-      gam0[j] *= c.decay_sub[0];
-      gam1[j] *= c.decay_sub[1];
-      const double g_tot = c.g_l + g_ex_mid + g_in_mid;
-      const double v_inf = (c.gl_el_ie + g_ex_mid * c.e_rev[0] + g_in_mid * c.e_rev[1]) / g_tot;
-      v[j] = v_inf + (v[j] - v_inf) * ExpNonPositive(-c.dt_over_c * g_tot);
+      const double x[5] = {1.0, g0[j], gam0[j], g1[j], gam1[j]};
+      v[j] = UscStep<5>(t, x, v[j]);
+      // g(t + delta) = (g + gamma delta) e^{-delta/tau}, gamma(t + delta) = gamma e^{-delta/tau}.
+      g0[j] = (g0[j] + gam0[j] * t.dt_ms) * t.decay[0];
+      g1[j] = (g1[j] + gam1[j] * t.dt_ms) * t.decay[1];
+      gam0[j] *= t.decay[0];
+      gam1[j] *= t.decay[1];
     }
   }
 }
 
+// Exponential models: shapes leak, e^{-s/tau_ex}, e^{-s/tau_in}, e^{-s/tau_3}.
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateExp(
-    const SubstepConsts c, int n, double* __restrict v, double* __restrict g0,
-    double* __restrict g1, double* __restrict g2) {
-  for (int s = 0; s < c.substeps; ++s) {
+    const UscTables t, int n, double* __restrict v, double* __restrict g0, double* __restrict g1,
+    double* __restrict g2) {
+  for (int s = 0; s < t.substeps; ++s) {
     for (int j = 0; j < n; ++j) {
-      const double g_ex_mid = g0[j] * c.decay_half[0];
-      const double g_in_mid = g1[j] * c.decay_half[1];
-      const double g_3_mid = g2[j] * c.decay_half[2];
-      g0[j] *= c.decay_sub[0];
-      g1[j] *= c.decay_sub[1];
-      g2[j] *= c.decay_sub[2];
-      const double g_tot = c.g_l + g_ex_mid + g_in_mid + g_3_mid;
-      const double v_inf =
-          (c.gl_el_ie + g_ex_mid * c.e_rev[0] + g_in_mid * c.e_rev[1] + g_3_mid * c.e_rev[2]) /
-          g_tot;
-      v[j] = v_inf + (v[j] - v_inf) * ExpNonPositive(-c.dt_over_c * g_tot);
+      const double x[4] = {1.0, g0[j], g1[j], g2[j]};
+      v[j] = UscStep<4>(t, x, v[j]);
+      g0[j] *= t.decay[0];
+      g1[j] *= t.decay[1];
+      g2[j] *= t.decay[2];
     }
   }
 }
 
-/// IntegrateExp with g_3 = 0 (same operations for the other terms: adding 0 * E_3 and 0 to
-/// g_tot is exact, so both kernels give identical results when g_3 is 0).
+/// IntegrateExp with g_3 = 0 (the same operations for the other terms: adding 0 * table and 0 to
+/// each sum is exact, so both kernels give identical results when g_3 is 0).
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateExp2(
-    const SubstepConsts c, int n, double* __restrict v, double* __restrict g0,
-    double* __restrict g1) {
-  for (int s = 0; s < c.substeps; ++s) {
+    const UscTables t, int n, double* __restrict v, double* __restrict g0, double* __restrict g1) {
+  for (int s = 0; s < t.substeps; ++s) {
     for (int j = 0; j < n; ++j) {
-      const double g_ex_mid = g0[j] * c.decay_half[0];
-      const double g_in_mid = g1[j] * c.decay_half[1];
-      g0[j] *= c.decay_sub[0];
-      g1[j] *= c.decay_sub[1];
-      const double g_tot = c.g_l + g_ex_mid + g_in_mid;
-      const double v_inf = (c.gl_el_ie + g_ex_mid * c.e_rev[0] + g_in_mid * c.e_rev[1]) / g_tot;
-      v[j] = v_inf + (v[j] - v_inf) * ExpNonPositive(-c.dt_over_c * g_tot);
+      const double x[3] = {1.0, g0[j], g1[j]};
+      v[j] = UscStep<3>(t, x, v[j]);
+      g0[j] *= t.decay[0];
+      g1[j] *= t.decay[1];
     }
   }
 }
@@ -426,7 +547,7 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
 
   // 1. Integrate (k h, (k+1) h] with no input inside the step (docs/model.md §3.5, 3.6). Quiet
   // neurons (see quiet_bound_) take the exact leak propagator; the others are integrated with the
-  // sub-step exponential scheme, in place if all are active, else gathered into scratch arrays.
+  // scheme above, in place if all are active, else gathered into scratch arrays.
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
   if (alpha) {
     ClassifyAlpha(n, quiet_bound_, p.tau_ex_ms, p.tau_in_ms, v_inf_leak, leak_decay_step_, v, g0,
@@ -435,27 +556,18 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
     ClassifyExp(n, quiet_bound_, v_inf_leak, leak_decay_step_, v, g0, g1, g2, flag);
   }
   const int n_active = Compact(n, flag, active_.data());
-  const SubstepConsts c{substeps_,
-                        dt_sub_ms_,
-                        0.5 * dt_sub_ms_,
-                        dt_sub_ms_ / p.C_m_pF,
-                        p.g_L_nS,
-                        p.g_L_nS * p.E_L_mV + p.I_e_pA,
-                        {p.E_ex_mV, p.E_in_mV, p.E_3_mV},
-                        {decay_sub_[0], decay_sub_[1], decay_sub_[2]},
-                        {decay_half_[0], decay_half_[1], decay_half_[2]}};
   double* const field[5] = {v, g0, g1, alpha ? gam0 : g2, alpha ? gam1 : nullptr};
   const int n_fields = alpha ? 5 : 4;
   // Integrates `count` neurons whose fields start at f[0..n_fields).
   auto integrate = [&](double* const* f, int count) {
     if (alpha) {
-      IntegrateAlpha(c, count, f[0], f[1], f[2], f[3], f[4]);
+      IntegrateAlpha(usc_, count, f[0], f[1], f[2], f[3], f[4]);
     } else if (AnyNonZero(count, f[3])) {
-      IntegrateExp(c, count, f[0], f[1], f[2], f[3]);
+      IntegrateExp(usc_, count, f[0], f[1], f[2], f[3]);
     } else {
       // The third channel carries no conductance in the default network (IO->PC and PC->VN
       // teaching weights are 0): IntegrateExp2 is IntegrateExp with g_3 = 0 (bit-identical).
-      IntegrateExp2(c, count, f[0], f[1], f[2]);
+      IntegrateExp2(usc_, count, f[0], f[1], f[2]);
     }
   };
   if (n_active == n) {

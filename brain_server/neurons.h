@@ -109,10 +109,29 @@ struct InputRing {
   }
 };
 
+/// Per-population constants of the membrane scheme (docs/model.md §3.6, "In vorloop"; built by
+/// Population::BuildUscTables). Shape p of a sub-step of length dt_ms, scaled to its coefficient:
+/// integral = k int_0^dt shape, end / slope = k shape(dt) / k shape'(dt), the _e variants times the
+/// shape's reversal potential, moment[q][p] = k_q k_p E_p int_0^dt (int_s^dt shape_q) shape_p(s)
+/// ds.
+struct UscTables {
+  static constexpr int kMaxShapes = 5;  ///< leak + 2 x 2 (alpha) or leak + 3 (exponential)
+  static constexpr int kSeriesTerms = 10;
+  int substeps{1};
+  double dt_ms{0.5};
+  double decay[kNumChannels]{};  ///< exp(-dt / tau_x)
+  double integral[kMaxShapes]{}, integral_e[kMaxShapes]{};
+  double end[kMaxShapes]{}, end_e[kMaxShapes]{};
+  double slope[kMaxShapes]{}, slope_e[kMaxShapes]{};
+  double moment[kMaxShapes][kMaxShapes]{};
+  double series2[kSeriesTerms]{}, series3[kSeriesTerms]{};  ///< 1 / (n! (n + 3)), 1 / (n! (n + 4))
+};
+
 /// One population of any model. For parrots only the input ring (channel 0 = event count) is used.
 class Population {
  public:
-  /// `h_ms` grid step, `substeps` membrane sub-steps per grid step (docs/model.md §3.6: 10),
+  /// `h_ms` grid step, `substeps` membrane sub-steps per grid step (docs/model.md §3.6, "In
+  /// vorloop": 1 in the default network),
   /// `ring_slots` >= largest incoming delay + 1 (rounded up to a power of two inside).
   Population(std::string name, NeuronModel model, int size, const LifParams& params, double h_ms,
              int substeps, int ring_slots);
@@ -154,6 +173,7 @@ class Population {
  private:
   void EvolveParrot(int64_t step, StepSpikes& out);
   void EvolveLif(int64_t step, StepSpikes& out);
+  void BuildUscTables();
 
   std::string name_;
   NeuronModel model_;
@@ -165,9 +185,7 @@ class Population {
   int substeps_;
   double dt_sub_ms_;
   int n_ref_steps_;
-  double decay_sub_[kNumChannels];   // exp(-delta / tau_x)
-  double decay_half_[kNumChannels];  // exp(-delta / (2 tau_x))
-  double decay_step_[kNumChannels];  // exp(-h / tau_x)
+  UscTables usc_;                    // membrane scheme constants
   double alpha_jump_[kNumChannels];  // e / tau_x (alpha: gamma jump per nS of weight)
   double leak_decay_step_;           // exp(-h g_L / C_m)
   double quiet_bound_;               // see EvolveLif

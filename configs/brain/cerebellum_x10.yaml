@@ -6,7 +6,7 @@
 simulation:
   h_ms: 0.5             # neural grid step (docs/model.md §1.1)
   steps_per_window: 20  # 10 ms synchronisation period (docs/model.md §1.2)
-  substeps: 10          # membrane sub-steps of the exponential integrator (docs/model.md §3.6)
+  substeps: 1           # membrane steps per grid step of the cubic-V_inf scheme (docs/model.md §3.6)
   threads: 1            # step-loop threads; bit-identical results for any count (docs/brain.md)
   seed: 1               # master seed: connectivity and Poisson streams derive from it
 

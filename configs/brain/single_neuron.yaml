@@ -1,6 +1,6 @@
 # One neuron of each LIF model, each driven by its own stimulus parrot (inject spikes with
 # --spikes; see docs/brain.md). Weights are the single-event weights of docs/model.md Appendix B.1.
-simulation: {h_ms: 0.5, steps_per_window: 20, substeps: 10, seed: 1}
+simulation: {h_ms: 0.5, steps_per_window: 20, substeps: 1, seed: 1}
 populations:
   - {name: stim_grc, model: parrot, size: 1}
   - {name: stim_pc, model: parrot, size: 1}

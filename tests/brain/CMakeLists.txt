@@ -5,6 +5,7 @@ add_subdirectory(plasticity)
 if(VL_BUILD_TESTS)
   vl_add_gtest(brain_neurons_test SOURCES neurons_test.cpp LIBS vorloop::brain
                LABELS "unit;fast" TIMEOUT 120)
+  target_compile_definitions(brain_neurons_test PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 
 if(VL_BUILD_TESTS)

@@ -1,5 +1,6 @@
-// docs/model.md Appendix B.1 and 3.5/3.6: the engine's exponential integrator against an adaptive
-// RK45 (Dormand-Prince, tol 1e-8) reference, for h = 0.5, 0.25 and 0.1 ms.
+// docs/model.md Appendix B.1 and 3.5/3.6: the engine's membrane scheme (with the sub-step count of
+// configs/brain/cerebellum.yaml) against an adaptive RK45 (Dormand-Prince, tol 1e-8) reference, for
+// h = 0.5, 0.25 and 0.1 ms.
 #include <gtest/gtest.h>
 
 #include <array>
@@ -8,6 +9,7 @@
 #include <vector>
 
 #include "brain_server/fast_exp.h"
+#include "brain_server/network_spec.h"
 #include "brain_server/neurons.h"
 #include "tests/brain/reference_neuron.h"
 
@@ -21,10 +23,17 @@ struct Trace {
   std::vector<int64_t> spikes;  // spike steps
 };
 
+/// The membrane steps per grid step of the default network: the tests check the scheme as it runs.
+int DefaultSubsteps() {
+  static const int substeps =
+      LoadNetworkSpec(std::string(VL_SOURCE_DIR) + "/configs/brain/cerebellum.yaml").substeps;
+  return substeps;
+}
+
 /// Runs one engine neuron for n_steps with `events` (channel, weight) arriving at given steps.
 Trace RunEngine(NeuronModel model, const LifParams& p, double h_ms, int64_t n_steps,
                 const std::vector<testing::GridEvent>& events) {
-  Population pop("n", model, 1, p, h_ms, 10, 4);
+  Population pop("n", model, 1, p, h_ms, DefaultSubsteps(), 4);
   StepSpikes out;
   out.Reserve(1);
   Trace tr;
@@ -171,6 +180,34 @@ TEST_P(PspTest, PoissonDrivenSpikeStepsMatchReference) {
     total += static_cast<int64_t>(eng.spikes.size());
   }
   EXPECT_LT(static_cast<double>(mismatched), 0.01 * static_cast<double>(total));
+}
+
+// The third channel (cs / ts), which carries no conductance in the default network, takes the
+// four-shape kernel: Poisson drive on channels ex and 3 against the reference.
+TEST_P(PspTest, ThirdChannelSpikeStepsMatchReference) {
+  const double h = GetParam();
+  std::mt19937_64 rng(777);
+  for (NeuronModel m : {NeuronModel::kIafCondExpCs, NeuronModel::kIafCondExpCos}) {
+    const LifParams p = AtRest(m);
+    const double w = m == NeuronModel::kIafCondExpCs ? 0.005 : 0.001;
+    const auto n = static_cast<int64_t>(std::llround(1000.0 / h));  // 1 s
+    std::poisson_distribution<int> ex(1500.0 * h * 1e-3);
+    std::poisson_distribution<int> third(1500.0 * h * 1e-3);
+    std::vector<testing::GridEvent> ev;
+    for (int64_t k = 0; k < n; ++k) {
+      if (const int c = ex(rng)) ev.push_back({k, 0, c * w});
+      if (const int c = third(rng)) ev.push_back({k, 2, c * w});
+    }
+    const Trace eng = RunEngine(m, p, h, n, ev);
+    const Trace ref = RunReference(m, p, h, n, ev);
+    SCOPED_TRACE(std::string(NeuronModelName(m)) + " h=" + std::to_string(h));
+    EXPECT_GT(ref.spikes.size(), 10u);
+    EXPECT_EQ(eng.spikes, ref.spikes);
+    double worst = 0.0;
+    for (size_t k = 0; k < eng.v_mV.size(); ++k)
+      worst = std::max(worst, std::fabs(eng.v_mV[k] - ref.v_mV[k]));
+    EXPECT_LT(worst, 0.05);  // mV; the reset clamps both to the same value after every spike
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(GridSteps, PspTest, ::testing::Values(0.5, 0.25, 0.1));
