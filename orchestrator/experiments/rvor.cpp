@@ -18,6 +18,10 @@ using Clock = std::chrono::steady_clock;
 using BrainLink = TypedLink<msg::BrainInput, msg::BrainOutput>;
 using BodyLink = TypedLink<msg::JointCommands, msg::JointState>;
 
+/// Decimals of the real-time factor in the progress line: "0.2x" or "9.4x" rather than "0x"
+/// or "9x" below 10, whole numbers above.
+int SpeedDecimals(double sim_s, double wall_s) { return wall_s > 0 && sim_s < 10 * wall_s ? 1 : 0; }
+
 int FindJoint(const msg::JointState& s, const std::string& name) {
   for (std::size_t j = 0; j < s.joints().size(); ++j)
     if (s.joints()[j].joint() == name) return static_cast<int>(j);
@@ -98,10 +102,10 @@ class RvorObserver final : public RunObserver {
       if (recorder_.groups()[g].name == "CF") cf = m.rates_hz[g];
     char line[200];
     std::snprintf(line, sizeof line,
-                  "trial %3d/%d  MAE %.3f rad/s  gain %.2f  CF %5.2f Hz  %.0fx real time  "
+                  "trial %3d/%d  MAE %.3f rad/s  gain %.2f  CF %5.2f Hz  %.*fx real time  "
                   "ETA %.1f s\n",
-                  m.trial, c_.trials, m.mae_rad_s, m.vor_gain, cf, wall > 0 ? sim / wall : 0.0,
-                  sim > 0 ? wall / sim * left : 0.0);
+                  m.trial, c_.trials, m.mae_rad_s, m.vor_gain, cf, SpeedDecimals(sim, wall),
+                  wall > 0 ? sim / wall : 0.0, sim > 0 ? wall / sim * left : 0.0);
     ctx_.progress << line << std::flush;
     last_progress_ = Clock::now();
   }
@@ -124,10 +128,11 @@ class RvorObserver final : public RunObserver {
     const double left = static_cast<double>(c_.total_windows() - w - 1) * window_s;
     char line[200];
     std::snprintf(line, sizeof line,
-                  "trial %3lld/%d  window %lld/%lld of the trial  %.0fx real time  ETA %.1f s\n",
+                  "trial %3lld/%d  window %lld/%lld of the trial  %.*fx real time  ETA %.1f s\n",
                   static_cast<long long>(w / per_trial + 1), c_.trials,
                   static_cast<long long>(w % per_trial + 1), static_cast<long long>(per_trial),
-                  wall > 0 ? sim / wall : 0.0, sim > 0 ? wall / sim * left : 0.0);
+                  SpeedDecimals(sim, wall), wall > 0 ? sim / wall : 0.0,
+                  sim > 0 ? wall / sim * left : 0.0);
     ctx_.progress << line << std::flush;
   }
 
