@@ -10,7 +10,9 @@
   forbidden on the development machines). Runs across hosts use a copy of udp_loopback with the
   hosts' addresses (docs/transport.md, "Across hosts").
 
-  Endpoint profiles:
+  Endpoint profiles (every one with data sharing OFF: Fast DDS's default, AUTO, would put plain
+  types such as ctl::RunHeld or rt/clock's Clock into fast_datasharing_* segments in /dev/shm,
+  which a killed process leaves behind and which the shared-memory transport does not need):
     vl_reliable   the step topics (vl/<server>/input, output) and vl/shutdown: reliable,
                   keep-last 16, heartbeat 10 ms (a lost sample is repaired only after the writer's
                   next heartbeat, and Fast DDS's default period is 3 s), liveliness lease 1 s so
@@ -137,6 +139,7 @@
         </resourceLimitsQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability>
           <kind>RELIABLE</kind>
           <max_blocking_time><sec>1</sec><nanosec>0</nanosec></max_blocking_time>
@@ -169,6 +172,7 @@
         </resourceLimitsQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
         <liveliness>
@@ -190,6 +194,7 @@
         </resourceLimitsQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability>
           <kind>RELIABLE</kind>
           <!-- keep-last never waits for room; this only bounds a wait Fast DDS might add -->
@@ -219,6 +224,7 @@
         </resourceLimitsQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
       </qos>
@@ -235,6 +241,7 @@
         </resourceLimitsQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability>
           <kind>RELIABLE</kind>
           <max_blocking_time><sec>1</sec><nanosec>0</nanosec></max_blocking_time>
@@ -263,6 +270,7 @@
         </resourceLimitsQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
         <liveliness>
@@ -284,6 +292,7 @@
         </resourceLimitsQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability>
           <kind>RELIABLE</kind>
           <max_blocking_time><sec>1</sec><nanosec>0</nanosec></max_blocking_time>
@@ -311,6 +320,7 @@
         </resourceLimitsQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
         <liveliness>
@@ -325,6 +335,7 @@
         <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
       </qos>
@@ -335,6 +346,7 @@
         <historyQos><kind>KEEP_LAST</kind><depth>64</depth></historyQos>
       </topic>
       <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
         <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
       </qos>
