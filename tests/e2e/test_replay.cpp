@@ -117,8 +117,9 @@ TEST_F(ReplaySwaps, ARunWithTwoSwapsReplaysWithThemAndAMissingPluginIsRefused) {
   const std::string run_arg = out.string();
   const Cli pause = RunCli("control " + run_arg + " pause --timeout 20000");
   ASSERT_EQ(pause.code, 0) << pause.out;
-  // A swap sent to a paused run is decided by its first step: step the run one window at a time
-  // until the requester has its reply (as test_control.cpp does).
+  // A swap sent to a paused run is answered at once and takes effect at the paused window
+  // (docs/control.md); the run is also stepped one window at a time while the requester waits,
+  // so that the test does not depend on that (the reply names the window either way).
   const auto swap_while_stepping = [&](const std::string& plugin, const std::string& params) {
     std::atomic<bool> done{false};
     Cli reply;
@@ -145,7 +146,8 @@ TEST_F(ReplaySwaps, ARunWithTwoSwapsReplaysWithThemAndAMissingPluginIsRefused) {
                                        "'{agonist_readout: r_ag, antagonist_readout: r_an}'");
   ASSERT_EQ(back.code, 0) << back.out;
   const int64_t b = ReplyWindow(back);
-  ASSERT_GT(b, s + 30) << back.out;
+  // "step 30" leaves the run paused at s + 30 or, if a step 1 above came first, later.
+  ASSERT_GE(b, s + 30) << back.out;
   EXPECT_EQ(RunCli("control " + run_arg + " resume").code, 0);
   const auto st = run->WaitFor(120s);
   ASSERT_TRUE(st.has_value()) << "the run did not end";
