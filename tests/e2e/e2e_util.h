@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include <gtest/gtest.h>
+#include <unistd.h>
 #include <nlohmann/json.hpp>
 
 #include "common/transport/child_process.h"
@@ -144,5 +146,30 @@ inline fs::path WriteExperimentConfig(const fs::path& dir, const std::string& na
   std::ofstream(p) << out.str();
   return p;
 }
+
+/// WriteExperimentConfig with the CF TF's maximum rate set to 4 Hz: a TF parameter whose change
+/// the replay tests see in the brain's input from window 2 on.
+inline fs::path WriteConfigWithAnotherCfRate(const fs::path& dir, const std::string& name) {
+  const fs::path cfg = WriteExperimentConfig(dir, name, {});
+  std::string text = ReadFile(cfg);
+  const std::string from = "params: {device: cf}";
+  const std::size_t at = text.find(from);
+  if (at == std::string::npos)
+    throw std::runtime_error(cfg.string() + ": no '" + from + "' to change (rvor.yaml changed?)");
+  text.replace(at, from.size(), "params: {device: cf, rate_max_hz: 4.0}");
+  std::ofstream(cfg) << text;
+  return cfg;
+}
+
+/// Fixture for tests that use `orchestrator control`/`swap`: a control domain of this test
+/// process's own, so that runs of other tests (or of a developer) on the default control domain
+/// are never addressed.
+class OwnControlDomain : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const int domain = 200 + static_cast<int>(::getpid() % 30);
+    ::setenv("VORLOOP_CONTROL_DOMAIN", std::to_string(domain).c_str(), 1);
+  }
+};
 
 }  // namespace vorloop::e2e

@@ -83,15 +83,7 @@ Rows ReadCsv(const fs::path& p) {
   return r;
 }
 
-/// Each test uses a control domain of its own, so that runs of other tests (or of a developer)
-/// on the default control domain are never addressed.
-class Control : public ::testing::Test {
- protected:
-  void SetUp() override {
-    const int domain = 200 + static_cast<int>(::getpid() % 30);
-    ::setenv("VORLOOP_CONTROL_DOMAIN", std::to_string(domain).c_str(), 1);
-  }
-};
+class Control : public OwnControlDomain {};
 
 TEST_F(Control, SwapsHeadTwistMidRunAtTheRepliedWindowRefusesBrokenPluginsAndSwapsBack) {
   const fs::path dir = FreshDir("control_swap");

@@ -267,13 +267,7 @@ TEST_F(Recording, ReplayWithAChangedConfigReportsWhereAndHowMuchOutputsDiffer) {
   ASSERT_TRUE(dds_->status.ok()) << dds_->log;
   // The CF TF with another maximum rate: the body is the recorded one, the brain and the TFs are
   // live; the first difference is a CF rate sent to the brain, then the brain's outputs differ.
-  const fs::path cfg = WriteExperimentConfig(*dir_, "changed.yaml", {});
-  std::string text = ReadFile(cfg);
-  const std::string from = "params: {device: cf}";
-  const std::size_t at = text.find(from);
-  ASSERT_NE(at, std::string::npos);
-  text.replace(at, from.size(), "params: {device: cf, rate_max_hz: 4.0}");
-  std::ofstream(cfg) << text;
+  const fs::path cfg = WriteConfigWithAnotherCfRate(*dir_, "changed.yaml");
   const fs::path out = *dir_ / "replay_changed";
   const auto [rc, s] = Replay(out, {(dds_->out / "recording.mcap").string(), "--as", "body",
                                     "--in-process", "--config", cfg.string(), "--to", "200"});

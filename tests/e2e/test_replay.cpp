@@ -94,14 +94,7 @@ ReplayResult Replay(const fs::path& out, const std::string& args, int timeout_s 
   return r;
 }
 
-/// Each test uses a control domain of its own (as test_control.cpp does).
-class ReplaySwaps : public ::testing::Test {
- protected:
-  void SetUp() override {
-    const int domain = 200 + static_cast<int>(::getpid() % 30);
-    ::setenv("VORLOOP_CONTROL_DOMAIN", std::to_string(domain).c_str(), 1);
-  }
-};
+class ReplaySwaps : public OwnControlDomain {};
 
 TEST_F(ReplaySwaps, ARunWithTwoSwapsReplaysWithThemAndAMissingPluginIsRefused) {
   const fs::path dir = FreshDir("replay_swaps");
@@ -373,13 +366,7 @@ TEST_F(ReplayRecording, TopicFiltersSelectWhatIsCompared) {
   ASSERT_TRUE(run_->status.ok()) << run_->log;
   // The CF TF with another maximum rate, the body replayed: the brain's input differs from
   // window 2 on (test_recording.cpp); the body's topics are filtered by --topic.
-  const fs::path cfg = WriteExperimentConfig(*dir_, "changed.yaml", {});
-  std::string text = ReadFile(cfg);
-  const std::string from = "params: {device: cf}";
-  const std::size_t at = text.find(from);
-  ASSERT_NE(at, std::string::npos);
-  text.replace(at, from.size(), "params: {device: cf, rate_max_hz: 4.0}");
-  std::ofstream(cfg) << text;
+  const fs::path cfg = WriteConfigWithAnotherCfRate(*dir_, "changed.yaml");
   const std::string base =
       rec().string() + " --as body --in-process --to 100 --config " + cfg.string();
 
