@@ -172,6 +172,13 @@ struct Network::Pool {
   int64_t windows{0};
   double parallel_ns{0.0};
   double serial_ns{0.0};
+  // Main thread only: per population, the moving average of the wall time (ns per window) of its
+  // integration and of the deliveries into it over the measured_windows serial windows measured.
+  std::vector<double> population_ns;
+  int64_t measured_windows{0};
+  // Scratch of Resplit (sized when the pool starts, so that AdvanceWindow allocates nothing).
+  std::vector<int> order, owner;
+  std::vector<double> load;
 };
 
 Network::~Network() { SetThreads(1); }
@@ -186,30 +193,11 @@ void Network::SetThreads(int threads) {
     for (std::thread& w : pool_->workers) w.join();
     pool_.reset();
   }
-  // Greedy split of the populations by estimated cost (integration + incoming synapses, plastic
-  // ones weighted more), largest first; ties keep config order. Deterministic, and the results do
-  // not depend on it.
-  const int n_pop = num_populations();
-  std::vector<double> cost(static_cast<size_t>(n_pop), 0.0);
-  for (int p = 0; p < n_pop; ++p) {
-    const Population& pop = *populations_[static_cast<size_t>(p)];
-    cost[static_cast<size_t>(p)] = pop.size() * (IsLif(pop.model()) ? 1.0 * spec_.substeps : 0.1);
-  }
-  for (const Projection& pr : projections_) {
-    const double per_synapse = pr.spec.plasticity != PlasticityKind::kNone ? 0.1 : 0.01;
-    cost[static_cast<size_t>(pr.spec.post)] += per_synapse * static_cast<double>(pr.Count());
-  }
-  std::vector<int> order(static_cast<size_t>(n_pop));
-  for (int p = 0; p < n_pop; ++p) order[static_cast<size_t>(p)] = p;
-  std::sort(order.begin(), order.end(), [&cost](int a, int b) {
-    const double ca = cost[static_cast<size_t>(a)], cb = cost[static_cast<size_t>(b)];
-    return ca != cb ? ca > cb : a < b;
-  });
-  std::vector<double> load(static_cast<size_t>(threads), 0.0);
-  for (int p : order) {
-    const auto t = static_cast<size_t>(std::min_element(load.begin(), load.end()) - load.begin());
-    owner_[static_cast<size_t>(p)] = static_cast<int>(t);
-    load[t] += cost[static_cast<size_t>(p)];
+  // First split by the estimated cost; the pool replaces it by measured costs (AdvanceWindow).
+  {
+    std::vector<int> order(static_cast<size_t>(num_populations()));
+    std::vector<double> load(static_cast<size_t>(threads));
+    GreedySplit(EstimatedCosts(), order, load, owner_);
   }
   int64_t pending = 0;
   for (const auto& e : thread_events_) pending += e.n;
@@ -217,6 +205,11 @@ void Network::SetThreads(int threads) {
   thread_events_[0].n = pending;
   if (threads == 1) return;
   pool_ = std::make_unique<Pool>(threads);
+  pool_->population_ns.assign(static_cast<size_t>(num_populations()), 0.0);
+  pool_->order.assign(static_cast<size_t>(num_populations()), 0);
+  pool_->owner.assign(static_cast<size_t>(num_populations()), 0);
+  pool_->load.assign(static_cast<size_t>(threads), 0.0);
+  measured_ns_.assign(static_cast<size_t>(num_populations()), 0.0);
   for (int t = 1; t < threads; ++t) {
     pool_->workers.emplace_back([this, t] {
       for (;;) {
@@ -226,6 +219,48 @@ void Network::SetThreads(int threads) {
       }
     });
   }
+}
+
+std::vector<double> Network::EstimatedCosts() const {
+  // Per step: integration per neuron (parrots a tenth of a LIF cell) plus the incoming synapses,
+  // plastic ones weighted ten times static ones. Only the first window runs on this guess; from
+  // the second one on the split follows the measured costs.
+  const int n_pop = num_populations();
+  std::vector<double> cost(static_cast<size_t>(n_pop), 0.0);
+  for (int p = 0; p < n_pop; ++p) {
+    const Population& pop = *populations_[static_cast<size_t>(p)];
+    cost[static_cast<size_t>(p)] = pop.size() * (IsLif(pop.model()) ? 1.0 : 0.1);
+  }
+  for (const Projection& pr : projections_) {
+    const double per_synapse = pr.spec.plasticity != PlasticityKind::kNone ? 0.1 : 0.01;
+    cost[static_cast<size_t>(pr.spec.post)] += per_synapse * static_cast<double>(pr.Count());
+  }
+  return cost;
+}
+
+void Network::GreedySplit(std::span<const double> cost, std::span<int> order,
+                          std::span<double> load, std::span<int> owner) {
+  // Largest first onto the least loaded thread; ties keep config order. Deterministic, and the
+  // results do not depend on the split. Allocates nothing (AdvanceWindow calls it).
+  const int n_pop = static_cast<int>(cost.size());
+  for (int p = 0; p < n_pop; ++p) order[static_cast<size_t>(p)] = p;
+  std::sort(order.begin(), order.end(), [&cost](int a, int b) {
+    const double ca = cost[static_cast<size_t>(a)], cb = cost[static_cast<size_t>(b)];
+    return ca != cb ? ca > cb : a < b;
+  });
+  std::fill(load.begin(), load.end(), 0.0);
+  for (int p : order) {
+    const auto t = static_cast<size_t>(std::min_element(load.begin(), load.end()) - load.begin());
+    owner[static_cast<size_t>(p)] = static_cast<int>(t);
+    load[t] += cost[static_cast<size_t>(p)];
+  }
+}
+
+double Network::LargestLoad(std::span<const double> cost, std::span<const int> owner,
+                            std::span<double> load) {
+  std::fill(load.begin(), load.end(), 0.0);
+  for (size_t p = 0; p < cost.size(); ++p) load[static_cast<size_t>(owner[p])] += cost[p];
+  return *std::max_element(load.begin(), load.end());
 }
 
 void Network::BuildProjection(Projection& proj, uint64_t stream_id) {
@@ -786,18 +821,23 @@ void Network::AdvanceWindow(StepObserver* observer) {
   // With a pool, each window runs either on the pool or serially, whichever was faster lately
   // (wall time; the results are the same). Every 64 windows one of each is measured, so a loaded
   // machine, where a descheduled partner makes every step barrier slow, falls back to one thread.
-  bool on_pool = false;
+  // The serial windows of phases 1 and 32 also measure each population's cost, and the split
+  // follows those measurements (see RunMeasuredWindow).
+  bool on_pool = false, measure = false;
   if (pool_ && observer == nullptr) {
     const int64_t phase = pool_->windows++ % 64;
-    on_pool = phase == 0    ? true
-              : phase == 32 ? false
-                            : pool_->serial_ns == 0.0 || pool_->parallel_ns <= pool_->serial_ns;
+    measure = phase == 1 || phase == 32;
+    on_pool = phase == 0 ? true
+              : measure  ? false
+                         : pool_->serial_ns == 0.0 || pool_->parallel_ns <= pool_->serial_ns;
   }
   const auto t0 = std::chrono::steady_clock::now();
   if (on_pool) {
     pool_->barrier.Wait();  // releases the workers into this window
     RunWindowPart(0);
     step_ += spec_.steps_per_window;
+  } else if (measure) {
+    RunMeasuredWindow();
   } else {
     // One thread (or an observer, which sees each step complete): the order of docs/model.md §1.2,
     // step by step.
@@ -816,6 +856,7 @@ void Network::AdvanceWindow(StepObserver* observer) {
             .count());
     double& average = on_pool ? pool_->parallel_ns : pool_->serial_ns;
     average = average == 0.0 ? ns : 0.75 * average + 0.25 * ns;
+    if (measure) Resplit();
   }
   for (auto& e : thread_events_) {
     synaptic_events_ += e.n;
@@ -823,6 +864,56 @@ void Network::AdvanceWindow(StepObserver* observer) {
   }
   n_injections_ = 0;
   for (size_t r = 0; r < readouts_.size(); ++r) readout_values_[r] = readouts_[r].v_mV;
+}
+
+void Network::RunMeasuredWindow() {
+  // The serial order of AdvanceWindow, population by population, timing each population's
+  // integration and the deliveries into it. Same operations as the other paths (the order of
+  // independent populations does not matter), so the results are the same.
+  const int n_pop = num_populations();
+  std::vector<double>& average = pool_->population_ns;
+  int64_t* const events = &thread_events_[0].n;
+  double* const ns = measured_ns_.data();
+  std::fill(measured_ns_.begin(), measured_ns_.end(), 0.0);
+  for (int s = 0; s < spec_.steps_per_window; ++s) {
+    for (int p = 0; p < n_pop; ++p) {
+      const auto t0 = std::chrono::steady_clock::now();
+      EvolvePopulation(p, step_);
+      ns[p] +=
+          std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count();
+    }
+    RecordStep(step_);
+    for (int p = 0; p < n_pop; ++p) {
+      const auto t0 = std::chrono::steady_clock::now();
+      DeliverInto(p, step_, events);
+      ns[p] +=
+          std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count();
+    }
+    ++step_;
+  }
+  for (int p = 0; p < n_pop; ++p) {
+    double& a = average[static_cast<size_t>(p)];
+    a = pool_->measured_windows == 0 ? ns[p] : 0.5 * a + 0.5 * ns[p];
+  }
+  ++pool_->measured_windows;
+}
+
+std::span<const double> Network::measured_population_ns() const {
+  if (!pool_ || pool_->measured_windows == 0) return {};
+  return pool_->population_ns;
+}
+
+void Network::Resplit() {
+  // The greedy split of the measured costs replaces the current one if it lowers the largest
+  // thread load by more than 5 % (no flapping between near-equal splits). Then the pool's wall
+  // time is stale: it is measured again in the next window.
+  Pool& pool = *pool_;
+  const std::vector<double>& cost = pool.population_ns;
+  GreedySplit(cost, pool.order, pool.load, pool.owner);
+  if (LargestLoad(cost, pool.owner, pool.load) < 0.95 * LargestLoad(cost, owner_, pool.load)) {
+    owner_.swap(pool.owner);
+    pool.parallel_ns = 0.0;
+  }
 }
 
 int64_t Network::DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, int64_t k,
@@ -863,12 +954,11 @@ const StepSpikes& Network::Spikes(int pop, int64_t k) const {
   return step_spikes_[static_cast<size_t>((k & 1) * num_populations() + pop)];
 }
 
-void Network::EvolvePart(int thread, int64_t k) {
+void Network::EvolvePopulation(int p, int64_t k) {
   // a. Poisson sources of step k: events of tick k+1 enter the relay chain.
   for (PoissonDevice& dev : poisson_) {
-    if (owner_[static_cast<size_t>(dev.spec.target)] != thread) continue;
-    double* slot = populations_[static_cast<size_t>(dev.spec.target)]->input().Slot(
-        0, k + dev.total_delay_steps);
+    if (dev.spec.target != p) continue;
+    double* slot = populations_[static_cast<size_t>(p)]->input().Slot(0, k + dev.total_delay_steps);
     const size_t n = dev.mu.size();
     for (size_t i = 0; i < n; ++i) {
       if (dev.mu[i] <= 0.0) continue;
@@ -879,15 +969,18 @@ void Network::EvolvePart(int thread, int64_t k) {
   // Injected parrot spikes of tick k+1 are parrot input of step k.
   for (int q = 0; q < n_injections_; ++q) {
     const SpikeInjection& inj = injections_[static_cast<size_t>(q)];
-    if (inj.tick == k + 1 && owner_[static_cast<size_t>(inj.pop)] == thread)
-      populations_[static_cast<size_t>(inj.pop)]->input().Slot(0, k)[inj.index] += 1.0;
+    if (inj.tick == k + 1 && inj.pop == p)
+      populations_[static_cast<size_t>(p)]->input().Slot(0, k)[inj.index] += 1.0;
   }
-  // b. Populations.
+  // b. The population's neurons.
+  populations_[static_cast<size_t>(p)]->Evolve(
+      k, step_spikes_[static_cast<size_t>((k & 1) * num_populations() + p)]);
+}
+
+void Network::EvolvePart(int thread, int64_t k) {
   const int n_pop = num_populations();
   for (int p = 0; p < n_pop; ++p) {
-    if (owner_[static_cast<size_t>(p)] != thread) continue;
-    populations_[static_cast<size_t>(p)]->Evolve(
-        k, step_spikes_[static_cast<size_t>((k & 1) * n_pop + p)]);
+    if (owner_[static_cast<size_t>(p)] == thread) EvolvePopulation(p, k);
   }
 }
 

@@ -170,6 +170,11 @@ class Network {
   /// from a step observer. Throws std::invalid_argument for a count outside [1, 16].
   void SetThreads(int threads);
   int threads() const { return static_cast<int>(thread_events_.size()); }
+  /// Per population: the thread that runs it (the current split; execution, not state).
+  std::span<const int> thread_of_population() const { return owner_; }
+  /// Per population: the measured cost (moving average of ns per window, integration plus the
+  /// deliveries into it) that the split follows; empty with one thread or before a measurement.
+  std::span<const double> measured_population_ns() const;
   /// Returns to t = 0: initial state, initial plastic weights, reseeded Poisson streams.
   void Reset();
 
@@ -229,8 +234,25 @@ class Network {
   struct alignas(64) EventCounter {
     int64_t n{0};
   };
-  /// Poisson input, injections and integration of step k for the populations of `thread`.
+  /// Poisson input, injections and integration of step k for population `p`.
+  void EvolvePopulation(int p, int64_t k);
+  /// EvolvePopulation of step k for the populations of `thread`.
   void EvolvePart(int thread, int64_t k);
+  /// One window serially on the calling thread, timing each population (integration plus the
+  /// deliveries into it) into the pool's per-population cost averages.
+  void RunMeasuredWindow();
+  /// Replaces the thread split by the greedy split of the measured costs if that is clearly
+  /// better (between windows; the results do not depend on the split).
+  void Resplit();
+  /// The per-population cost guess used before anything is measured (arbitrary units).
+  std::vector<double> EstimatedCosts() const;
+  /// Greedy split of `cost` (per population) over load.size() threads into `owner`: largest
+  /// first onto the least loaded thread. `order` and `load` are scratch of n_pop and n_threads.
+  static void GreedySplit(std::span<const double> cost, std::span<int> order,
+                          std::span<double> load, std::span<int> owner);
+  /// The largest per-thread sum of `cost` under `owner` (`load`: scratch of n_threads).
+  static double LargestLoad(std::span<const double> cost, std::span<const int> owner,
+                            std::span<double> load);
   /// Teaching stamps, plastic updates and delivery of the spikes of step k into population `post`.
   void DeliverInto(int post, int64_t k, int64_t* events);
   void DeliverPart(int thread, int64_t k);
@@ -270,6 +292,7 @@ class Network {
   std::vector<EventCounter> thread_events_;  ///< per thread: events of the running window (0
                                              ///< between windows)
   std::unique_ptr<Pool> pool_;               ///< worker threads 1.. (null for one thread)
+  std::vector<double> measured_ns_;          ///< RunMeasuredWindow scratch, per population
 
   // State (besides that inside the populations, rules, devices and read-outs above).
   std::vector<double> readout_values_;

@@ -220,9 +220,11 @@ void Population::Reset() {
   for (auto& g : gamma_nS_per_ms_) g.assign(IsAlpha(model_) ? n : 0, 0.0);
   ref_steps_left_.assign(IsLif(model_) ? n : 0, 0);
   active_.assign(IsLif(model_) ? n : 0, 0);
-  flag_.assign(IsLif(model_) ? n : 0, 0);
+  active_flag_.assign(IsLif(model_) ? n : 0, 0);
+  fired_flag_.assign(IsLif(model_) ? n : 0, 0);
   for (auto& sc : scratch_) sc.assign(IsLif(model_) ? n : 0, 0.0);
   std::fill(input_.value.begin(), input_.value.end(), 0.0);
+  UpdateActiveFlags();
 }
 
 namespace {
@@ -271,6 +273,7 @@ void Population::CommitState(State&& s) noexcept {
   for (int c = 0; c < 2; ++c) gamma_nS_per_ms_[c].swap(s.gamma_nS_per_ms[c]);
   ref_steps_left_.swap(s.ref_steps_left);
   input_.value.swap(s.input);
+  UpdateActiveFlags();
 }
 
 void Population::Evolve(int64_t step, StepSpikes& out) {
@@ -403,39 +406,23 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
   }
 }
 
-// Classification of one step (docs/model.md §3.5 step 1, quiet-cell rule of quiet_bound_): marks
-// the active neurons in `active` (1/0) and gives the quiet ones the exact leak propagator with
-// conductances set to 0. Element-wise and branch-free, so it vectorises; identical results in every
-// clone.
+// The quiet-cell rule of quiet_bound_ (docs/model.md §3.5 step 1): active[i] = 1 unless the
+// synaptic drive of neuron i is below `bound`. The per-step passes below evaluate it for the next
+// step at their end; this pass only after Reset and CommitState. Identical in every clone.
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
                optimize("fp-contract=off"))) void
-ClassifyAlpha(int n, double bound, double tau0, double tau1, double v_inf_leak, double leak,
-              double* __restrict v, double* __restrict g0, double* __restrict g1,
-              double* __restrict gam0, double* __restrict gam1, uint8_t* __restrict active) {
-  for (int i = 0; i < n; ++i) {
-    const bool quiet = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound;
-    active[i] = quiet ? 0 : 1;
-    v[i] = quiet ? v_inf_leak + (v[i] - v_inf_leak) * leak : v[i];
-    g0[i] = quiet ? 0.0 : g0[i];
-    g1[i] = quiet ? 0.0 : g1[i];
-    gam0[i] = quiet ? 0.0 : gam0[i];
-    gam1[i] = quiet ? 0.0 : gam1[i];
-  }
+ActiveAlpha(int n, double bound, double tau0, double tau1, const double* __restrict g0,
+            const double* __restrict g1, const double* __restrict gam0,
+            const double* __restrict gam1, uint8_t* __restrict active) {
+  for (int i = 0; i < n; ++i)
+    active[i] = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound ? 0 : 1;
 }
 
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
                optimize("fp-contract=off"))) void
-ClassifyExp(int n, double bound, double v_inf_leak, double leak, double* __restrict v,
-            double* __restrict g0, double* __restrict g1, double* __restrict g2,
-            uint8_t* __restrict active) {
-  for (int i = 0; i < n; ++i) {
-    const bool quiet = g0[i] + g1[i] + g2[i] < bound;
-    active[i] = quiet ? 0 : 1;
-    v[i] = quiet ? v_inf_leak + (v[i] - v_inf_leak) * leak : v[i];
-    g0[i] = quiet ? 0.0 : g0[i];
-    g1[i] = quiet ? 0.0 : g1[i];
-    g2[i] = quiet ? 0.0 : g2[i];
-  }
+ActiveExp(int n, double bound, const double* __restrict g0, const double* __restrict g1,
+          const double* __restrict g2, uint8_t* __restrict active) {
+  for (int i = 0; i < n; ++i) active[i] = g0[i] + g1[i] + g2[i] < bound ? 0 : 1;
 }
 
 // Appends the indices i with flag[i] != 0 to `out` in increasing order and returns their number.
@@ -459,50 +446,84 @@ int Compact(int n, const uint8_t* flag, int32_t* out) {
   return count;
 }
 
-// Steps 2-4 of docs/model.md §3.5 in one element-wise pass: input jumps of the exponential models,
-// the refractory clamp or the threshold test (fired[i] = 1 for a spike), the alpha jumps, and the
-// clearing of the input slots. Per neuron the operations and their order are those of the spec.
-struct ThresholdConsts {
+// The rest of a step in one element-wise pass per neuron, after the active neurons were
+// integrated: the quiet neurons take the exact leak propagator with their conductances set to 0
+// (docs/model.md §3.5 step 1, the quiet-cell rule), then steps 2-4 (input jumps of the exponential
+// models, the refractory clamp or the threshold test with fired[i] = 1 for a spike, the alpha
+// jumps, the clearing of the input slots), then the quiet test of the next step into active[i].
+// Per neuron these are the operations of the spec in its order (the quiet neurons' leak step
+// commutes with the integration of the others). One pass instead of two over the state: the
+// separate classify pass took 10 % of the run, mostly waiting for memory.
+//
+// Every store writes a value computed from the load, never the loaded value itself: g++ 12 drops
+// a store `x[i] = c ? y : x[i]` in the c = false case and vectorises what remains as masked
+// stores (vmaskmovpd), which are microcoded on AMD Zen (these passes took 17 % of the run). The
+// forms used are exact: g·1 = g, g·0 = +0 for g >= 0 (conductances are never negative), y + 0 =
+// y and 0 + v = v (v is never -0).
+struct FinishConsts {
   double v_th, v_reset, jump0, jump1;
   int32_t n_ref;
+  double bound, tau0, tau1, v_inf_leak, leak;
 };
 
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
                optimize("fp-contract=off"))) void
-ThresholdAlpha(const ThresholdConsts c, int n, double* __restrict v, int32_t* __restrict ref,
-               double* __restrict gam0, double* __restrict gam1, double* __restrict in0,
-               double* __restrict in1, uint8_t* __restrict fired) {
+FinishAlpha(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict ref,
+            double* __restrict g0, double* __restrict g1, double* __restrict gam0,
+            double* __restrict gam1, double* __restrict in0, double* __restrict in1,
+            uint8_t* __restrict active, uint8_t* __restrict fired) {
   for (int i = 0; i < n; ++i) {
+    const bool quiet = active[i] == 0;
+    const double keep = quiet ? 0.0 : 1.0;
+    const double v1 =
+        (quiet ? c.v_inf_leak + (v[i] - c.v_inf_leak) * c.leak : 0.0) + (quiet ? 0.0 : v[i]);
+    const double a0 = g0[i] * keep, a1 = g1[i] * keep;
     const int32_t r = ref[i];
-    const bool fire = r <= 0 && v[i] >= c.v_th;
-    v[i] = (r > 0 || fire) ? c.v_reset : v[i];
-    ref[i] = r > 0 ? r - 1 : (fire ? c.n_ref : r);
+    const bool fire = r <= 0 && v1 >= c.v_th;
+    const bool clamp = r > 0 || fire;
+    v[i] = (clamp ? c.v_reset : 0.0) + (clamp ? 0.0 : v1);
+    // r >= 0 always (set to n_ref, counted down to 0), so a spike (r == 0) gives n_ref.
+    ref[i] = r - (r > 0 ? 1 : 0) + (fire ? c.n_ref : 0);
     fired[i] = fire ? 1 : 0;
-    gam0[i] += in0[i] * c.jump0;
-    gam1[i] += in1[i] * c.jump1;
+    const double b0 = gam0[i] * keep + in0[i] * c.jump0;
+    const double b1 = gam1[i] * keep + in1[i] * c.jump1;
+    g0[i] = a0;
+    g1[i] = a1;
+    gam0[i] = b0;
+    gam1[i] = b1;
     in0[i] = 0.0;
     in1[i] = 0.0;
+    active[i] = a0 + a1 + b0 * c.tau0 + b1 * c.tau1 < c.bound ? 0 : 1;
   }
 }
 
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
                optimize("fp-contract=off"))) void
-ThresholdExp(const ThresholdConsts c, int n, double* __restrict v, int32_t* __restrict ref,
-             double* __restrict g0, double* __restrict g1, double* __restrict g2,
-             double* __restrict in0, double* __restrict in1, double* __restrict in2,
-             uint8_t* __restrict fired) {
+FinishExp(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict ref,
+          double* __restrict g0, double* __restrict g1, double* __restrict g2,
+          double* __restrict in0, double* __restrict in1, double* __restrict in2,
+          uint8_t* __restrict active, uint8_t* __restrict fired) {
   for (int i = 0; i < n; ++i) {
-    g0[i] += in0[i];
-    g1[i] += in1[i];
-    g2[i] += in2[i];
+    const bool quiet = active[i] == 0;
+    const double keep = quiet ? 0.0 : 1.0;
+    const double v1 =
+        (quiet ? c.v_inf_leak + (v[i] - c.v_inf_leak) * c.leak : 0.0) + (quiet ? 0.0 : v[i]);
+    const double a0 = g0[i] * keep + in0[i];
+    const double a1 = g1[i] * keep + in1[i];
+    const double a2 = g2[i] * keep + in2[i];
+    g0[i] = a0;
+    g1[i] = a1;
+    g2[i] = a2;
     in0[i] = 0.0;
     in1[i] = 0.0;
     in2[i] = 0.0;
     const int32_t r = ref[i];
-    const bool fire = r <= 0 && v[i] >= c.v_th;
-    v[i] = (r > 0 || fire) ? c.v_reset : v[i];
-    ref[i] = r > 0 ? r - 1 : (fire ? c.n_ref : r);
+    const bool fire = r <= 0 && v1 >= c.v_th;
+    const bool clamp = r > 0 || fire;
+    v[i] = (clamp ? c.v_reset : 0.0) + (clamp ? 0.0 : v1);
+    ref[i] = r - (r > 0 ? 1 : 0) + (fire ? c.n_ref : 0);
     fired[i] = fire ? 1 : 0;
+    active[i] = a0 + a1 + a2 < c.bound ? 0 : 1;
   }
 }
 
@@ -543,19 +564,15 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   double* const in0 = input_.Slot(0, step);
   double* const in1 = input_.Slot(1, step);
   double* const in2 = alpha ? nullptr : input_.Slot(2, step);
-  uint8_t* const flag = flag_.data();
+  uint8_t* const active = active_flag_.data();
+  uint8_t* const fired = fired_flag_.data();
 
-  // 1. Integrate (k h, (k+1) h] with no input inside the step (docs/model.md §3.5, 3.6). Quiet
-  // neurons (see quiet_bound_) take the exact leak propagator; the others are integrated with the
-  // scheme above, in place if all are active, else gathered into scratch arrays.
+  // 1. Integrate (k h, (k+1) h] with no input inside the step (docs/model.md §3.5, 3.6). The
+  // active neurons (flags from the end of the previous step, see FinishAlpha) are integrated with
+  // the scheme above, in place if all are active, else gathered into scratch arrays; the quiet
+  // ones (see quiet_bound_) take the exact leak propagator in the finishing pass.
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
-  if (alpha) {
-    ClassifyAlpha(n, quiet_bound_, p.tau_ex_ms, p.tau_in_ms, v_inf_leak, leak_decay_step_, v, g0,
-                  g1, gam0, gam1, flag);
-  } else {
-    ClassifyExp(n, quiet_bound_, v_inf_leak, leak_decay_step_, v, g0, g1, g2, flag);
-  }
-  const int n_active = Compact(n, flag, active_.data());
+  const int n_active = Compact(n, active, active_.data());
   double* const field[5] = {v, g0, g1, alpha ? gam0 : g2, alpha ? gam1 : nullptr};
   const int n_fields = alpha ? 5 : 4;
   // Integrates `count` neurons whose fields start at f[0..n_fields).
@@ -585,16 +602,31 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
     for (int f = 0; f < n_fields; ++f) Scatter(n_active, active_.data(), work[f], field[f]);
   }
 
-  // 2.-4. Jumps, refractory clamp / threshold test, alpha jumps; the input slots are cleared.
-  const ThresholdConsts tc{p.V_th_mV, p.V_reset_mV, alpha_jump_[0], alpha_jump_[1], n_ref_steps_};
+  // Quiet neurons' leak step; 2.-4. jumps, refractory clamp / threshold test, alpha jumps; the
+  // input slots are cleared; the quiet test of the next step.
+  const FinishConsts fc{p.V_th_mV,    p.V_reset_mV,    alpha_jump_[0], alpha_jump_[1],
+                        n_ref_steps_, quiet_bound_,    p.tau_ex_ms,    p.tau_in_ms,
+                        v_inf_leak,   leak_decay_step_};
   int32_t* const ref = ref_steps_left_.data();
   if (alpha) {
-    ThresholdAlpha(tc, n, v, ref, gam0, gam1, in0, in1, flag);
+    FinishAlpha(fc, n, v, ref, g0, g1, gam0, gam1, in0, in1, active, fired);
   } else {
-    ThresholdExp(tc, n, v, ref, g0, g1, g2, in0, in1, in2, flag);
+    FinishExp(fc, n, v, ref, g0, g1, g2, in0, in1, in2, active, fired);
   }
-  out.count = Compact(n, flag, out.index.data());
+  out.count = Compact(n, fired, out.index.data());
   std::fill_n(out.multiplicity.data(), out.count, uint16_t{1});
+}
+
+void Population::UpdateActiveFlags() {
+  if (!IsLif(model_)) return;
+  if (IsAlpha(model_)) {
+    ActiveAlpha(size_, quiet_bound_, params_.tau_ex_ms, params_.tau_in_ms, g_nS_[0].data(),
+                g_nS_[1].data(), gamma_nS_per_ms_[0].data(), gamma_nS_per_ms_[1].data(),
+                active_flag_.data());
+  } else {
+    ActiveExp(size_, quiet_bound_, g_nS_[0].data(), g_nS_[1].data(), g_nS_[2].data(),
+              active_flag_.data());
+  }
 }
 
 }  // namespace vorloop::brain

@@ -227,9 +227,11 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
 // Blocks of 16 lags are accumulated in registers over all coefficients (one pass over the output
 // instead of dim); per lag the sum is still x_0 T_0 + x_1 T_1 + ... in this order, with separate
 // multiply and add (fp-contract=off: no FMA in any clone, so every clone gives the same bits). The
-// block is a pair of GCC vectors of 8 doubles.
+// block is four GCC vectors of 4 doubles: one AVX2 register each. (Vectors of 8 doubles, wider
+// than an AVX2 register, made g++ 12 move every broadcast and partial sum through the stack with
+// failed store forwarding: 35 % of the whole run went into that loop, measured with perf.)
 namespace {
-typedef double V8 __attribute__((vector_size(64)));
+typedef double V4 __attribute__((vector_size(32)));
 }  // namespace
 
 // clang refuses to make a member function multiversioned after its first use in this file (and
@@ -249,21 +251,16 @@ VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, i
   const int dim = tables_.dim;
   int64_t L = first_lag;
   for (; L + 16 <= last_lag + 1; L += 16) {
-    V8 a0, a1, t0, t1;
-    std::memcpy(&t0, col0 + L, sizeof(t0));
-    std::memcpy(&t1, col0 + L + 8, sizeof(t1));
-    a0 = x[0] * t0;
-    a1 = x[0] * t1;
+    V4 t[4], acc[4];
+    std::memcpy(t, col0 + L, sizeof(t));
+    const V4 x0 = {x[0], x[0], x[0], x[0]};
+    for (int q = 0; q < 4; ++q) acc[q] = x0 * t[q];
     for (int c = 1; c < dim; ++c) {
-      const double* col = col0 + static_cast<size_t>(c) * rows + L;
-      const double xc = x[c];
-      std::memcpy(&t0, col, sizeof(t0));
-      std::memcpy(&t1, col + 8, sizeof(t1));
-      a0 += xc * t0;
-      a1 += xc * t1;
+      std::memcpy(t, col0 + static_cast<size_t>(c) * rows + L, sizeof(t));
+      const V4 xc = {x[c], x[c], x[c], x[c]};
+      for (int q = 0; q < 4; ++q) acc[q] += xc * t[q];
     }
-    std::memcpy(out + L, &a0, sizeof(a0));
-    std::memcpy(out + L + 8, &a1, sizeof(a1));
+    std::memcpy(out + L, acc, sizeof(acc));
   }
   for (; L <= last_lag; ++L) {
     double acc = x[0] * col0[L];

@@ -10,6 +10,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -120,6 +121,20 @@ double ThreadCpuSeconds() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
+// With a thread pool: the speed-up bound of the thread split `owner` under the network's measured
+// per-population costs (total cost over the largest thread's), or 0 if none was measured.
+double SplitBound(const Network& net, std::span<const int> owner) {
+  const std::span<const double> cost = net.measured_population_ns();
+  if (cost.empty()) return 0.0;
+  std::vector<double> load(static_cast<size_t>(net.threads()), 0.0);
+  double total = 0.0;
+  for (size_t p = 0; p < cost.size(); ++p) {
+    load[static_cast<size_t>(owner[p])] += cost[p];
+    total += cost[p];
+  }
+  return total / *std::max_element(load.begin(), load.end());
+}
+
 // Current resident set size (bytes), from /proc/self/statm.
 double RssBytes() {
   std::ifstream statm("/proc/self/statm");
@@ -134,7 +149,8 @@ double RssBytes() {
 // the transfer function drives MFs [m f, (m + 1) f), CF channel c drives IOs [c f, (c + 1) f). The
 // timed part is the run; start-up (spec reading and network construction) is a counter, as are peak
 // RSS and RSS growth per synapse over the construction. raster_hash / weight_hash check that the
-// thread count does not change results.
+// thread count does not change results. With threads: split_bound and guess_split_bound, the
+// speed-up bounds of the measured split and of the first guess under the measured costs.
 void BM_Scale(benchmark::State& state) {
   const int factor = static_cast<int>(state.range(0));
   const int threads = static_cast<int>(state.range(1));
@@ -142,6 +158,7 @@ void BM_Scale(benchmark::State& state) {
   const std::string config =
       std::string(VL_SOURCE_DIR) + "/configs/brain/cerebellum_x" + std::to_string(factor) + ".yaml";
   double startup_s = 0, startup_cpu_s = 0, rss_per_synapse = 0, synapses = 0, neurons = 0;
+  double split_bound = 0, guess_split_bound = 0;  // the measured split and the first guess
   int64_t events = 0, steps = 0, spikes = 0;
   uint64_t raster_hash = 1469598103934665603ULL, weight_hash = 1469598103934665603ULL;
   for (auto _ : state) {
@@ -157,6 +174,8 @@ void BM_Scale(benchmark::State& state) {
     neurons = net->num_neurons();
     rss_per_synapse = (RssBytes() - rss0) / synapses;
     net->SetThreads(threads);
+    const std::vector<int> guess_split(net->thread_of_population().begin(),
+                                       net->thread_of_population().end());
     const int mf = net->FindPoisson("mf");
     const int cf = net->FindPoisson("cf");
     const double window_ms = spec.h_ms * spec.steps_per_window;
@@ -184,6 +203,8 @@ void BM_Scale(benchmark::State& state) {
     state.PauseTiming();
     events = net->synaptic_events();
     steps = net->current_step();
+    split_bound = SplitBound(*net, net->thread_of_population());
+    guess_split_bound = SplitBound(*net, guess_split);
     spikes = 0;
     for (int p = 0; p < net->num_populations(); ++p) spikes += net->spike_count(p);
     for (int j = 0; j < net->num_projections(); ++j) {
@@ -210,6 +231,10 @@ void BM_Scale(benchmark::State& state) {
   state.counters["spikes"] = static_cast<double>(spikes);
   state.counters["raster_hash"] = static_cast<double>(raster_hash >> 16);
   state.counters["weight_hash"] = static_cast<double>(weight_hash >> 16);
+  if (threads > 1) {
+    state.counters["split_bound"] = split_bound;
+    state.counters["guess_split_bound"] = guess_split_bound;
+  }
 }
 BENCHMARK(BM_Scale)
     ->Args({100, 1, 0})  // start-up only

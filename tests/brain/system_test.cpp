@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <span>
 #include <stdexcept>
 #include <vector>
 
@@ -79,6 +80,18 @@ TEST(Determinism, ScaledNetworkThreadCountDoesNotChangeResults) {
   pooled.SetThreads(2);
   const uint64_t h1 = RasterHash(serial, 20, true);
   EXPECT_EQ(h1, RasterHash(pooled, 20, true));
+  // The second window measured every population's cost, and the split follows that measurement:
+  // both threads have work, and no other greedy split of the measured costs is clearly better.
+  const std::span<const double> cost = pooled.measured_population_ns();
+  ASSERT_EQ(cost.size(), static_cast<size_t>(pooled.num_populations()));
+  double load[2] = {0.0, 0.0};
+  for (size_t p = 0; p < cost.size(); ++p) {
+    EXPECT_GT(cost[p], 0.0) << p;
+    load[pooled.thread_of_population()[p]] += cost[p];
+  }
+  EXPECT_GT(load[0], 0.0);
+  EXPECT_GT(load[1], 0.0);
+  EXPECT_TRUE(serial.measured_population_ns().empty());
   EXPECT_GT(serial.spike_count(spec.FindPopulation("PC")), 0);
   EXPECT_GT(serial.synaptic_events(), 0);
   EXPECT_EQ(serial.synaptic_events(), pooled.synaptic_events());
