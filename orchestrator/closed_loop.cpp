@@ -214,6 +214,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   std::unique_ptr<LoopControl> replay_control;  // options.loop_control's (after tf_chain too)
   uint64_t first = 0;
   int64_t k = 0;
+  Clock::time_point loop_start{}, loop_end{};  // for summary.json's phases_s
   try {
     // A checkpoint is read (and refused if unusable) before anything is launched.
     Checkpoint cp;
@@ -350,10 +351,12 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     if (!controller && options.loop_control) replay_control = options.loop_control(tfs);
 
     ctx->loop_start = Clock::now();
+    loop_start = ctx->loop_start;
     RunWindows(*links, tfs, observers, run_id, first, static_cast<uint64_t>(n_windows),
                config.windows_per_trial, config.window_ns, at_trial_end, &timings, &k,
                options.stop_signal, options.replace_tfs,
                controller ? static_cast<LoopControl*>(controller.get()) : replay_control.get());
+    loop_end = Clock::now();
     if (recorder) {
       recorder->Event(static_cast<uint64_t>(n_windows),
                       nlohmann::json{{"event", "run_end"}, {"window", n_windows}}.dump());
@@ -430,6 +433,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   }
   summary["barrier_us"] = {{"median", timings.overhead.median().count() / 1e3},
                            {"p99", timings.overhead.p99().count() / 1e3},
+                           {"mean", timings.overhead.mean().count() / 1e3},
                            {"definition",
                             "per window: step round trip minus the slowest participant's "
                             "compute time"}};
@@ -438,6 +442,12 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
   const double sim =
       static_cast<double>(outcome.windows_done - static_cast<int64_t>(first)) * window_s;
   summary["wall_seconds"] = wall;
+  if (loop_end != Clock::time_point{}) {  // where the wall time went (a completed loop)
+    const auto s_of = [](Clock::duration d) { return std::chrono::duration<double>(d).count(); };
+    summary["phases_s"] = {{"startup", s_of(loop_start - wall_start)},
+                           {"loop", s_of(loop_end - loop_start)},
+                           {"shutdown", wall - s_of(loop_end - wall_start)}};
+  }
   summary["sim_seconds"] = sim;
   summary["real_time_factor"] = wall > 0 ? sim / wall : 0.0;
   summary["windows"] = outcome.windows_done;

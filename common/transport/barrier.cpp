@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <stdexcept>
 
 #include "common/transport/hold.h"
@@ -270,6 +271,7 @@ Barrier::Barrier(std::vector<ServerLink*> links, BarrierOptions opts)
   hold_sample_ = std::make_unique<ctl::RunHeld>();
   timings_.wait.resize(links_.size());
   timings_.compute.resize(links_.size());
+  timings_.ready.resize(links_.size());
   exited_at_ns_ = std::make_unique<std::atomic<int64_t>[]>(links_.size());
   for (size_t i = 0; i < links_.size(); ++i) {
     ServerLink* l = links_[i];
@@ -413,11 +415,16 @@ std::string Barrier::LateReport(const ServerLink& l, uint64_t window) const {
 }
 
 BarrierResult Barrier::WaitReady() {
-  const auto deadline = Clock::now() + opts_.ready_timeout;
+  const auto start = Clock::now();
+  const auto deadline = start + opts_.ready_timeout;
+  const auto since_start = [start] {
+    return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+  };
   for (;;) {
     size_t ready = 0;
     for (size_t i = 0; i < links_.size(); ++i) {
       ServerLink& l = *links_[i];
+      BarrierTimings::Ready& t = timings_.ready[i];
       while (l.hello_reader_->Take(&l.hello_)) {
         if (l.hello_.run_id() != l.run_id_) continue;
         if (l.hello_.state() == msg::SERVER_READY) {
@@ -437,6 +444,8 @@ BarrierResult Barrier::WaitReady() {
       // The state endpoints too, so that a SaveState/LoadState right after does not wait.
       const bool matched = l.step_matched_readers() > 0 && l.result_matched_writers() > 0 &&
                            l.state_endpoints_matched();
+      if (l.ready_ && t.hello_ms < 0) t.hello_ms = since_start();
+      if (matched && t.matched_ms < 0) t.matched_ms = since_start();
       if (!l.ready_ || !matched) continue;
       // Matched counts include any reader or writer in the run partition: only the answer to a
       // join probe proves the path to this server and back (the answer is taken here or in
@@ -448,6 +457,7 @@ BarrierResult Barrier::WaitReady() {
           l.joined_ = true;
         }
       }
+      if (l.joined_ && t.joined_ms < 0) t.joined_ms = since_start();
       if (!l.joined_) {
         const auto now = Clock::now();
         if (now >= l.next_probe_) {
@@ -471,6 +481,7 @@ BarrierResult Barrier::WaitReady() {
                       std::to_string(links_[i + 1]->hello_.next_window())};
         }
       }
+      timings_.ready_ms = since_start();
       return {true, next_window_, {}, {}};
     }
     if (Clock::now() >= deadline) {
@@ -705,6 +716,15 @@ std::string Barrier::TimingsJson() const {
   s += "},\"compute\":{";
   for (size_t i = 0; i < links_.size(); ++i) {
     s += (i ? ",\"" : "\"") + links_[i]->name_ + "\":" + timings_.compute[i].ToJson();
+  }
+  char num[64];
+  std::snprintf(num, sizeof num, "%.1f", timings_.ready_ms);
+  s += std::string("},\"ready_ms\":{\"total\":") + num;
+  for (size_t i = 0; i < links_.size(); ++i) {
+    const BarrierTimings::Ready& t = timings_.ready[i];
+    std::snprintf(num, sizeof num, "{\"hello\":%.1f,\"matched\":%.1f,\"joined\":%.1f}", t.hello_ms,
+                  t.matched_ms, t.joined_ms);
+    s += ",\"" + links_[i]->name_ + "\":" + num;
   }
   return s + "}}";
 }

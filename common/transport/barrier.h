@@ -219,6 +219,13 @@ struct BarrierTimings {
   LogHistogram blocked;               // Wait() start -> the last server done
   std::vector<LogHistogram> wait;     // per server (Barrier order): end of Send -> that server done
   std::vector<LogHistogram> compute;  // per server: compute_ns reported in its replies
+  // Start-up, per server (Barrier order), ms after WaitReady() began: its READY hello taken, all
+  // its endpoints matched, its join probe answered (-1 = not reached).
+  struct Ready {
+    double hello_ms{-1}, matched_ms{-1}, joined_ms{-1};
+  };
+  std::vector<Ready> ready;
+  double ready_ms{-1};  // WaitReady() returned ready
 };
 
 class Barrier {
@@ -262,7 +269,7 @@ class Barrier {
   uint64_t next_window() const { return next_window_; }
   const BarrierTimings& timings() const { return timings_; }
   /// {"send":{...},"round_trip":{...},"blocked":{...},"wait":{"brain":{...},...},
-  ///  "compute":{...}}
+  ///  "compute":{...},"ready_ms":{"total":..,"brain":{"hello":..,"matched":..,"joined":..},...}}
   std::string TimingsJson() const;
 
  private:

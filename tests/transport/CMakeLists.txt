@@ -62,7 +62,7 @@ endforeach()
 
 if(VL_BUILD_BENCHMARKS)
   # A plain main printing JSON (it launches processes, which Google Benchmark does not model).
-  add_executable(bench_barrier bench_barrier.cpp)
+  add_executable(bench_barrier bench_barrier.cpp floor_peer.cpp)
   target_link_libraries(bench_barrier PRIVATE vorloop::transport vorloop::build_flags)
   add_dependencies(bench_barrier transport_test_peer)
   target_compile_definitions(bench_barrier PRIVATE
@@ -73,7 +73,7 @@ if(VL_BUILD_BENCHMARKS)
   # are reported in docs/transport.md.
   add_test(NAME bench_barrier_smoke
            COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:bench_barrier>
-                   "-DARGS=--profile shm --windows 200 --block 100" "-DEXPECT=\"barrier_step\":"
+                   "-DARGS=--profile shm --windows 200 --block 100" "-DEXPECT=\"floor_futex_rtt\":.*\"barrier_step\":"
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke.cmake)
   set_tests_properties(bench_barrier_smoke PROPERTIES LABELS "bench" TIMEOUT 60)
   # The floor under the barrier without DDS: UDP loopback, eventfd and futex ping-pong between

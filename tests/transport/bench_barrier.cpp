@@ -13,6 +13,9 @@
 //          server one step sample {request, input} out and one result {reply, output} back
 //          (protocol v2), both servers in parallel. --servers 1: brain only (the same exchange
 //          as bare, through StepServer/Barrier). --rates: size of the brain input (default 300).
+// floor:   the same exchange without DDS, with a forked peer (floor_peer.h): a futex word each
+//          way in shared memory, and a UDP datagram each way on 127.0.0.1. The barrier's cost is
+//          reported against these too, in the same run ("barrier_minus_futex_us").
 // Targets (README.md, "Performance"): barrier median <= 1.3 x bare median, barrier p99 <= 500 us;
 // every JSON object says whether they were met ("pass"). Exit code: 0 = measured and printed
 // (targets not checked), 1 = a target was missed (only with
@@ -26,10 +29,12 @@
 #include <iostream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "common/transport/barrier.h"
 #include "common/transport/transport_config.h"
+#include "tests/transport/floor_peer.h"
 
 namespace vt = vorloop::transport;
 namespace msg = vorloop::msg;
@@ -91,6 +96,9 @@ std::string Measure(const Bench& b, const fs::path& self) {
     s.stderr_file = dir / (name + ".err");
     return s;
   };
+  // Before any DDS participant of this process exists (the peers are fork()ed).
+  vorloop::bench::FloorPeer futex_peer(vorloop::bench::FloorKind::kFutex);
+  vorloop::bench::FloorPeer udp_peer(vorloop::bench::FloorKind::kUdp);
   const std::string d = std::to_string(domain);
   const auto pong_spec = [&](const std::string& name) {
     return spec(self.string(), {"--pong", name, "--domain", d, "--profile", b.profile}, name);
@@ -106,7 +114,10 @@ std::string Measure(const Bench& b, const fs::path& self) {
   vt::ChildProcess brain_proc(peer("brain"));
   vt::ChildProcess body_proc(peer("body"));
 
+  const auto t_participant = Clock::now();
   vt::Participant p(Config(domain, b.profile), "vl_bench_orchestrator");
+  const double participant_ms =
+      std::chrono::duration<double, std::milli>(Clock::now() - t_participant).count();
   auto ping = p.MakeWriter<msg::StepRequest>(PingTopic("pong"));
   auto pong_replies = p.MakeReader<msg::StepReply>(PongTopic("pong"));
   auto ping2 = p.MakeWriter<msg::StepRequest>(PingTopic("pong2"));
@@ -118,7 +129,9 @@ std::string Measure(const Bench& b, const fs::path& self) {
   std::vector<vt::ServerLink*> links{&brain, &body};
   if (b.servers == 1) links = {&brain};
   vt::Barrier barrier(links);
+  const auto t_ready = Clock::now();
   const vt::BarrierResult ready = barrier.WaitReady();
+  const double ready_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_ready).count();
   if (!ready.ok) throw std::runtime_error(ready.detail);
   const auto t0 = Clock::now();
   while (ping->matched_readers() == 0 || pong_replies->matched_writers() == 0 ||
@@ -140,7 +153,7 @@ std::string Measure(const Bench& b, const fs::path& self) {
     c.mode(msg::JOINT_VELOCITY);
   }
 
-  vt::LogHistogram bare, fanout, step;
+  vt::LogHistogram floor_futex, floor_udp, bare, fanout, step;
   msg::StepRequest req;
   req.run_id(run_id);
   req.server("pong");
@@ -150,6 +163,14 @@ std::string Measure(const Bench& b, const fs::path& self) {
   const int warmup = 100;
   for (int done = -warmup; done < b.windows;) {
     const int n = done < 0 ? warmup : std::min(b.block, b.windows - done);
+    using Floor = std::pair<vorloop::bench::FloorPeer*, vt::LogHistogram*>;
+    for (const Floor& f : {Floor{&futex_peer, &floor_futex}, Floor{&udp_peer, &floor_udp}}) {
+      for (int i = 0; i < n; ++i) {  // the floor: no DDS
+        const auto s = Clock::now();
+        if (!f.first->Round()) throw std::runtime_error("floor peer round trip failed");
+        if (done >= 0) f.second->Record(Clock::now() - s);
+      }
+    }
     for (int i = 0; i < n; ++i) {  // bare round trips
       req.window(k_bare);
       const auto s = Clock::now();
@@ -198,16 +219,22 @@ std::string Measure(const Bench& b, const fs::path& self) {
   const double ratio = static_cast<double>(step.median().count()) /
                        static_cast<double>(std::max<int64_t>(1, bare.median().count()));
   const double p99_us = static_cast<double>(step.p99().count()) / 1e3;
-  char buf[256];
+  const double over_futex_us =
+      static_cast<double>(step.median().count() - floor_futex.median().count()) / 1e3;
+  char buf[320];
   std::snprintf(buf, sizeof buf,
-                "\"median_ratio\":%.3f,\"median_ratio_max\":1.3,\"barrier_p99_us\":%.1f,"
+                "\"participant_create_ms\":%.1f,\"wait_ready_ms\":%.1f,"
+                "\"barrier_minus_futex_us\":%.1f,\"median_ratio\":%.3f,\"median_ratio_max\":1.3,"
+                "\"barrier_p99_us\":%.1f,"
                 "\"barrier_p99_max_us\":500,\"pass\":%s",
-                ratio, p99_us, (ratio <= 1.3 && p99_us <= 500) ? "true" : "false");
+                participant_ms, ready_ms, over_futex_us, ratio, p99_us,
+                (ratio <= 1.3 && p99_us <= 500) ? "true" : "false");
   return "{\"profile\":\"" + b.profile + "\",\"windows\":" + std::to_string(b.windows) +
          ",\"servers\":" + std::to_string(b.servers) + ",\"rates\":" + std::to_string(b.rates) +
-         ",\"bare_rtt\":" + bare.ToJson() + ",\"fanout2_rtt\":" + fanout.ToJson() +
-         ",\"barrier_step\":" + step.ToJson() + ",\"barrier_stages\":" + barrier.TimingsJson() +
-         "," + buf + "}";
+         ",\"floor_futex_rtt\":" + floor_futex.ToJson() +
+         ",\"floor_udp_rtt\":" + floor_udp.ToJson() + ",\"bare_rtt\":" + bare.ToJson() +
+         ",\"fanout2_rtt\":" + fanout.ToJson() + ",\"barrier_step\":" + step.ToJson() +
+         ",\"barrier_stages\":" + barrier.TimingsJson() + "," + buf + "}";
 }
 
 }  // namespace
