@@ -15,6 +15,10 @@ function(vl_add_gtest name)
        "set_tests_properties(\${${name}_TESTS} PROPERTIES LABELS \"${ARG_LABELS}\")\n")
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
                ${CMAKE_CURRENT_BINARY_DIR}/${name}_labels.cmake)
+  # The sanitizer build of CI builds only what its tests run (.ci/run: labels fast and dds).
+  if(ARG_LABELS MATCHES "(^|;)(fast|dds)(;|$)")
+    set_property(GLOBAL APPEND PROPERTY VL_UNIT_AND_DDS_TEST_TARGETS ${name})
+  endif()
 endfunction()
 
 if(VL_BUILD_TESTS)
@@ -25,3 +29,13 @@ foreach(room transfer_functions brain body orchestrator transport tools e2e faul
     add_subdirectory(${room})
   endif()
 endforeach()
+
+# `cmake --build B --target vl_unit_and_dds_tests`: the executables of the tests labelled fast or
+# dds (their plugins and peer processes are their dependencies) and the DDS leftover check, not
+# the e2e tests, tools or benchmarks. The fuzz replays (label fuzz) are not in it: CI runs their
+# corpora through the libFuzzer build, under ASan + UBSan too (scripts/fuzz.sh).
+if(VL_BUILD_TESTS)
+  get_property(vl_unit_and_dds GLOBAL PROPERTY VL_UNIT_AND_DDS_TEST_TARGETS)
+  add_custom_target(vl_unit_and_dds_tests)
+  add_dependencies(vl_unit_and_dds_tests ${vl_unit_and_dds} vl_shm_check)
+endif()

@@ -26,7 +26,8 @@ foreach(t closed_loop learning checkpoint security faults recording control repl
   # how fast a death is noticed.
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/e2e_${t}_lock.cmake)
   file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/e2e_${t}_lock.cmake
-       "set_tests_properties(\${e2e_${t}_tests_TESTS} PROPERTIES RESOURCE_LOCK e2e)\n")
+       "set_tests_properties(\${e2e_${t}_tests_TESTS} PROPERTIES RESOURCE_LOCK e2e "
+       "DEPENDS dds_shm_leftovers)\n")
   add_dependencies(e2e_${t}_tests orchestrator vl_tf_test_wrong_port_type vl_tf_test_c_echo_bad_abi
                    vl_test_rogue_participant)
   target_compile_definitions(e2e_${t}_tests PRIVATE
@@ -70,7 +71,8 @@ if(CycloneDDS_FOUND AND VL_IDLC)
                LABELS "e2e" TIMEOUT 420)
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/e2e_interop_lock.cmake)
   file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/e2e_interop_lock.cmake
-       "set_tests_properties(\${e2e_interop_tests_TESTS} PROPERTIES RESOURCE_LOCK e2e)\n")
+       "set_tests_properties(\${e2e_interop_tests_TESTS} PROPERTIES RESOURCE_LOCK e2e "
+       "DEPENDS dds_shm_leftovers)\n")
   add_dependencies(e2e_interop_tests orchestrator vl_cyclone_observer)
   target_compile_definitions(e2e_interop_tests PRIVATE
     VL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}" VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -84,7 +86,8 @@ add_test(NAME e2e_foreign_readers
                  -DCONFIG=${PROJECT_SOURCE_DIR}/configs/experiments/rvor.yaml
                  -DJS_SRC=${CMAKE_CURRENT_SOURCE_DIR}/js -DWORK=${CMAKE_CURRENT_BINARY_DIR}/js
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/js/run_foreign_readers.cmake)
-set_tests_properties(e2e_foreign_readers PROPERTIES LABELS "e2e" TIMEOUT 600 RESOURCE_LOCK e2e)
+set_tests_properties(e2e_foreign_readers PROPERTIES LABELS "e2e" TIMEOUT 600 RESOURCE_LOCK e2e
+                     DEPENDS dds_shm_leftovers)
 # The control test checks cmd_head against the head_twist formula of vorloop::tf.
 target_link_libraries(e2e_control_tests PRIVATE vorloop::tf)
 add_dependencies(e2e_control_tests vl_tf_test_eye_twist_rebuild)

@@ -9,6 +9,7 @@
 
 #include <thread>
 
+#include "common/transport/shm_cleanup.h"
 #include "tests/e2e/e2e_util.h"
 
 namespace vorloop::e2e {
@@ -29,6 +30,13 @@ void ExpectSameResults(const fs::path& a, const fs::path& b) {
   EXPECT_TRUE(ReadFile(a / "spikes.bin") == ReadFile(b / "spikes.bin")) << "spikes.bin differs";
 }
 
+/// Whether `pid` is a live (non-zombie) process.
+bool Alive(pid_t pid) {
+  const std::string stat = ReadFile(fs::path("/proc") / std::to_string(pid) / "stat");
+  const std::size_t close = stat.rfind(')');
+  return close != std::string::npos && close + 2 < stat.size() && stat[close + 2] != 'Z';
+}
+
 /// Starts a checkpointed run, waits for checkpoints/trial-30, kills the process `victim`
 /// ("orchestrator" itself, or one of its servers) with SIGKILL and waits for the orchestrator.
 void RunAndKillAfterTrial30(const fs::path& cfg, const fs::path& out,
@@ -42,6 +50,13 @@ void RunAndKillAfterTrial30(const fs::path& cfg, const fs::path& out,
     std::this_thread::sleep_for(5ms);
   ASSERT_TRUE(fs::exists(out / "checkpoints/trial-30/manifest.json"))
       << ReadFile(out.string() + ".log");
+  // A killed orchestrator cannot clean up its shared memory (it does so for a killed server): what
+  // it and its servers own now goes once they are all gone (shm_cleanup.h).
+  std::vector<pid_t> procs = ChildrenNamed(orch->pid(), "brain_server");
+  for (pid_t p : ChildrenNamed(orch->pid(), "body_server")) procs.push_back(p);
+  procs.push_back(orch->pid());
+  transport::ShmOwnerWatch shm;
+  for (pid_t p : procs) shm.Add(p);
   if (victim == "orchestrator") {
     ASSERT_EQ(::kill(orch->pid(), SIGKILL), 0);
   } else {
@@ -53,6 +68,11 @@ void RunAndKillAfterTrial30(const fs::path& cfg, const fs::path& out,
   ASSERT_TRUE(st.has_value()) << "the orchestrator hung";
   EXPECT_FALSE(st->ok()) << "the run must not complete after the kill";
   EXPECT_LT(CsvRows(out / "trials.csv"), 60) << "killed too late to test anything";
+  // The servers of a killed orchestrator are killed with it (PR_SET_PDEATHSIG).
+  for (pid_t p : procs) {
+    for (int i = 0; i < 2000 && Alive(p); ++i) std::this_thread::sleep_for(5ms);
+  }
+  shm.RemoveDead();
 }
 
 TEST(Checkpoint, KilledOrchestratorResumesBitIdenticalOverDds) {

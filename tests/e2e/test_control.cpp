@@ -20,6 +20,7 @@
 #include <thread>
 
 #include "common/sha256.h"
+#include "common/transport/shm_cleanup.h"
 #include "tests/e2e/e2e_util.h"
 #include "transfer_functions/vor_tfs.h"
 
@@ -289,6 +290,9 @@ TEST_F(Control, ServersOfAPausedRunWhoseOrchestratorStoppedRunningEndByThemselve
   std::vector<pid_t> servers = ChildrenNamed(run->pid(), "brain_server");
   for (pid_t p : ChildrenNamed(run->pid(), "body_server")) servers.push_back(p);
   ASSERT_EQ(servers.size(), 2u);
+  // The orchestrator is killed at the end: its shared memory goes after it (shm_cleanup.h).
+  transport::ShmOwnerWatch shm;
+  shm.Add(run->pid());
   run->Signal(SIGSTOP);
   const auto t0 = std::chrono::steady_clock::now();
   bool all_ended = false;
@@ -300,6 +304,7 @@ TEST_F(Control, ServersOfAPausedRunWhoseOrchestratorStoppedRunningEndByThemselve
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   run->Signal(SIGKILL);
   static_cast<void>(run->WaitFor(10s));
+  shm.RemoveDead();
   EXPECT_TRUE(all_ended) << "the servers of a stopped orchestrator still run after 15 s";
   // The backstop is 4 s, the peer lease 3 s: neither fires before 2.5 s.
   EXPECT_GT(waited, 2.5);

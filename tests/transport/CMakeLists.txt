@@ -36,17 +36,26 @@ if(VL_FASTDDS_CLI)
   add_test(NAME transport_shm_clean COMMAND ${VL_FASTDDS_CLI} shm clean)
   set_tests_properties(transport_shm_clean PROPERTIES FIXTURES_SETUP vl_dds_shm_clean
                        LABELS "slow;dds" TIMEOUT 30 RUN_SERIAL TRUE)
-  # The lockstep tests are discovered at test time (gtest_discover_tests writes their names into
-  # transport_lockstep_tests_TESTS); this include file runs after that and adds the fixture.
-  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake
-       "foreach(tests transport_lockstep_tests_TESTS transport_state_tests_TESTS)\n"
-       "  if(\${tests})\n"
-       "    set_tests_properties(\${\${tests}} PROPERTIES FIXTURES_REQUIRED vl_dds_shm_clean)\n"
-       "  endif()\n"
-       "endforeach()\n")
-  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
-               ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake)
 endif()
+# The lockstep tests are discovered at test time (gtest_discover_tests writes their names into
+# transport_lockstep_tests_TESTS); this include file runs after that and adds the fixtures: the
+# clean-up above, and the leftover check (tests/faults/CMakeLists.txt) for these and the netns
+# tests.
+set(vl_dds_fixtures vl_shm_leftovers)
+if(VL_FASTDDS_CLI)
+  list(APPEND vl_dds_fixtures vl_dds_shm_clean)
+endif()
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake
+     "foreach(tests transport_lockstep_tests_TESTS transport_state_tests_TESTS)\n"
+     "  if(\${tests})\n"
+     "    set_tests_properties(\${\${tests}} PROPERTIES FIXTURES_REQUIRED \"${vl_dds_fixtures}\")\n"
+     "  endif()\n"
+     "endforeach()\n"
+     "if(transport_netns_tests_TESTS)\n"
+     "  set_tests_properties(\${transport_netns_tests_TESTS} PROPERTIES FIXTURES_REQUIRED vl_shm_leftovers)\n"
+     "endif()\n")
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES
+             ${CMAKE_CURRENT_BINARY_DIR}/transport_dds_fixture.cmake)
 # The lockstep transport across three network namespaces (UDP with initial peers, no shared
 # memory): needs root and `ip netns`, skips otherwise.
 vl_add_gtest(transport_netns_tests

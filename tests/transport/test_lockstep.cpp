@@ -21,6 +21,7 @@
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 
 #include "common/transport/barrier.h"
+#include "common/transport/shm_cleanup.h"
 #include "common/transport/step_server.h"
 #include "common/transport/transport_config.h"
 
@@ -51,6 +52,11 @@ class LockstepTest : public ::testing::TestWithParam<std::string> {
   }
   void TearDown() override {
     participant_.reset();
+    // The peers are gone (killed by the test, or stopped by ChildProcess's destructor with
+    // SIGTERM, which they do not handle): what they left in /dev/shm goes (shm_cleanup.h)...
+    shm_watch_.RemoveDead();
+    // And the ports of this process's own domain that its writers re-created for a killed peer.
+    vt::RemoveDeadDomainPorts(cfg_.domain_id);
     if (HasFailure()) {
       for (const auto& e : fs::directory_iterator(run_dir_)) {
         std::cout << "---- " << e.path().filename().string() << ":\n" << ReadFile(e.path());
@@ -78,13 +84,16 @@ class LockstepTest : public ::testing::TestWithParam<std::string> {
     spec.args.insert(spec.args.end(), extra.begin(), extra.end());
     spec.stdout_file = run_dir_ / (name + "_" + mode + ".out");
     spec.stderr_file = run_dir_ / (name + "_" + mode + ".err");
-    return std::make_unique<vt::ChildProcess>(spec);
+    auto child = std::make_unique<vt::ChildProcess>(spec);
+    shm_watch_.Add(child->pid());
+    return child;
   }
 
   vt::TransportConfig cfg_;
   uint64_t run_id_{0};
   fs::path run_dir_;
   std::unique_ptr<vt::Participant> participant_;
+  vt::ShmOwnerWatch shm_watch_;  // the peers' files in /dev/shm
 };
 
 // The next result on `r` that is not the answer to a join probe: Barrier::WaitReady's probes are

@@ -156,5 +156,113 @@ TEST(ShmCleanup, RemovesTheLockFileOfADeadListenerWhosePortIsGone) {
   fs::remove_all(d);
 }
 
+TEST(ShmCleanup, DeadFilesAreThoseNobodyLocksOrMaps) {
+  const fs::path d = FreshDir();
+  // Dead: a segment and a port whose "_el" nobody holds, with the port's semaphore; a lock file
+  // and a semaphore whose segment or port is gone.
+  for (const char* n : {"fastrtps_00000000000000aa", "fastrtps_port7411", "fastrtps_port7412",
+                        "fastrtps_port7413", "fastrtps_00000000000000cc"}) {
+    Touch(d / n);
+    Touch(d / (std::string(n) + "_el"), 0);
+  }
+  Touch(d / "sem.fastrtps_port7411_mutex");
+  Touch(d / "fastrtps_00000000000000dd_el", 0);
+  Touch(d / "sem.fastrtps_port7999_mutex");
+  Touch(d / "not_fast_dds");
+  // Alive: port 7412's listener holds its "_el", port 7413 is mapped by a writer, and segment
+  // cc's "_el" is held by its owner.
+  const pid_t live = Holder({d / "fastrtps_port7412_el", d / "fastrtps_00000000000000cc_el"},
+                            {d / "fastrtps_port7413"});
+  ASSERT_GT(live, 0);
+  std::vector<std::string> dead;
+  for (const ShmFile& f : DeadShmFiles(d)) dead.push_back(f.name);
+  std::sort(dead.begin(), dead.end());
+  const std::vector<std::string> expected = {
+      "fastrtps_00000000000000aa",  "fastrtps_00000000000000aa_el", "fastrtps_00000000000000dd_el",
+      "fastrtps_port7411",          "fastrtps_port7411_el",         "sem.fastrtps_port7411_mutex",
+      "sem.fastrtps_port7999_mutex"};
+  EXPECT_EQ(dead, expected);
+  EXPECT_TRUE(fs::exists(d / "fastrtps_00000000000000aa")) << "DeadShmFiles removed a file";
+  Kill(live);
+  // Once the holder is gone, its files are dead too.
+  dead.clear();
+  for (const ShmFile& f : DeadShmFiles(d)) dead.push_back(f.name);
+  EXPECT_TRUE(Has(dead, "fastrtps_port7412"));
+  EXPECT_TRUE(Has(dead, "fastrtps_port7413"));
+  EXPECT_TRUE(Has(dead, "fastrtps_00000000000000cc_el"));
+  fs::remove_all(d);
+}
+
+TEST(ShmCleanup, OwnerWatchCleansUpAfterAProcessThatTookItsFilesAfterItWasAdded) {
+  const fs::path d = FreshDir();
+  for (const char* n : {"fastrtps_00000000000000aa", "fastrtps_port7411"}) {
+    Touch(d / n);
+    Touch(d / (std::string(n) + "_el"), 0);
+  }
+  Touch(d / "fastrtps_00000000000000bb");  // another's dead segment: never recorded
+  Touch(d / "fastrtps_00000000000000bb_el", 0);
+  ShmOwnerWatch watch(d, std::chrono::milliseconds(5));
+  // A process that takes its locks only after it was added (as a peer creates its participant
+  // after it started), lives a while and is killed.
+  // The paths are made before fork: the watch's thread may hold malloc's lock at the fork.
+  const std::string locks[] = {(d / "fastrtps_00000000000000aa_el").string(),
+                               (d / "fastrtps_port7411_el").string()};
+  int go[2];
+  ASSERT_EQ(::pipe(go), 0);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    char c = 0;
+    if (::read(go[0], &c, 1) != 1) ::_exit(1);
+    for (const std::string& p : locks) {
+      const int fd = ::open(p.c_str(), O_RDONLY);
+      if (fd < 0 || ::flock(fd, LOCK_EX | LOCK_NB) != 0) ::_exit(1);
+    }
+    for (;;) ::pause();
+  }
+  watch.Add(pid);
+  const char c = 1;
+  ASSERT_EQ(::write(go[1], &c, 1), 1);
+  for (int i = 0; i < 200 && OwnedShmFiles(pid, d).size() < 4; ++i) ::usleep(5000);
+  ASSERT_EQ(OwnedShmFiles(pid, d).size(), 4u);
+  ::usleep(50000);  // several polls of the watch
+  Kill(pid);
+  const std::vector<std::string> removed = watch.RemoveDead();
+  for (const char* n : {"fastrtps_00000000000000aa", "fastrtps_00000000000000aa_el",
+                        "fastrtps_port7411", "fastrtps_port7411_el"})
+    EXPECT_TRUE(Has(removed, n)) << n;
+  EXPECT_EQ(removed.size(), 4u);
+  EXPECT_TRUE(fs::exists(d / "fastrtps_00000000000000bb"));
+  ::close(go[0]);
+  ::close(go[1]);
+  fs::remove_all(d);
+}
+
+TEST(ShmCleanup, DeadPortsOfADomainGoAndLivePortsAndOtherDomainsStay) {
+  const fs::path d = FreshDir();
+  // Domain 5: ports 8650..8899. Dead: 8650 (no lock file at all: re-created by a writer) and
+  // 8660 (its "_el" unlocked). Alive: 8662 (listened on), 8663 (mapped by a writer). Domain 6's
+  // dead port 8900 and a segment are not ports of domain 5.
+  for (const char* n : {"fastrtps_port8650", "fastrtps_port8660", "fastrtps_port8662",
+                        "fastrtps_port8663", "fastrtps_port8900", "fastrtps_00000000000000aa"}) {
+    Touch(d / n);
+    Touch(d / ("sem." + std::string(n) + "_mutex"));
+  }
+  Touch(d / "fastrtps_port8660_el", 0);
+  Touch(d / "fastrtps_port8662_el", 0);
+  const pid_t live = Holder({d / "fastrtps_port8662_el"}, {d / "fastrtps_port8663"});
+  ASSERT_GT(live, 0);
+  std::vector<std::string> removed = RemoveDeadDomainPorts(5, d);
+  std::sort(removed.begin(), removed.end());
+  const std::vector<std::string> expected = {"fastrtps_port8650", "fastrtps_port8660",
+                                             "fastrtps_port8660_el", "sem.fastrtps_port8650_mutex",
+                                             "sem.fastrtps_port8660_mutex"};
+  EXPECT_EQ(removed, expected);
+  for (const char* n :
+       {"fastrtps_port8662", "fastrtps_port8663", "fastrtps_port8900", "fastrtps_00000000000000aa"})
+    EXPECT_TRUE(fs::exists(d / n)) << n;
+  Kill(live);
+  fs::remove_all(d);
+}
+
 }  // namespace
 }  // namespace vorloop::transport

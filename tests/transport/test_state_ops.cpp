@@ -35,6 +35,7 @@
 
 #include "common/transport/barrier.h"
 #include "common/transport/histogram.h"
+#include "common/transport/shm_cleanup.h"
 #include "common/transport/state_chunks.h"
 #include "common/transport/step_server.h"
 #include "common/transport/transport_config.h"
@@ -193,6 +194,11 @@ class StateOpsTest : public ::testing::TestWithParam<std::string> {
   }
   void TearDown() override {
     participant_.reset();
+    // The peers are gone (killed by the test, or stopped by ChildProcess's destructor with
+    // SIGTERM, which they do not handle): what they left in /dev/shm goes (shm_cleanup.h)...
+    shm_watch_.RemoveDead();
+    // And the ports of this process's own domain that its writers re-created for a killed peer.
+    vt::RemoveDeadDomainPorts(cfg_.domain_id);
     if (HasFailure()) {
       for (const auto& e : fs::directory_iterator(run_dir_)) {
         std::cout << "---- " << e.path().filename().string() << ":\n" << ReadFile(e.path());
@@ -219,7 +225,9 @@ class StateOpsTest : public ::testing::TestWithParam<std::string> {
     spec.args.insert(spec.args.end(), extra.begin(), extra.end());
     spec.stdout_file = run_dir_ / (name + ".out");
     spec.stderr_file = run_dir_ / (name + ".err");
-    return std::make_unique<vt::ChildProcess>(spec);
+    auto child = std::make_unique<vt::ChildProcess>(spec);
+    shm_watch_.Add(child->pid());
+    return child;
   }
 
   // Steps windows [from, to) and checks the counter against the model (which it advances).
@@ -240,6 +248,7 @@ class StateOpsTest : public ::testing::TestWithParam<std::string> {
   uint64_t run_id_{0};
   fs::path run_dir_;
   std::unique_ptr<vt::Participant> participant_;
+  vt::ShmOwnerWatch shm_watch_;  // the peers' files in /dev/shm
 };
 
 // Step 5 windows, save the state before window 5, load it into a fresh server, which then
