@@ -4,7 +4,10 @@
 #include <stdexcept>
 #include <utility>
 
+#include "body_server/body_config.h"
 #include "body_server/body_state_io.h"
+#include "body_server/urdf_model.h"
+#include "common/config.h"
 #include "common/sha256.h"
 
 namespace vorloop::body {
@@ -16,6 +19,22 @@ BodyService::BodyService(const std::filesystem::path& config,
   const UrdfModel urdf = ParseUrdfFile(cfg.urdf);
   // The hash covers both files: equal hashes mean the same plant and the same servos.
   config_sha256_ = Sha256OfString(Sha256OfFile(config) + Sha256OfFile(cfg.urdf));
+  Build(urdf, cfg);
+}
+
+BodyService::BodyService(std::string_view config_text, const std::string& config_name,
+                         std::string_view urdf_text, const std::string& urdf_name) {
+  const BodyConfig cfg = ReadBodyConfig(ConfigNode::LoadString(config_text, config_name));
+  const UrdfModel urdf = ParseUrdfString(urdf_text, urdf_name);
+  config_sha256_ = ConfigSha256(config_text, urdf_text);
+  Build(urdf, cfg);
+}
+
+std::string BodyService::ConfigSha256(std::string_view config_text, std::string_view urdf_text) {
+  return Sha256OfString(Sha256OfString(config_text) + Sha256OfString(urdf_text));
+}
+
+void BodyService::Build(const UrdfModel& urdf, const BodyConfig& cfg) {
   root_link_ = urdf.links.at(static_cast<std::size_t>(urdf.root_link)).name;
   plant_ = BodyPlant::Build(urdf, cfg);
   state_ = plant_->MakeInitialState();

@@ -25,6 +25,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "body_server/body_plant.h"
@@ -39,6 +40,15 @@ class BodyService {
   /// Throws ConfigError / UrdfError naming the file, line and element.
   explicit BodyService(const std::filesystem::path& config,
                        const std::filesystem::path& urdf_override = {});
+  /// The same from texts (an attached server gets them in the join handshake): the body config
+  /// and the URDF that its `urdf:` (or the participant's override) names; the names stand in for
+  /// the files in messages. The config's own `urdf:` is not read: no file of this host is opened.
+  /// Builds the same plant and reports the same config_sha256 as the files with these texts.
+  BodyService(std::string_view config_text, const std::string& config_name,
+              std::string_view urdf_text, const std::string& urdf_name);
+
+  /// config_sha256() of a service built from these texts.
+  static std::string ConfigSha256(std::string_view config_text, std::string_view urdf_text);
 
   /// Simulates window `window` (must be the next one) under `in`; fills `*out` except run_id and
   /// window. Returns STEP_OK, or STEP_HANDLER_FAILED with *detail naming the bad command.
@@ -67,6 +77,8 @@ class BodyService {
   const JointState& last_sample() const { return sample_; }
 
  private:
+  void Build(const UrdfModel& urdf, const BodyConfig& cfg);
+
   std::string config_sha256_;
   std::string root_link_;
   std::unique_ptr<BodyPlant> plant_;

@@ -8,18 +8,39 @@
 #include <nlohmann/json.hpp>
 
 #include "common/checked_io.h"
+#include "common/config.h"
 #include "common/sha256.h"
 #include "common/state/state_io.h"
 
 namespace vorloop::brain {
 
+namespace {
+// The hash covers the file and the effective seed: two runs with equal hashes build the same
+// network and draw the same Poisson streams.
+std::string SeededSha256(const std::string& text_sha256, uint64_t seed) {
+  return Sha256OfString(text_sha256 + " seed=" + std::to_string(seed));
+}
+}  // namespace
+
 BrainService::BrainService(const std::filesystem::path& config, std::optional<uint64_t> seed) {
-  NetworkSpec spec = LoadNetworkSpec(config);
+  Build(LoadNetworkSpec(config), seed, Sha256OfFile(config));
+}
+
+BrainService::BrainService(std::string_view config_text, const std::string& source_name,
+                           std::optional<uint64_t> seed) {
+  Build(ReadNetworkSpec(ConfigNode::LoadString(config_text, source_name)), seed,
+        Sha256OfString(config_text));
+}
+
+std::string BrainService::ConfigSha256(std::string_view config_text, uint64_t seed) {
+  return SeededSha256(Sha256OfString(config_text), seed);
+}
+
+void BrainService::Build(NetworkSpec spec, std::optional<uint64_t> seed,
+                         const std::string& text_sha256) {
   if (seed) spec.seed = *seed;
   spec_seed_ = spec.seed;
-  // The hash covers the file and the effective seed: two runs with equal hashes build the same
-  // network and draw the same Poisson streams.
-  config_sha256_ = Sha256OfString(Sha256OfFile(config) + " seed=" + std::to_string(spec.seed));
+  config_sha256_ = SeededSha256(text_sha256, spec.seed);
   network_ = std::make_unique<Network>(spec);
   network_->SetThreads(spec.threads);
   for (int p = 0; p < network_->num_populations(); ++p)

@@ -27,6 +27,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "brain_server/network.h"
@@ -39,6 +40,14 @@ class BrainService {
   /// Loads the network config (throws ConfigError with file:line:key) and builds the network;
   /// `seed` overrides the config's seed.
   BrainService(const std::filesystem::path& config, std::optional<uint64_t> seed);
+  /// The same from the config's text (an attached server gets it in the join handshake);
+  /// `source_name` stands in for the file name in messages. Builds the same network and reports
+  /// the same config_sha256 as the file with this text.
+  BrainService(std::string_view config_text, const std::string& source_name,
+               std::optional<uint64_t> seed);
+
+  /// config_sha256() of a service built from `config_text` with `seed`.
+  static std::string ConfigSha256(std::string_view config_text, uint64_t seed);
 
   /// Simulates window `window` (must equal the next window) of `duration_ns` (must equal
   /// window_ns()) with `in`; fills `*out` except run_id and window. Returns STEP_OK, or
@@ -73,6 +82,8 @@ class BrainService {
   /// Mean/min/max of every plastic projection's weights per half of its post population.
   /// Allocates (names); called once per trial at most.
   void AppendWeightStats(msg::BrainOutput* out) const;
+
+  void Build(NetworkSpec spec, std::optional<uint64_t> seed, const std::string& text_sha256);
 
   std::string config_sha256_;
   uint64_t spec_seed_{0};

@@ -1,6 +1,7 @@
 #include "common/server_args.h"
 
 #include <charconv>
+#include <utility>
 
 namespace vorloop {
 
@@ -14,6 +15,22 @@ bool ParseNumber(const std::string& s, T* v) {
 }  // namespace
 
 std::vector<std::string> ServerArgs::ToArgs() const {
+  if (attach) {
+    std::vector<std::string> a{"--serve",
+                               "--attach",
+                               "--name",
+                               name,
+                               "--domain",
+                               std::to_string(domain_id),
+                               "--profiles",
+                               profiles_xml.string(),
+                               "--participant-profile",
+                               participant_profile};
+    if (!security_dir.empty()) a.insert(a.end(), {"--security", security_dir.string()});
+    if (once) a.push_back("--once");
+    if (idle_timeout_s > 0) a.insert(a.end(), {"--idle-timeout-s", std::to_string(idle_timeout_s)});
+    return a;
+  }
   std::vector<std::string> a{"--serve",
                              "--name",
                              name,
@@ -40,8 +57,17 @@ std::vector<std::string> ServerArgs::ToArgs() const {
 std::string ParseServerArgs(const std::vector<std::string>& args, ServerArgs* out) {
   ServerArgs a;
   if (args.empty() || args[0] != "--serve") return "serve mode must start with --serve";
+  bool idle_given = false;
   for (std::size_t i = 1; i < args.size(); ++i) {
     const std::string& flag = args[i];
+    if (flag == "--attach") {
+      a.attach = true;
+      continue;
+    }
+    if (flag == "--once") {
+      a.once = true;
+      continue;
+    }
     if (i + 1 >= args.size()) return "flag " + flag + " needs a value";
     const std::string& v = args[++i];
     if (flag == "--name") {
@@ -71,6 +97,7 @@ std::string ParseServerArgs(const std::vector<std::string>& args, ServerArgs* ou
     } else if (flag == "--idle-timeout-s") {
       if (!ParseNumber(v, &a.idle_timeout_s) || a.idle_timeout_s < 1)
         return "--idle-timeout-s '" + v + "' is not a positive integer";
+      idle_given = true;
     } else if (flag == "--peer-lease-ms") {
       if (!ParseNumber(v, &a.peer_lease_ms) || a.peer_lease_ms < 1)
         return "--peer-lease-ms '" + v + "' is not a positive integer";
@@ -79,6 +106,23 @@ std::string ParseServerArgs(const std::vector<std::string>& args, ServerArgs* ou
     }
   }
   if (a.name.empty()) return "--name is required in serve mode";
+  if (a.attach) {
+    // Everything about the run comes in the join handshake, from the orchestrator's host.
+    for (const auto& [given, flag] :
+         {std::pair{!a.config.empty(), "--config"}, std::pair{a.seed.has_value(), "--seed"},
+          std::pair{!a.urdf.empty(), "--urdf"}, std::pair{!a.out_dir.empty(), "--out"},
+          std::pair{a.run_id != 0, "--run-id"},
+          std::pair{a.peer_lease_ms != 0, "--peer-lease-ms"}}) {
+      if (given)
+        return std::string(flag) +
+               " is not allowed with --attach (the orchestrator sends it in the join handshake)";
+    }
+    if (!idle_given) a.idle_timeout_s = 0;
+    if (a.profiles_xml.empty()) return "--profiles is required in serve mode";
+    *out = std::move(a);
+    return "";
+  }
+  if (a.once) return "--once needs --attach";
   if (a.config.empty()) return "--config is required in serve mode";
   if (a.profiles_xml.empty()) return "--profiles is required in serve mode";
   *out = std::move(a);
@@ -90,7 +134,13 @@ const char* ServerArgsUsage() {
          "          --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S]\n"
          "          [--peer-lease-ms MS] [--security DIR]\n"
          "      serve windows for an orchestrator over Fast DDS (normally started by\n"
-         "      `orchestrator run`, not by hand)\n";
+         "      `orchestrator run`, not by hand)\n"
+         "  --serve --attach --name NAME --domain D --profiles FILE --participant-profile P\n"
+         "          [--security DIR] [--once] [--idle-timeout-s S]\n"
+         "      wait in the lobby of domain D until an orchestrator whose config lists NAME with\n"
+         "      `launcher: attach` joins it, serve that run, then wait for the next one\n"
+         "      (--once: exit after one run; --idle-timeout-s: exit after S s without a join;\n"
+         "      SIGINT/SIGTERM: exit 0)\n";
 }
 
 }  // namespace vorloop

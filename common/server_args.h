@@ -6,6 +6,10 @@
 //   --serve --name NAME --run-id N --domain D --profiles FILE --participant-profile P
 //   --config FILE [--seed N] [--urdf FILE] [--out DIR] [--idle-timeout-s S]
 //   [--peer-lease-ms MS] [--security DIR]
+// or, for a server started by hand (or by the ssh launcher) that an orchestrator attaches to
+// (common/transport/lobby.h; the run id, config, seed and leases come in the join handshake):
+//   --serve --attach --name NAME --domain D --profiles FILE --participant-profile P
+//   [--security DIR] [--once] [--idle-timeout-s S]
 #pragma once
 
 #include <cstdint>
@@ -31,6 +35,10 @@ struct ServerArgs {
   /// How long a silent peer still counts as present (TransportConfig::peer_lease); 0 = the
   /// profiles' leases. The orchestrator passes its barrier timeout plus a margin.
   int64_t peer_lease_ms{0};
+  /// Attach mode: wait in the lobby for an orchestrator's join instead of serving `run_id`.
+  /// idle_timeout_s then bounds the wait in the lobby (0 there = wait for ever).
+  bool attach{false};
+  bool once{false};  // attach mode: exit after one run (the ssh launcher starts one per run)
 
   std::vector<std::string> ToArgs() const;
 };

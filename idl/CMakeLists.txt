@@ -27,6 +27,21 @@ endfunction()
 set(VL_MSGS_SOURCES)
 vl_fastddsgen(vorloop_msgs.idl vorloop)
 vl_fastddsgen(vorloop_control.idl vorloop)
+vl_fastddsgen(vorloop_attach.idl vorloop)
+
+# vorloop/idl_sha256.h: VL_IDL_SHA256, the hash of the IDL texts the servers speak (attach check).
+set(vl_idl_hashed ${CMAKE_CURRENT_SOURCE_DIR}/vorloop_msgs.idl ${CMAKE_CURRENT_SOURCE_DIR}/vorloop_control.idl
+    ${CMAKE_CURRENT_SOURCE_DIR}/vorloop_attach.idl)
+set(vl_idl_sha_h ${VL_MSGS_GEN_DIR}/vorloop/idl_sha256.h)
+add_custom_command(
+  OUTPUT ${vl_idl_sha_h}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${VL_MSGS_GEN_DIR}/vorloop
+  COMMAND ${CMAKE_COMMAND} -DOUT=${vl_idl_sha_h} "-DIDLS=${vl_idl_hashed}"
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/idl_sha256.cmake
+  DEPENDS ${vl_idl_hashed} ${CMAKE_CURRENT_SOURCE_DIR}/idl_sha256.cmake
+  COMMENT "SHA-256 of the IDL texts"
+  VERBATIM)
+set(VL_MSGS_SOURCES ${VL_MSGS_SOURCES} ${vl_idl_sha_h})
 # -typeros2 renames the registered DDS types to ROS 2's (sensor_msgs::msg::dds_::JointState_,
 # rosgraph_msgs::msg::dds_::Clock_); the C++ classes keep their plain names.
 vl_fastddsgen(ros2/ros2_msgs.idl ros2 -typeros2)

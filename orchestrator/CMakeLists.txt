@@ -5,6 +5,7 @@ add_library(vorloop_orchestrator STATIC
   trial_metrics.cpp
   experiment_config.cpp
   participants.cpp
+  attach.cpp
   tf_chain.cpp
   hot_swap.cpp
   control.cpp

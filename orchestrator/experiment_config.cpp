@@ -33,8 +33,30 @@ ParticipantSpec ReadParticipant(const ConfigNode& p, const fs::path& dir) {
     if (s.role != "body") p.Fail("urdf", "only a body participant has a URDF");
     s.urdf = RequireFile(p, "urdf", dir);
   }
-  p.ReadChoice("launcher", &s.launcher, {"local", "in-process"});
+  p.ReadChoice("launcher", &s.launcher, {"local", "in-process", "attach", "ssh"});
   if (p.Has("link")) p.ReadChoice("link", &s.link, {"dds", "in-process"});
+  const bool remote = s.launcher == "attach" || s.launcher == "ssh";
+  if (p.Has("host")) {
+    if (!remote) p.Fail("host", "only a participant with launcher attach or ssh has a host");
+    p.Read("host", &s.host);
+    if (s.host.empty() || s.host.find_first_of(" \t") != std::string::npos)
+      p.Fail("host", "'" + s.host + "' is not a host name (non-empty, no blank)");
+  }
+  if (s.launcher == "ssh" && s.host.empty())
+    p.Fail("host", "missing; launcher ssh needs the ssh destination (host name or address)");
+  if (p.Has("ssh")) {
+    if (s.launcher != "ssh") p.Fail("ssh", "only a participant with launcher ssh has ssh settings");
+    const ConfigNode n = p.Child("ssh");
+    s.ssh.where = n.file() + ":" + std::to_string(n.line());
+    n.Read("user", &s.ssh.user);
+    n.Read("port", &s.ssh.port, 1, 65535);
+    if (n.Has("identity_file")) s.ssh.identity_file = RequireFile(n, "identity_file", dir);
+    if (n.Has("known_hosts")) s.ssh.known_hosts = RequireFile(n, "known_hosts", dir);
+    n.Read("bin_dir", &s.ssh.bin_dir);
+    n.Read("profiles_xml", &s.ssh.profiles_xml);
+    n.Read("participant_profile", &s.ssh.participant_profile);
+    n.RequireAllKeysUsed();
+  }
   p.RequireAllKeysUsed();
   return s;
 }
@@ -85,7 +107,13 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
       t.Fail("mode",
              "was replaced by 'launcher: in-process' on each participant (or the "
              "--in-process flag)");
-    t.ReadChoice("participant_profile", &c.dds_profile, {"shm", "udp_loopback"});
+    // Any <participant> profile of profiles_xml: across hosts each host has its own (e.g. a UDP
+    // profile with its address and its peers); a name the file lacks is refused when the DDS
+    // participant is created, naming the file.
+    t.Read("participant_profile", &c.dds_profile);
+    if (c.dds_profile.empty() || c.dds_profile.find_first_of(" \t") != std::string::npos)
+      t.Fail("participant_profile",
+             "'" + c.dds_profile + "' is not a profile name (e.g. shm or udp_loopback)");
     std::string xml = "../dds/vorloop_profiles.xml";
     t.Read("profiles_xml", &xml);
     c.dds_profiles_xml = Resolve(dir, xml);

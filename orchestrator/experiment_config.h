@@ -23,16 +23,36 @@ struct PluginSpec {
   std::map<std::string, std::string> bind;
 };
 
+/// How the ssh launcher reaches a participant's host (launcher: ssh). Paths on the orchestrator's
+/// side are resolved against the config file's folder; bin_dir and profiles_xml are paths on the
+/// remote host and are taken as written.
+struct SshSpec {
+  std::string user;                     // "" = ssh's default (the current user or ~/.ssh/config)
+  int port{22};                         // 1..65535
+  std::filesystem::path identity_file;  // "" = ssh's default keys
+  std::filesystem::path known_hosts;    // "" = ssh's default
+  std::string bin_dir;                  // remote: where brain_server / body_server are
+  std::string profiles_xml;             // remote: the Fast DDS profiles the server loads
+  std::string participant_profile;      // "" = the run's transport.participant_profile
+  std::string where;                    // "file:line" of the ssh mapping
+};
+
 /// One participant of the run: a named engine with a role, its config, how its process comes to
 /// exist (launcher) and how window k's messages reach it (link).
 struct ParticipantSpec {
-  std::string name;               // unique in the run, e.g. "brain"; selects the DDS topics
-  std::string role;               // "brain" or "body" (orchestrator/roles.h)
-  std::filesystem::path config;   // the role's own config file
-  std::filesystem::path urdf;     // body only: optional override of the body config's URDF
-  std::string launcher{"local"};  // "local": a child process; "in-process": inside the orchestrator
-  std::string link;               // "dds" or "in-process" (default: follows the launcher)
-  std::string where;              // "file:line" of the entry, for messages
+  std::string name;              // unique in the run, e.g. "brain"; selects the DDS topics
+  std::string role;              // "brain" or "body" (orchestrator/roles.h)
+  std::filesystem::path config;  // the role's own config file
+  std::filesystem::path urdf;    // body only: optional override of the body config's URDF
+  /// "local": a child process; "in-process": inside the orchestrator; "attach": a server started
+  /// by hand (`--serve --attach`) found through the lobby (orchestrator/attach.h); "ssh": started
+  /// on `host` over OpenSSH, then attached.
+  std::string launcher{"local"};
+  std::string link;  // "dds" or "in-process" (default: follows the launcher)
+  /// attach: optional, the host name the server must report; ssh: the ssh destination (required).
+  std::string host;
+  SshSpec ssh;        // launcher ssh only
+  std::string where;  // "file:line" of the entry, for messages
 };
 
 struct ExperimentConfig {
@@ -49,7 +69,7 @@ struct ExperimentConfig {
 
   std::vector<ParticipantSpec> participants;
 
-  std::string dds_profile{"shm"};  // participant profile: shm | udp_loopback (docs/transport.md)
+  std::string dds_profile{"shm"};  // a <participant> profile of dds_profiles_xml (shm, ...)
   std::filesystem::path dds_profiles_xml;
   std::filesystem::path dds_security_dir;  // DDS-Security material (docs/security.md); "" = off
   int domain_id{-1};                       // -1: derived from the orchestrator's pid (1..101)

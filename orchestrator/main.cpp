@@ -261,6 +261,14 @@ int Run(const Invocation& inv, bool resume) {
   if (inv.domain) config.domain_id = *inv.domain;
   const bool any_dds = std::any_of(config.participants.begin(), config.participants.end(),
                                    [](const auto& p) { return p.link == "dds"; });
+  for (const auto& p : config.participants) {
+    if (p.launcher == "attach" && config.domain_id < 0) {
+      std::cerr << "error: " << p.where << ": participant '" << p.name
+                << "' (launcher attach): the servers wait on the DDS domain they were started "
+                   "with; name it with transport.domain_id or --domain\n";
+      return 2;
+    }
+  }
   if (any_dds && config.domain_id < 0) config.domain_id = vorloop::transport::DomainIdFromPid();
   fs::path out_dir = inv.out_dir;
   const bool explicit_dir = !out_dir.empty();

@@ -73,9 +73,20 @@ std::unique_ptr<body::BodyService> MakeService<BodyRole>(const ParticipantSpec& 
 template <class Role>
 std::unique_ptr<Link> MakeLink(const ParticipantSpec& spec, const LaunchOptions& o,
                                transport::Participant* dds, const ServerArgs& common,
-                               std::chrono::nanoseconds state_timeout) {
+                               std::chrono::nanoseconds state_timeout, const JoinOptions& join) {
   if (spec.link == "in-process")
     return std::make_unique<InProcessLink<Role>>(spec.name, MakeService<Role>(spec, o), o.out_dir);
+  if (spec.launcher == "attach") {
+    // The server runs already (started by hand): found in the lobby, joined, checked.
+    auto attached = std::make_unique<AttachedServer>(JoinAttached(spec, join));
+    return std::make_unique<DdsLink<Role>>(spec.name, *dds, o.run_id, nullptr, state_timeout,
+                                           std::move(attached), o.out_dir, o.append_logs);
+  }
+  if (spec.launcher == "ssh")
+    throw std::runtime_error(
+        "launcher ssh is not implemented yet (use attach and start the "
+        "server on host '" +
+        spec.host + "' by hand)");
   return std::make_unique<DdsLink<Role>>(
       spec.name, *dds, o.run_id, LaunchLocal(spec, Role::kExecutable, common, o), state_timeout);
 }
@@ -121,15 +132,24 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
   // A state transfer of a few MB takes milliseconds; the barrier timeout bounds it generously.
   const auto state_timeout =
       std::chrono::milliseconds(std::max<int64_t>(c.barrier_timeout_ms, 2000));
+  JoinOptions join;  // for attached servers: what a local one gets on its command line
+  join.participant = participant_.get();
+  join.domain_id = common.domain_id;
+  join.run_id = o.run_id;
+  join.seed = o.seed;
+  join.window_ns = c.window_ns;
+  join.peer_lease_ms = common.peer_lease_ms;
+  join.idle_timeout_s = common.idle_timeout_s;
+  join.timeout = std::chrono::milliseconds(c.startup_timeout_ms);
   for (const ParticipantSpec& spec : c.participants) {
     std::unique_ptr<Link> link;
     try {
       if (o.replace) link = o.replace(spec);
       if (link) {
       } else if (spec.role == "brain")
-        link = MakeLink<BrainRole>(spec, o, participant_.get(), common, state_timeout);
+        link = MakeLink<BrainRole>(spec, o, participant_.get(), common, state_timeout, join);
       else if (spec.role == "body")
-        link = MakeLink<BodyRole>(spec, o, participant_.get(), common, state_timeout);
+        link = MakeLink<BodyRole>(spec, o, participant_.get(), common, state_timeout, join);
       else
         throw std::runtime_error("unknown role '" + spec.role + "'");
     } catch (const std::exception& e) {
@@ -222,12 +242,19 @@ void LinkSet::Hold(uint64_t window) {
   if (barrier_) static_cast<void>(barrier_->Hold(window));  // a lost hold is repeated soon
 }
 
+std::string LinkSet::WithHost(const std::string& server, const std::string& detail) const {
+  Link* l = Find(server);
+  // A server on another host is named with that host: the user has to know where to look.
+  if (l == nullptr || l->process() != nullptr || l->server_link() == nullptr) return detail;
+  return detail + " (participant '" + server + "' on " + l->where() + ")";
+}
+
 LinkStepResult LinkSet::Step(uint64_t window) {
   LinkStepResult r;
   const auto t0 = Clock::now();
   if (barrier_) {  // 1. every server gets its input and starts computing
     const transport::BarrierResult sent = barrier_->Send(window);
-    if (!sent.ok) return {false, sent.server, sent.detail, {}, {}};
+    if (!sent.ok) return {false, sent.server, WithHost(sent.server, sent.detail), {}, {}};
   }
   std::chrono::nanoseconds local_compute{0};
   for (Link* l : local_) {  // 2. meanwhile, the in-process engines, one after the other
@@ -245,7 +272,7 @@ LinkStepResult LinkSet::Step(uint64_t window) {
   r.max_compute = local_compute;
   if (barrier_) {  // 3. the barrier: every server's reply for this window
     const transport::BarrierResult done = barrier_->Wait(window);
-    if (!done.ok) return {false, done.server, done.detail, {}, {}};
+    if (!done.ok) return {false, done.server, WithHost(done.server, done.detail), {}, {}};
     for (Link* l : view_)
       if (l->server_link() != nullptr) r.max_compute = std::max(r.max_compute, l->last_compute());
   }
@@ -279,6 +306,13 @@ std::string LinkSet::Stop(const std::string& reason) {
         report += l->name() + (confirmed ? "" : " (did not confirm the shutdown)") + ": " +
                   st->Describe() + "\n";
       server_killed_ = server_killed_ || st->signaled;
+    }
+    // An attached server that did not confirm the shutdown (cut off, dead) sends no files.
+    if (l->process() == nullptr && l->server_link() != nullptr &&
+        std::find(silent.begin(), silent.end(), l->name()) != silent.end()) {
+      report += l->name() + " on " + l->where() +
+                " did not confirm the shutdown: its final files (weights, log) are not here\n";
+      continue;
     }
     try {
       l->Finish();

@@ -2,6 +2,8 @@
 // k's messages go and come back), then stepped together.
 //
 //   launcher local      -> a child process (brain_server/body_server --serve) -> link dds
+//   launcher attach     -> a server started by hand (--serve --attach), found
+//                          in the lobby and joined (orchestrator/attach.h)    -> link dds
 //   launcher in-process -> the engine in this process                           -> link in-process
 //
 // LinkSet::Step(k) publishes the step of every DDS link, simulates the in-process links while the
@@ -106,6 +108,9 @@ class LinkSet {
   int domain_id() const { return domain_id_; }
 
  private:
+  /// `detail` of a failure of `server`, with the host of an attached server appended.
+  std::string WithHost(const std::string& server, const std::string& detail) const;
+
   std::vector<std::unique_ptr<Link>> links_;
   std::vector<Link*> view_;
   std::vector<Link*> local_;  // stepped in this thread

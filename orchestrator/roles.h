@@ -16,6 +16,7 @@
 #include "brain_server/brain_service.h"
 #include "common/state/service_state.h"
 #include "common/transport/barrier.h"
+#include "orchestrator/attach.h"
 #include "orchestrator/link.h"
 #include "transfer_functions/host/cdr_codec.h"
 #include "vorloop/vorloop_msgs.h"
@@ -177,18 +178,25 @@ inline void InProcessLink<BrainRole>::Finish() {
 template <>
 inline void InProcessLink<BodyRole>::Finish() {}
 
-/// A server (here a child process; later one on another host) over the lockstep protocol.
-/// Stepped by the LinkSet's barrier together with every other DDS link.
+/// A server over the lockstep protocol: a child process (launcher local) or a server that was
+/// attached (launcher attach/ssh; `attached` holds what it reported and receives its final files
+/// into `out_dir` in Finish()). Stepped by the LinkSet's barrier together with every other DDS
+/// link.
 template <class Role>
 class DdsLink final : public RoleLink<Role> {
  public:
   using Client = transport::ServerClient<typename Role::In, typename Role::Out>;
   DdsLink(std::string name, transport::Participant& participant, uint64_t run_id,
-          std::unique_ptr<transport::ChildProcess> process, std::chrono::nanoseconds state_timeout)
+          std::unique_ptr<transport::ChildProcess> process, std::chrono::nanoseconds state_timeout,
+          std::unique_ptr<AttachedServer> attached = nullptr, std::filesystem::path out_dir = {},
+          bool append_logs = false)
       : RoleLink<Role>(name),
         process_(std::move(process)),
         client_(std::make_unique<Client>(participant, name, run_id)),
-        state_timeout_(state_timeout) {
+        state_timeout_(state_timeout),
+        attached_(std::move(attached)),
+        out_dir_(std::move(out_dir)),
+        append_logs_(append_logs) {
     if (process_) client_->WatchProcess(process_.get());
   }
 
@@ -211,14 +219,26 @@ class DdsLink final : public RoleLink<Role> {
   }
   std::string config_sha256() const override { return client_->hello().config_sha256(); }
   std::string where() const override {
-    return process_ ? "local pid " + std::to_string(process_->pid()) : "attached";
+    if (process_) return "local pid " + std::to_string(process_->pid());
+    return attached_ ? attached_->Where() : "attached";
   }
   transport::ChildProcess* process() override { return process_.get(); }
+  /// An attached server's final files (weights, its log of the run) come back over DDS.
+  void Finish() override {
+    if (attached_ && !out_dir_.empty())
+      attached_->ReceiveFiles(out_dir_, append_logs_,
+                              std::chrono::duration_cast<std::chrono::milliseconds>(std::max(
+                                  state_timeout_, std::chrono::nanoseconds(10'000'000'000))));
+  }
+  AttachedServer* attached() { return attached_.get(); }
 
  private:
   std::unique_ptr<transport::ChildProcess> process_;
   std::unique_ptr<Client> client_;
   std::chrono::nanoseconds state_timeout_;
+  std::unique_ptr<AttachedServer> attached_;
+  std::filesystem::path out_dir_;
+  bool append_logs_{false};
 };
 
 }  // namespace vorloop::orchestrator

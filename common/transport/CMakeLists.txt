@@ -6,6 +6,7 @@ add_library(vorloop_transport STATIC
   dds.cpp
   security.cpp
   histogram.cpp
+  lobby.cpp
   step_server.cpp
   server_process.cpp
   shm_cleanup.cpp

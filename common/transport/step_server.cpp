@@ -48,6 +48,8 @@ const char* ToString(ServeEnd e) {
       return "idle timeout";
     case ServeEnd::kTransportError:
       return "transport error";
+    case ServeEnd::kStopRequested:
+      return "stop requested";
   }
   return "?";
 }
@@ -74,9 +76,11 @@ StepServerBase::StepServerBase(Participant& participant, StepServerOptions opts)
   hold_ = std::make_unique<ctl::RunHeld>();
   holds_->WakeOn(true, false);
   waitset_.attach_condition(holds_->condition());
+  waitset_.attach_condition(stop_);
 }
 
 StepServerBase::~StepServerBase() {
+  waitset_.detach_condition(stop_);
   waitset_.detach_condition(holds_->condition());
   waitset_.detach_condition(state_requests_->condition());
   waitset_.detach_condition(shutdown_->condition());
@@ -352,6 +356,13 @@ ServeResult StepServerBase::Serve() {
   };
 
   for (;;) {
+    if (stop_.get_trigger_value()) {
+      PublishHello(msg::SERVER_STOPPED, expected);
+      result.end = ServeEnd::kStopRequested;
+      result.detail = "server '" + opts_.server + "': stopped by a signal while expecting window " +
+                      std::to_string(expected);
+      return result;
+    }
     msg::Shutdown sd;
     while (shutdown_->Take(&sd)) {
       if (sd.run_id() != opts_.run_id) continue;

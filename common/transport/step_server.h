@@ -40,6 +40,8 @@
 #include <string>
 #include <vector>
 
+#include <fastdds/dds/core/condition/GuardCondition.hpp>
+
 #include "common/transport/dds.h"
 #include "common/transport/topics.h"
 #include "vorloop/version.h"
@@ -69,7 +71,7 @@ struct StepServerOptions {
   std::function<void(std::span<const uint8_t> bytes, uint64_t window)> load_state;
 };
 
-enum class ServeEnd { kShutdown, kOrchestratorLost, kIdleTimeout, kTransportError };
+enum class ServeEnd { kShutdown, kOrchestratorLost, kIdleTimeout, kTransportError, kStopRequested };
 const char* ToString(ServeEnd e);
 
 struct ServeResult {
@@ -85,6 +87,9 @@ class StepServerBase {
   /// Runs the server loop until Shutdown, loss of the orchestrator or the idle timeout.
   ServeResult Serve();
   const StepServerOptions& options() const { return opts_; }
+  /// Makes Serve() return (ServeEnd::kStopRequested) before it takes the next sample. Thread-safe:
+  /// the only member that another thread may call (an attached server's signal thread).
+  void RequestStop() { stop_.set_trigger_value(true); }
 
  protected:
   StepServerBase(Participant& participant, StepServerOptions opts);
@@ -139,6 +144,7 @@ class StepServerBase {
   std::unique_ptr<Writer<msg::ServerHello>> hello_;
   std::unique_ptr<Reader<msg::Shutdown>> shutdown_;
   dds::WaitSet waitset_;
+  dds::GuardCondition stop_;  // RequestStop()
   dds::StatusCondition* step_condition_{nullptr};
   msg::StepReply reply_;  // scratch, reused (its strings keep their capacity)
   bool result_matched_{false};

@@ -38,4 +38,42 @@ TEST(ServerArgs, BadValuesAreNamed) {
             "--config is required in serve mode");
 }
 
+TEST(ServerArgs, AttachModeRoundTripsAndRefusesWhatTheJoinSends) {
+  vorloop::ServerArgs a;
+  a.attach = true;
+  a.once = true;
+  a.name = "body";
+  a.domain_id = 9;
+  a.profiles_xml = "/x/p.xml";
+  a.participant_profile = "udp_ns";
+  a.idle_timeout_s = 30;
+  vorloop::ServerArgs b;
+  ASSERT_EQ(vorloop::ParseServerArgs(a.ToArgs(), &b), "");
+  EXPECT_TRUE(b.attach);
+  EXPECT_TRUE(b.once);
+  EXPECT_EQ(b.name, "body");
+  EXPECT_EQ(b.domain_id, 9);
+  EXPECT_EQ(b.participant_profile, "udp_ns");
+  EXPECT_EQ(b.idle_timeout_s, 30);
+  EXPECT_TRUE(b.config.empty());
+  // Without --idle-timeout-s an attached server waits in its lobby for ever (0).
+  ASSERT_EQ(
+      vorloop::ParseServerArgs({"--serve", "--attach", "--name", "b", "--profiles", "p.xml"}, &b),
+      "");
+  EXPECT_EQ(b.idle_timeout_s, 0);
+  EXPECT_FALSE(b.once);
+  EXPECT_EQ(
+      vorloop::ParseServerArgs(
+          {"--serve", "--attach", "--name", "b", "--profiles", "p", "--config", "c.yaml"}, &b),
+      "--config is not allowed with --attach (the orchestrator sends it in the join "
+      "handshake)");
+  EXPECT_EQ(vorloop::ParseServerArgs(
+                {"--serve", "--attach", "--name", "b", "--profiles", "p", "--run-id", "3"}, &b),
+            "--run-id is not allowed with --attach (the orchestrator sends it in the join "
+            "handshake)");
+  EXPECT_EQ(vorloop::ParseServerArgs(
+                {"--serve", "--name", "b", "--profiles", "p", "--config", "c.yaml", "--once"}, &b),
+            "--once needs --attach");
+}
+
 }  // namespace

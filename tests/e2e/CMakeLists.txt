@@ -12,10 +12,14 @@ add_executable(vl_test_rogue_participant rogue_participant.cpp)
 target_link_libraries(vl_test_rogue_participant PRIVATE vorloop::transport vorloop::build_flags
                                                         nlohmann_json::nlohmann_json)
 
-foreach(t closed_loop learning checkpoint security faults recording control replay)
+foreach(t closed_loop learning checkpoint security faults recording control replay attach
+          netns_attach)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
+  elseif(t STREQUAL "attach" OR t STREQUAL "netns_attach")
+    set(labels "e2e;dds")
+    set(timeout 300)
   else()
     set(labels "e2e")
     set(timeout 300)
@@ -35,6 +39,12 @@ foreach(t closed_loop learning checkpoint security faults recording control repl
     VL_WRONG_PORT_PLUGIN="$<TARGET_FILE:vl_tf_test_wrong_port_type>"
     VL_BAD_ABI_PLUGIN="$<TARGET_FILE:vl_tf_test_c_echo_bad_abi>")
 endforeach()
+
+# Issue 9 test 1 with the full 60 trials (the normal suite runs 10): label slow.
+add_test(NAME e2e_netns_attach_60_trials
+         COMMAND e2e_netns_attach_tests --gtest_filter=NetnsAttach.UdpAcrossThreeHostsEqualsTheLocalShmRun)
+set_tests_properties(e2e_netns_attach_60_trials PROPERTIES LABELS "e2e;dds;slow" TIMEOUT 900
+                     ENVIRONMENT VL_NETNS_TRIALS=60 RESOURCE_LOCK e2e)
 
 # The interop test's outside tool: a Cyclone DDS C program whose types Cyclone's idlc generates
 # from our IDL (the ROS 2 types renamed to ROS 2's DDS names, as rosidl does). Debian packages

@@ -141,6 +141,56 @@ TEST(ExperimentConfig, RefusesAMissingRoleAndBadNamesAndAUrdfOnABrain) {
   EXPECT_HAS(d.Refusal("participants: []\n"), "at least one participant");
 }
 
+TEST(ExperimentConfig, AttachAndSshParticipantsWithHostAndSshSettings) {
+  ConfigDir d;
+  WriteFile(d.dir / "id_test", "key\n");
+  const ExperimentConfig c = d.Load(
+      "participants:\n"
+      "  - {name: brain, role: brain, config: brain.yaml, launcher: attach, host: h1}\n"
+      "  - name: body\n"
+      "    role: body\n"
+      "    config: body.yaml\n"
+      "    launcher: ssh\n"
+      "    host: robot.lan\n"
+      "    ssh: {user: vl, port: 2222, identity_file: id_test, bin_dir: /opt/vl/bin,\n"
+      "          profiles_xml: /opt/vl/lan.xml, participant_profile: udp_lan}\n");
+  ASSERT_EQ(c.participants.size(), 2u);
+  EXPECT_EQ(c.participants[0].launcher, "attach");
+  EXPECT_EQ(c.participants[0].link, "dds");
+  EXPECT_EQ(c.participants[0].host, "h1");
+  const SshSpec& s = c.participants[1].ssh;
+  EXPECT_EQ(c.participants[1].host, "robot.lan");
+  EXPECT_EQ(s.user, "vl");
+  EXPECT_EQ(s.port, 2222);
+  EXPECT_EQ(s.identity_file, std::filesystem::weakly_canonical(d.dir / "id_test"));
+  EXPECT_TRUE(s.known_hosts.empty());
+  EXPECT_EQ(s.bin_dir, "/opt/vl/bin");  // a path on the remote host: as written
+  EXPECT_EQ(s.profiles_xml, "/opt/vl/lan.xml");
+  EXPECT_EQ(s.participant_profile, "udp_lan");
+  EXPECT_HAS(s.where, "exp.yaml:");
+
+  EXPECT_HAS(d.Refusal("participants:\n  - {name: b, role: body, config: body.yaml, "
+                       "launcher: ssh}\n"),
+             "launcher ssh needs the ssh destination");
+  EXPECT_HAS(d.Refusal("participants:\n  - {name: b, role: body, config: body.yaml, "
+                       "host: h1}\n"),
+             "only a participant with launcher attach or ssh has a host");
+  EXPECT_HAS(d.Refusal("participants:\n  - {name: b, role: body, config: body.yaml, "
+                       "launcher: attach, ssh: {user: x}}\n"),
+             "only a participant with launcher ssh has ssh settings");
+  const std::string m = d.Refusal(
+      "participants:\n  - {name: b, role: body, config: body.yaml, launcher: ssh, host: h,\n"
+      "      ssh: {port: 70000}}\n");
+  EXPECT_HAS(m, "exp.yaml:");
+  EXPECT_HAS(m, "ssh.port");
+  EXPECT_HAS(d.Refusal("participants:\n  - {name: b, role: body, config: body.yaml, "
+                       "launcher: ssh, host: h, ssh: {identity_file: nokey}}\n"),
+             "nokey");
+  EXPECT_HAS(d.Refusal("participants:\n  - {name: b, role: body, config: body.yaml, "
+                       "launcher: ssh, host: h, ssh: {usr: x}}\n"),
+             "usr");
+}
+
 TEST(ExperimentConfig, RefusesTheOldBrainAndBodySectionsSayingWhatReplacesThem) {
   ConfigDir d;
   for (const char* old : {"brain", "body"}) {

@@ -107,6 +107,8 @@ int ExitCode(vt::ServeEnd e) {
       return 4;
     case vt::ServeEnd::kTransportError:
       return 5;
+    case vt::ServeEnd::kStopRequested:
+      return 6;
   }
   return 1;
 }

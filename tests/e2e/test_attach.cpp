@@ -1,0 +1,211 @@
+// End-to-end tests of launcher `attach` on one host: brain_server and body_server started by hand
+// with --serve --attach (as a user would on other hosts), the real orchestrator binary joining
+// them through the lobby (docs/transport.md, "Running across hosts"). Same bits as a local run,
+// twice on the same servers; refusals name participant, host and mismatch.
+#include <gtest/gtest.h>
+
+#include <signal.h>
+
+#include <thread>
+
+#include "common/transport/lobby.h"
+#include "tests/e2e/e2e_util.h"
+
+namespace vorloop::e2e {
+namespace {
+
+using namespace std::chrono_literals;
+
+// A domain of this test process's own (the servers wait on it; tests of other processes use
+// other domains).
+int TestDomain() { return 120 + static_cast<int>(::getpid() % 60); }
+
+// rvor.yaml with `trials`, the participants attached (optionally with a `host:`), the domain set.
+fs::path AttachConfig(const fs::path& dir, const std::string& name, int trials, int domain,
+                      const std::string& brain_host = {}) {
+  const fs::path p = WriteExperimentConfig(dir, name,
+                                           {{"trials", std::to_string(trials)},
+                                            {"domain_id", std::to_string(domain)},
+                                            {"startup_timeout_ms", "8000"}});
+  std::string text = ReadFile(p);
+  const std::string from = "launcher: local}";
+  for (std::size_t pos = 0; (pos = text.find(from, pos)) != std::string::npos;)
+    text.replace(pos, from.size(), "launcher: attach}");
+  if (!brain_host.empty()) {
+    const std::string b = "{name: brain,";
+    text.replace(text.find(b), b.size(), "{name: brain, host: " + brain_host + ",");
+  }
+  std::ofstream(p) << text;
+  return p;
+}
+
+// A server in attach mode, started by hand; stderr into `log`.
+std::unique_ptr<transport::ChildProcess> StartAttached(
+    const std::string& role, const std::string& name, int domain, const fs::path& log,
+    std::vector<std::pair<std::string, std::string>> env = {}) {
+  transport::ChildSpec spec;
+  spec.executable = BinDir() / (role + "_server");
+  spec.args = {"--serve",
+               "--attach",
+               "--name",
+               name,
+               "--domain",
+               std::to_string(domain),
+               "--profiles",
+               (SourceDir() / "configs/dds/vorloop_profiles.xml").string(),
+               "--participant-profile",
+               "shm"};
+  spec.stdout_file = log.string() + ".stdout";
+  spec.stderr_file = log;
+  spec.env = std::move(env);
+  return std::make_unique<transport::ChildProcess>(spec);
+}
+
+// SIGTERM, then the exit status within 10 s.
+transport::ExitStatus Terminate(transport::ChildProcess& p) {
+  ::kill(p.pid(), SIGTERM);
+  if (auto st = p.WaitFor(10s)) return *st;
+  return p.Stop(1s);
+}
+
+void ExpectSameRun(const fs::path& a, const fs::path& b) {
+  const auto sa = ReadJson(a / "summary.json");
+  const auto sb = ReadJson(b / "summary.json");
+  EXPECT_EQ(sa["status"], "completed");
+  EXPECT_EQ(sb["status"], "completed");
+  EXPECT_EQ(sa["spike_raster_sha256"].get<std::string>().size(), 64u);
+  EXPECT_EQ(sa["spike_raster_sha256"], sb["spike_raster_sha256"]) << a << " vs " << b;
+  EXPECT_EQ(sa["windows"], sb["windows"]);
+  for (std::size_t i = 0; i < sa["participants"].size(); ++i)
+    EXPECT_EQ(sa["participants"][i]["config_sha256"], sb["participants"][i]["config_sha256"]);
+  EXPECT_EQ(ReadFile(a / "cycles.csv"), ReadFile(b / "cycles.csv"));
+  EXPECT_EQ(ReadFile(a / "trials.csv"), ReadFile(b / "trials.csv"));
+  // The brain's final weights: written by the local server into the run directory, sent back
+  // by the attached one.
+  ASSERT_TRUE(fs::exists(a / "weights.json"));
+  EXPECT_EQ(ReadFile(a / "weights.json"), ReadFile(b / "weights.json"));
+  for (const auto& e : fs::directory_iterator(a)) {
+    const std::string n = e.path().filename().string();
+    if (n.rfind("weights_", 0) == 0) {
+      EXPECT_EQ(ReadFile(e.path()), ReadFile(b / n)) << n;
+    }
+  }
+}
+
+TEST(Attach, HandStartedServersGiveTheLocalRunBitForBitTwiceInARow) {
+  const fs::path dir = FreshDir("attach_loopback");
+  const int domain = TestDomain();
+  const fs::path local = WriteExperimentConfig(dir, "local.yaml", {{"trials", "5"}});
+  const fs::path attach = AttachConfig(dir, "attach.yaml", 5, domain);
+  auto brain = StartAttached("brain", "brain", domain, dir / "brain_attached.log");
+  auto body = StartAttached("body", "body", domain, dir / "body_attached.log");
+
+  const OrchestratorRun ref = RunOrchestrator(local, dir / "local", {"--seed", "4"});
+  ASSERT_TRUE(ref.status.ok()) << ref.log;
+  const OrchestratorRun a1 = RunOrchestrator(attach, dir / "attach1", {"--seed", "4"}, 120s);
+  ASSERT_TRUE(a1.status.ok()) << a1.log << "\nbrain:\n"
+                              << ReadFile(dir / "brain_attached.log") << "\nbody:\n"
+                              << ReadFile(dir / "body_attached.log");
+  ExpectSameRun(dir / "local", dir / "attach1");
+  // The same servers serve the next run, from a fresh state.
+  const OrchestratorRun a2 = RunOrchestrator(attach, dir / "attach2", {"--seed", "4"}, 120s);
+  ASSERT_TRUE(a2.status.ok()) << a2.log << "\nbrain:\n" << ReadFile(dir / "brain_attached.log");
+  ExpectSameRun(dir / "local", dir / "attach2");
+
+  // Their logs of each run came back under the local file names.
+  const std::string log1 = ReadFile(dir / "attach1/brain_server.log");
+  EXPECT_NE(log1.find("joined run"), std::string::npos) << log1;
+  EXPECT_NE(log1.find("shutdown after 500 windows"), std::string::npos) << log1;
+  EXPECT_NE(ReadFile(dir / "attach2/body_server.log").find("shutdown after 500 windows"),
+            std::string::npos);
+  EXPECT_TRUE(fs::exists(dir / "attach1/body_server.stdout.log"));
+  // The summary says where the servers ran.
+  const auto s1 = ReadJson(dir / "attach1/summary.json");
+  for (const auto& p : s1["participants"])
+    EXPECT_NE(p["where"].get<std::string>().find("(attached)"), std::string::npos) << p.dump();
+
+  // Still serving after two runs; SIGTERM ends them cleanly.
+  EXPECT_FALSE(brain->WaitFor(0ms).has_value());
+  const transport::ExitStatus sb = Terminate(*brain);
+  const transport::ExitStatus sy = Terminate(*body);
+  EXPECT_TRUE(sb.ok()) << sb.Describe() << "\n" << ReadFile(dir / "brain_attached.log");
+  EXPECT_TRUE(sy.ok()) << sy.Describe() << "\n" << ReadFile(dir / "body_attached.log");
+  EXPECT_NE(ReadFile(dir / "brain_attached.log").find("back in the lobby after run"),
+            std::string::npos);
+}
+
+TEST(Attach, RefusalsNameParticipantHostAndMismatch) {
+  const fs::path dir = FreshDir("attach_refusals");
+  const int domain = TestDomain();
+  const std::string host = transport::HostName();
+
+  {  // nobody there: the message lists who was seen (only the body)
+    auto body = StartAttached("body", "body", domain, dir / "body0.log");
+    const fs::path cfg = AttachConfig(dir, "nobrain.yaml", 1, domain);
+    std::string text = ReadFile(cfg);
+    text.replace(text.find("startup_timeout_ms: 8000"), 24, "startup_timeout_ms: 3000");
+    std::ofstream(cfg) << text;
+    const auto t0 = std::chrono::steady_clock::now();
+    const OrchestratorRun r = RunOrchestrator(cfg, dir / "nobrain", {}, 60s);
+    const auto took = std::chrono::steady_clock::now() - t0;
+    EXPECT_FALSE(r.status.ok());
+    EXPECT_NE(r.log.find("no attached server 'brain'"), std::string::npos) << r.log;
+    EXPECT_NE(r.log.find("'body' (body) on host " + host), std::string::npos) << r.log;
+    EXPECT_LT(took, 20s);
+    EXPECT_TRUE(Terminate(*body).ok());
+  }
+
+  auto body = StartAttached("body", "body", domain, dir / "body.log");
+  {  // wrong expected host: the brain on this host is not the one the config asks for
+    auto brain = StartAttached("brain", "brain", domain, dir / "brain_host.log");
+    const fs::path cfg = AttachConfig(dir, "host.yaml", 1, domain, "no-such-host");
+    std::string text = ReadFile(cfg);
+    text.replace(text.find("startup_timeout_ms: 8000"), 24, "startup_timeout_ms: 3000");
+    std::ofstream(cfg) << text;
+    const OrchestratorRun r = RunOrchestrator(cfg, dir / "host", {}, 60s);
+    EXPECT_FALSE(r.status.ok());
+    EXPECT_NE(r.log.find("no attached server 'brain' on host no-such-host"), std::string::npos)
+        << r.log;
+    EXPECT_NE(r.log.find("'brain' (brain) on host " + host), std::string::npos) << r.log;
+    EXPECT_TRUE(Terminate(*brain).ok());
+  }
+  const fs::path cfg = AttachConfig(dir, "attach.yaml", 1, domain);
+  struct Hook {
+    std::string var, value, expected;
+  };
+  const std::vector<Hook> hooks = {
+      {"VL_TEST_FAKE_SOFTWARE_VERSION", "vorloop 0.0.1",
+       "software version vorloop 0.0.1 != orchestrator"},
+      {"VL_TEST_FAKE_IDL_SHA256", "00ff", "IDL SHA-256 00ff != orchestrator"},
+      {"VL_TEST_FAKE_CONFIG_SHA256", "abcd", "loaded config SHA-256 abcd != expected"}};
+  int i = 0;
+  for (const auto& [var, value, expected] : hooks) {
+    const std::string env = var + "=" + value;
+    auto brain = StartAttached("brain", "brain", domain,
+                               dir / ("brain" + std::to_string(i) + ".log"), {{var, value}});
+    const fs::path out = dir / ("mismatch" + std::to_string(i++));
+    const OrchestratorRun r = RunOrchestrator(cfg, out, {}, 60s);
+    EXPECT_FALSE(r.status.ok()) << env;
+    EXPECT_NE(r.log.find("server 'brain' on host " + host + ": " + expected), std::string::npos)
+        << env << "\n"
+        << r.log;
+    // The refused server went back to its lobby (the orchestrator sent it a Shutdown).
+    const auto deadline = std::chrono::steady_clock::now() + 10s;
+    std::string log;
+    while (std::chrono::steady_clock::now() < deadline &&
+           (log = ReadFile(dir / ("brain" + std::to_string(i - 1) + ".log")))
+                   .find("back in the lobby") == std::string::npos)
+      std::this_thread::sleep_for(100ms);
+    EXPECT_NE(log.find("back in the lobby"), std::string::npos) << log;
+    EXPECT_TRUE(Terminate(*brain).ok());
+  }
+  // The body served none of these runs to the end, and still serves: a good run works.
+  auto brain = StartAttached("brain", "brain", domain, dir / "brain_ok.log");
+  const OrchestratorRun ok = RunOrchestrator(cfg, dir / "ok", {}, 120s);
+  EXPECT_TRUE(ok.status.ok()) << ok.log << "\n" << ReadFile(dir / "body.log");
+  EXPECT_TRUE(Terminate(*brain).ok());
+  EXPECT_TRUE(Terminate(*body).ok());
+}
+
+}  // namespace
+}  // namespace vorloop::e2e
