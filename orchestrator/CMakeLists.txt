@@ -19,7 +19,8 @@ add_library(vorloop_orchestrator STATIC
   replay.cpp
   replay_publish.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/recording/idl_texts.cpp
-  closed_loop.cpp)
+  closed_loop.cpp
+  ssh_launcher.cpp)
 add_library(vorloop::orchestrator ALIAS vorloop_orchestrator)
 # The recording's schemas: the IDL texts of idl/, embedded at build time.
 set(vl_idl_texts ${CMAKE_CURRENT_BINARY_DIR}/recording/idl_texts.cpp)

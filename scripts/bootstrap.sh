@@ -13,6 +13,7 @@ packages=(
   python3 python3-matplotlib python3-numpy                 # the plotting tool (tools/plot_run.py)
   default-jre-headless                                     # fastddsgen runs on Java
   iproute2                                                 # network namespaces for DDS tests
+  openssh-server openssh-client                            # the ssh launcher and its test's sshd
   cyclonedds-dev cyclonedds-tools                          # Cyclone DDS + idlc: the interop test's observer
   nodejs                                                   # foreign readers of recordings (tests/e2e/js)
   clang                                                    # libFuzzer targets (scripts/fuzz.sh)

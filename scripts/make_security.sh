@@ -6,7 +6,7 @@
 # NAME:ROLE are the run's server participants (default: brain:brain body:body); the orchestrator
 # always gets an identity. Writes
 #   DIR/ca_cert.pem, DIR/ca_key.pem   the CA that signs identities, governance and permissions
-#   DIR/governance.xml + .smime       authentication required, every topic encrypted (AES-GCM)
+#   DIR/governance.xml + .smime       authentication required, every topic's data encrypted (AES-GCM)
 #   DIR/<name>/cert.pem, key.pem      the participant's identity (ECDSA P-256)
 #   DIR/<name>/permissions.xml + .smime
 #                                     what it may publish and subscribe (below)
@@ -89,6 +89,10 @@ sign() { # sign FILE.xml -> FILE.smime (-text is required for Fast DDS to verify
   openssl smime -sign -text -in "$1.xml" -out "$1.smime" -signer ca_cert.pem -inkey ca_key.pem
 }
 
+# Data protection ENCRYPT: every sample's payload of every topic is encrypted and authenticated
+# (AES-GCM) with its writer's key. Metadata (submessage) protection NONE: encrypting every DATA,
+# HEARTBEAT, ACKNACK and GAP as well cost 35-50 % of the 60-trial wall time over UDP (1-8 % without
+# it; docs/security.md, "Cost"); the submessage headers then travel in clear.
 cat >governance.xml <<'EOF'
 <?xml version="1.0" encoding="utf-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="omg_shared_ca_governance.xsd">
@@ -109,7 +113,7 @@ cat >governance.xml <<'EOF'
           <enable_liveliness_protection>true</enable_liveliness_protection>
           <enable_read_access_control>true</enable_read_access_control>
           <enable_write_access_control>true</enable_write_access_control>
-          <metadata_protection_kind>ENCRYPT</metadata_protection_kind>
+          <metadata_protection_kind>NONE</metadata_protection_kind>
           <data_protection_kind>ENCRYPT</data_protection_kind>
         </topic_rule>
       </topic_access_rules>

@@ -122,6 +122,48 @@
       </rtps>
     </participant>
 
+    <!-- Discovery Server instead of initial peers (docs/transport.md, "Discovery Server"): a
+         CLIENT sends its discovery data only to the server, which tells it of the other
+         clients; user data then flows directly between the participants. The server is Fast
+         DDS's own tool (Debian fastdds-tools), started before the run, e.g.
+           fastdds discovery -i 0 -l 127.0.0.1 -p 11811
+         The tool's server N has the GUID prefix 44.53.NN.5f.45.50.52.4f.53.49.4d.41 ("DS", the
+         id as one byte, "_EPROSIMA"): id 0 is the one below.
+         UDPv4 on 127.0.0.1 only, no multicast, no shared memory. For hosts on a network copy
+         it and put the server host's address into the RemoteServer locator and each host's
+         own address into the white list and the unicast locators. -->
+    <participant profile_name="udp_discovery_client">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <discoveryProtocol>CLIENT</discoveryProtocol>
+            <discoveryServersList>
+              <RemoteServer prefix="44.53.00.5f.45.50.52.4f.53.49.4d.41">
+                <metatrafficUnicastLocatorList>
+                  <locator><udpv4><address>127.0.0.1</address><port>11811</port></udpv4></locator>
+                </metatrafficUnicastLocatorList>
+              </RemoteServer>
+            </discoveryServersList>
+            <!-- how often a client that has not reached its server yet pings it (default
+                 450 ms): a run starts sooner when the server comes up after the client -->
+            <clientAnnouncementPeriod><sec>0</sec><nanosec>100000000</nanosec></clientAnnouncementPeriod>
+            <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
+            <leaseAnnouncement><sec>0</sec><nanosec>100000000</nanosec></leaseAnnouncement>
+          </discovery_config>
+          <metatrafficUnicastLocatorList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </metatrafficUnicastLocatorList>
+        </builtin>
+        <defaultUnicastLocatorList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </defaultUnicastLocatorList>
+        <userTransports>
+          <transport_id>vl_udp_loopback</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+
     <data_writer profile_name="vl_reliable">
       <topic>
         <!-- keep-last, not keep-all: a reliable reader that joins the run's partition but is no

@@ -129,6 +129,21 @@ class NetnsHosts {
     return Ip({"-n", ns(i), "link", "set", "e0", up ? "up" : "down"});
   }
 
+  /// `tc qdisc add dev e0 root netem delay DELAY` in host i's namespace: every packet the host
+  /// sends waits DELAY (e.g. "1ms"). "" on success, else tc's message (a kernel without
+  /// sch_netem says "Specified qdisc kind is unknown").
+  std::string AddNetemDelay(size_t i, const std::string& delay) const {
+    std::filesystem::path tc;
+    for (const char* p : {"/usr/sbin/tc", "/sbin/tc", "/usr/bin/tc"}) {
+      if (std::filesystem::exists(p)) tc = p;
+    }
+    if (tc.empty()) return "tc (iproute2) is not installed";
+    return RunTool(IpTool(),
+                   {"netns", "exec", ns(i), tc.string(), "qdisc", "add", "dev", "e0", "root",
+                    "netem", "delay", delay},
+                   dir_ / "tc.log");
+  }
+
   /// A child spec that runs `executable args` inside host i's namespace (`ip netns exec` execs
   /// it, so the child's pid is the program's own).
   vorloop::transport::ChildSpec InHost(size_t i, const std::filesystem::path& executable,
@@ -146,28 +161,69 @@ class NetnsHosts {
   /// lease announced every 100 ms. Returns the written file.
   std::filesystem::path WriteUdpProfiles(size_t i, const std::filesystem::path& base_xml,
                                          const std::string& profile = "udp_ns") const {
+    std::string initial;
+    for (size_t j = 0; j < size(); ++j) {
+      if (j != i) initial += Locator(addr(j));
+    }
+    return WriteProfiles(i, base_xml, profile, "",
+                         "<initialPeersList>" + initial + "</initialPeersList>",
+                         "profiles_" + addr(i) + ".xml");
+  }
+
+  /// The same for Fast DDS's Discovery Server: participant profile `profile` of host i is a
+  /// CLIENT of the server with id 0 (GUID prefix 44.53.00.5f.45.50.52.4f.53.49.4d.41, as
+  /// `fastdds discovery -i 0` uses) at server_addr:server_port, with no initial peers: the
+  /// hosts can find each other only through the server. Writes dir/profiles_ds_<addr>.xml.
+  std::filesystem::path WriteDiscoveryClientProfiles(size_t i,
+                                                     const std::filesystem::path& base_xml,
+                                                     const std::string& server_addr,
+                                                     int server_port,
+                                                     const std::string& profile = "udp_ds") const {
+    const std::string discovery =
+        "<discoveryProtocol>CLIENT</discoveryProtocol><discoveryServersList>"
+        "<RemoteServer prefix=\"44.53.00.5f.45.50.52.4f.53.49.4d.41\">"
+        "<metatrafficUnicastLocatorList><locator><udpv4><address>" +
+        server_addr + "</address><port>" + std::to_string(server_port) +
+        "</port></udpv4></locator></metatrafficUnicastLocatorList></RemoteServer>"
+        "</discoveryServersList>"
+        "<clientAnnouncementPeriod><sec>0</sec><nanosec>100000000</nanosec>"
+        "</clientAnnouncementPeriod>";
+    // No interface white list here: with one, Fast DDS 2.9 clients on different hosts never
+    // matched through the server (measured: READY timed out; without it they match at once).
+    // The unicast locators still keep all traffic on the host's own address.
+    return WriteProfiles(i, base_xml, profile, discovery, "", "profiles_ds_" + addr(i) + ".xml",
+                         false);
+  }
+
+ private:
+  static std::string Locator(const std::string& a) {
+    return "<locator><udpv4><address>" + a + "</address></udpv4></locator>";
+  }
+
+  // base_xml plus transport vl_udp_ns (white list = host i's address) and participant profile
+  // `profile` with `discovery` inside <discovery_config> and `peers` after the metatraffic
+  // locators; written to dir/file.
+  std::filesystem::path WriteProfiles(size_t i, const std::filesystem::path& base_xml,
+                                      const std::string& profile, const std::string& discovery,
+                                      const std::string& peers, const std::string& file,
+                                      bool white_list = true) const {
     std::string xml = ReadWholeFile(base_xml);
     const std::string& own = addr(i);
     const std::string transport =
         "<transport_descriptor><transport_id>vl_udp_ns</transport_id><type>UDPv4</type>"
         "<sendBufferSize>4194304</sendBufferSize><receiveBufferSize>4194304</receiveBufferSize>"
-        "<maxInitialPeersRange>4</maxInitialPeersRange><interfaceWhiteList><address>" +
-        own + "</address></interfaceWhiteList></transport_descriptor>\n";
-    const auto locator = [](const std::string& a) {
-      return "<locator><udpv4><address>" + a + "</address></udpv4></locator>";
-    };
-    std::string initial;
-    for (size_t j = 0; j < size(); ++j) {
-      if (j != i) initial += locator(addr(j));
-    }
+        "<maxInitialPeersRange>4</maxInitialPeersRange>" +
+        (white_list ? "<interfaceWhiteList><address>" + own + "</address></interfaceWhiteList>"
+                    : std::string()) +
+        "</transport_descriptor>\n";
     const std::string participant =
-        "<participant profile_name=\"" + profile +
-        "\"><rtps><builtin><discovery_config>"
+        "<participant profile_name=\"" + profile + "\"><rtps><builtin><discovery_config>" +
+        discovery +
         "<leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>"
         "<leaseAnnouncement><sec>0</sec><nanosec>100000000</nanosec></leaseAnnouncement>"
         "</discovery_config><metatrafficUnicastLocatorList>" +
-        locator(own) + "</metatrafficUnicastLocatorList><initialPeersList>" + initial +
-        "</initialPeersList></builtin><defaultUnicastLocatorList>" + locator(own) +
+        Locator(own) + "</metatrafficUnicastLocatorList>" + peers +
+        "</builtin><defaultUnicastLocatorList>" + Locator(own) +
         "</defaultUnicastLocatorList><userTransports><transport_id>vl_udp_ns</transport_id>"
         "</userTransports><useBuiltinTransports>false</useBuiltinTransports></rtps>"
         "</participant>\n";
@@ -177,12 +233,11 @@ class NetnsHosts {
     const auto p = xml.find("<participant ");
     if (p == std::string::npos) throw std::runtime_error("no <participant> in profiles");
     xml.insert(p, participant);
-    const std::filesystem::path out = dir_ / ("profiles_" + own + ".xml");
+    const std::filesystem::path out = dir_ / file;
     std::ofstream(out) << xml;
     return out;
   }
 
- private:
   std::filesystem::path dir_;
   std::string sw_;
   std::vector<std::string> hosts_, addrs_, created_;

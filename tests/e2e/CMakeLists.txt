@@ -12,7 +12,7 @@ add_executable(vl_test_rogue_participant rogue_participant.cpp)
 target_link_libraries(vl_test_rogue_participant PRIVATE vorloop::transport vorloop::build_flags
                                                         nlohmann_json::nlohmann_json)
 
-foreach(t closed_loop learning checkpoint security faults recording control replay)
+foreach(t closed_loop learning checkpoint security faults recording control replay discovery_server)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
@@ -102,3 +102,12 @@ file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/e2e_replay_slow.cmake
 set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/e2e_replay_slow.cmake)
 target_compile_definitions(e2e_replay_tests PRIVATE
   VL_EYE_VARIANT_PLUGIN="$<TARGET_FILE:vl_tf_test_eye_twist_variant>")
+
+# The ssh launcher against a real sshd in a network namespace (root, `ip netns`, Debian
+# openssh-server; skips otherwise) and the Discovery Server run (fastdds-tools).
+vl_add_gtest(e2e_ssh_launcher_tests SOURCES test_ssh_launcher.cpp
+             LIBS vorloop::transport vorloop::orchestrator LABELS "e2e" TIMEOUT 120)
+add_dependencies(e2e_ssh_launcher_tests brain_server transport_test_peer)
+target_compile_definitions(e2e_ssh_launcher_tests PRIVATE
+  VL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
+  VL_TEST_PEER="$<TARGET_FILE:transport_test_peer>")

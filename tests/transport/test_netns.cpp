@@ -66,9 +66,15 @@ class NetnsTest : public ::testing::Test {
   // transport_test_peer in host i's namespace.
   vt::ChildProcess* StartPeer(size_t host, const std::string& label,
                               std::vector<std::string> args) {
+    return StartPeerWith(host, label, "udp_ns", profiles_[host], std::move(args));
+  }
+
+  // The same with participant profile `profile` of `profiles`.
+  vt::ChildProcess* StartPeerWith(size_t host, const std::string& label, const std::string& profile,
+                                  const fs::path& profiles, std::vector<std::string> args) {
     std::vector<std::string> all = {
-        "--domain",   std::to_string(domain_),  "--profile", "udp_ns",
-        "--profiles", profiles_[host].string(), "--run-id",  std::to_string(run_id_)};
+        "--domain",   std::to_string(domain_), "--profile", profile,
+        "--profiles", profiles.string(),       "--run-id",  std::to_string(run_id_)};
     all.insert(all.end(), args.begin(), args.end());
     vt::ChildSpec spec = net_.InHost(host, VL_TEST_PEER, all);
     spec.stdout_file = dir_ / (label + ".out");
@@ -168,6 +174,86 @@ TEST_F(NetnsTest, CutLinkIsReportedByTheBarrierWithinTheTimeout) {
   const auto b = brain->WaitFor(15s);
   ASSERT_TRUE(b) << "the cut-off brain server did not end by itself";
   EXPECT_EQ(b->Describe(), "exited with code 3") << Output("brain");  // orchestrator lost
+}
+
+// Fast DDS's Discovery Server instead of initial peers: the server (`fast-discovery-server -i 0`,
+// what `fastdds discovery` runs) in the orchestrator's namespace h3, every peer a CLIENT of it
+// with no initial peers. Before the server starts nobody finds anybody (so discovery really goes
+// through it); after, the client joins both servers and steps 500 windows.
+TEST_F(NetnsTest, DiscoveryServerInTheOrchestratorsNamespaceJoinsTheHosts) {
+  const fs::path server_bin = "/usr/bin/fast-discovery-server";
+  if (!fs::exists(server_bin)) {
+    GTEST_SKIP() << server_bin.string() << " is missing (Debian package fastdds-tools)";
+  }
+  const int port = 11811;  // the tool's default; each namespace has ports of its own
+  std::vector<fs::path> ds;
+  for (size_t i = 0; i < net_.size(); ++i) {
+    ds.push_back(net_.WriteDiscoveryClientProfiles(i, VL_DDS_PROFILES_XML, net_.addr(2), port));
+  }
+  vt::ChildProcess* brain = StartPeerWith(
+      0, "brain", "udp_ds", ds[0],
+      {"--mode", "serve", "--role", "brain", "--name", "brain", "--idle-timeout-ms", "30000"});
+  vt::ChildProcess* body = StartPeerWith(
+      1, "body", "udp_ds", ds[1],
+      {"--mode", "serve", "--role", "body", "--name", "body", "--idle-timeout-ms", "30000"});
+  vt::ChildProcess* client =
+      StartPeerWith(2, "client", "udp_ds", ds[2],
+                    {"--mode", "client", "--name", "brain", "--body", "body", "--windows", "500"});
+  std::this_thread::sleep_for(2s);
+  ASSERT_EQ(Output("client").find("stepped"), std::string::npos)
+      << "the peers found each other without the discovery server: " << Output("client");
+  const auto t0 = Clock::now();
+  vt::ChildSpec spec =
+      net_.InHost(2, server_bin, {"-i", "0", "-l", net_.addr(2), "-p", std::to_string(port)});
+  spec.stdout_file = dir_ / "discovery_server.out";
+  spec.stderr_file = dir_ / "discovery_server.err";
+  procs_.push_back(std::make_unique<vt::ChildProcess>(spec));
+  vt::ChildProcess* server = procs_.back().get();
+  ASSERT_TRUE(WaitForOutput("client", "timings ", 60s)) << Output("client");
+  const std::string out = Output("client");
+  ASSERT_NE(out.find("stepped 500"), std::string::npos) << out;
+  EXPECT_FALSE(server->Poll()) << "the discovery server ended during the run";
+  std::cout << "through the discovery server: joined and stepped 500 windows "
+            << std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - t0).count()
+            << " ms after it started; round trip (us): median "
+            << MedianUs(out, "round_trip", "median_us") << ", p99 "
+            << MedianUs(out, "round_trip", "p99_us") << std::endl;
+  ASSERT_EQ(::kill(client->pid(), SIGKILL), 0);
+  const auto b = brain->WaitFor(15s);
+  const auto d = body->WaitFor(15s);
+  ASSERT_TRUE(b && d) << "a server outlived its orchestrator by 15 s";
+  EXPECT_EQ(b->Describe(), "exited with code 3") << Output("brain");
+  EXPECT_EQ(d->Describe(), "exited with code 3") << Output("body");
+  server->Signal(SIGINT);  // the tool ends cleanly on SIGINT (its shared-memory files too)
+  EXPECT_TRUE(server->WaitFor(5s)) << "the discovery server did not end on SIGINT";
+}
+
+// tc netem: 1 ms delay on every host's link (so 1 ms per hop, 2 ms per round trip). The barrier's
+// round trip must grow by at least that; the figures are printed for docs/. Skips where the
+// kernel has no sch_netem.
+TEST_F(NetnsTest, NetemDelayOfOneMillisecondPerHopShowsInTheRoundTrip) {
+  const std::string probe = net_.AddNetemDelay(0, "1ms");
+  if (!probe.empty()) {
+    GTEST_SKIP() << "tc netem is not available (the kernel lacks sch_netem?): " << probe;
+  }
+  ASSERT_EQ(net_.AddNetemDelay(1, "1ms"), "");
+  ASSERT_EQ(net_.AddNetemDelay(2, "1ms"), "");
+  vt::ChildProcess* brain = StartPeer(
+      0, "brain",
+      {"--mode", "serve", "--role", "brain", "--name", "brain", "--idle-timeout-ms", "30000"});
+  vt::ChildProcess* body = StartPeer(
+      1, "body",
+      {"--mode", "serve", "--role", "body", "--name", "body", "--idle-timeout-ms", "30000"});
+  vt::ChildProcess* client = StartPeer(
+      2, "client", {"--mode", "client", "--name", "brain", "--body", "body", "--windows", "300"});
+  ASSERT_TRUE(WaitForOutput("client", "timings ", 60s)) << Output("client");
+  const std::string out = Output("client");
+  const double median = MedianUs(out, "round_trip", "median_us");
+  std::cout << "round trip with 1 ms netem per hop (us): median " << median << ", p99 "
+            << MedianUs(out, "round_trip", "p99_us") << std::endl;
+  EXPECT_GE(median, 2000) << out;
+  ASSERT_EQ(::kill(client->pid(), SIGKILL), 0);
+  EXPECT_TRUE(brain->WaitFor(15s) && body->WaitFor(15s));
 }
 
 }  // namespace
