@@ -6,6 +6,7 @@
 #include <fstream>
 #include <optional>
 #include <stdexcept>
+#include <vector>
 
 #include "common/server_args.h"
 #include "common/transport/barrier.h"
@@ -24,6 +25,20 @@ std::string LastErrorLine(const std::filesystem::path& log) {
     if (line.find("error") != std::string::npos) found = line;
   if (found.size() > 400) found = found.substr(0, 400) + "...";
   return found;
+}
+
+// The last `n` lines of `log`, as "; last lines: a | b | c" ("" if the file is empty).
+std::string LastLines(const std::filesystem::path& log, size_t n) {
+  std::ifstream in(log);
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty()) continue;
+    lines.push_back(line.size() > 300 ? line.substr(0, 300) + "..." : line);
+    if (lines.size() > n) lines.erase(lines.begin());
+  }
+  std::string out;
+  for (const auto& l : lines) out += (out.empty() ? "; last lines: " : " | ") + l;
+  return out;
 }
 }  // namespace
 
@@ -56,6 +71,37 @@ std::unique_ptr<transport::ChildProcess> LaunchLocal(const ParticipantSpec& spec
   return std::make_unique<transport::ChildProcess>(child);
 }
 
+/// launcher: ssh. `brain_server --serve --attach --once ...` on spec.host over OpenSSH; its
+/// output goes to <name>_ssh.log in the run directory (the server's own log of the run comes
+/// back through the lobby as <name>_server.log).
+std::unique_ptr<SshLauncher> LaunchSsh(const ParticipantSpec& spec, const char* executable,
+                                       const ServerArgs& common, const LaunchOptions& o) {
+  ServerArgs args;
+  args.attach = true;
+  args.once = true;
+  args.name = spec.name;
+  args.domain_id = common.domain_id;
+  args.profiles_xml =
+      spec.ssh.profiles_xml.empty() ? common.profiles_xml.string() : spec.ssh.profiles_xml;
+  args.participant_profile = spec.ssh.participant_profile.empty() ? common.participant_profile
+                                                                  : spec.ssh.participant_profile;
+  args.security_dir = common.security_dir;
+  args.idle_timeout_s = common.idle_timeout_s;
+  SshLaunchSpec ssh;
+  ssh.target.host = spec.host;
+  ssh.target.user = spec.ssh.user;
+  ssh.target.port = spec.ssh.port;
+  ssh.target.identity_file = spec.ssh.identity_file;
+  ssh.target.known_hosts = spec.ssh.known_hosts;
+  const std::filesystem::path bin =
+      spec.ssh.bin_dir.empty() ? o.bin_dir : std::filesystem::path(spec.ssh.bin_dir);
+  ssh.remote_argv = args.ToArgs();
+  ssh.remote_argv.insert(ssh.remote_argv.begin(), (bin / executable).string());
+  ssh.log_file = o.out_dir / (spec.name + "_ssh.log");
+  ssh.append_log = o.append_logs;
+  return std::make_unique<SshLauncher>(ssh);
+}
+
 template <class Role>
 std::unique_ptr<typename Role::Service> MakeService(const ParticipantSpec& spec,
                                                     const LaunchOptions& o);
@@ -82,11 +128,26 @@ std::unique_ptr<Link> MakeLink(const ParticipantSpec& spec, const LaunchOptions&
     return std::make_unique<DdsLink<Role>>(spec.name, *dds, o.run_id, nullptr, state_timeout,
                                            std::move(attached), o.out_dir, o.append_logs);
   }
-  if (spec.launcher == "ssh")
-    throw std::runtime_error(
-        "launcher ssh is not implemented yet (use attach and start the "
-        "server on host '" +
-        spec.host + "' by hand)");
+  if (spec.launcher == "ssh") {
+    // Started on its host for this run only (--once), then joined like an attached server. The
+    // ssh destination is an address as often as a name, so it is not checked against the host
+    // name the server reports (the message shows both).
+    auto ssh = LaunchSsh(spec, Role::kExecutable, common, o);
+    ParticipantSpec found = spec;
+    found.host.clear();
+    std::unique_ptr<AttachedServer> attached;
+    try {
+      attached = std::make_unique<AttachedServer>(JoinAttached(found, join));
+    } catch (const std::exception& e) {
+      // ssh failing (host key, key, connection, a missing binary) is the likelier cause: say so.
+      if (const auto st = ssh->Poll())
+        throw std::runtime_error(ssh->Describe(*st) + LastLines(ssh->log_file(), 3));
+      throw;
+    }
+    return std::make_unique<DdsLink<Role>>(spec.name, *dds, o.run_id, nullptr, state_timeout,
+                                           std::move(attached), o.out_dir, o.append_logs,
+                                           std::move(ssh));
+  }
   return std::make_unique<DdsLink<Role>>(
       spec.name, *dds, o.run_id, LaunchLocal(spec, Role::kExecutable, common, o), state_timeout);
 }

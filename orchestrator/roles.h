@@ -18,6 +18,7 @@
 #include "common/transport/barrier.h"
 #include "orchestrator/attach.h"
 #include "orchestrator/link.h"
+#include "orchestrator/ssh_launcher.h"
 #include "transfer_functions/host/cdr_codec.h"
 #include "vorloop/vorloop_msgs.h"
 
@@ -189,15 +190,19 @@ class DdsLink final : public RoleLink<Role> {
   DdsLink(std::string name, transport::Participant& participant, uint64_t run_id,
           std::unique_ptr<transport::ChildProcess> process, std::chrono::nanoseconds state_timeout,
           std::unique_ptr<AttachedServer> attached = nullptr, std::filesystem::path out_dir = {},
-          bool append_logs = false)
+          bool append_logs = false, std::unique_ptr<SshLauncher> ssh = nullptr)
       : RoleLink<Role>(name),
         process_(std::move(process)),
         client_(std::make_unique<Client>(participant, name, run_id)),
         state_timeout_(state_timeout),
         attached_(std::move(attached)),
         out_dir_(std::move(out_dir)),
-        append_logs_(append_logs) {
+        append_logs_(append_logs),
+        ssh_(std::move(ssh)) {
     if (process_) client_->WatchProcess(process_.get());
+    // The local ssh client lives as long as the remote server (ssh_launcher.h): its exit is
+    // reported at once, like a local server's.
+    if (ssh_) client_->WatchProcess(&ssh_->process());
   }
 
   typename Role::In& input() override { return client_->next_input(); }
@@ -220,7 +225,8 @@ class DdsLink final : public RoleLink<Role> {
   std::string config_sha256() const override { return client_->hello().config_sha256(); }
   std::string where() const override {
     if (process_) return "local pid " + std::to_string(process_->pid());
-    return attached_ ? attached_->Where() : "attached";
+    const std::string where = attached_ ? attached_->Where() : "attached";
+    return ssh_ ? where + " via ssh to " + ssh_->host() : where;
   }
   transport::ChildProcess* process() override { return process_.get(); }
   /// An attached server's final files (weights, its log of the run) come back over DDS.
@@ -239,6 +245,9 @@ class DdsLink final : public RoleLink<Role> {
   std::unique_ptr<AttachedServer> attached_;
   std::filesystem::path out_dir_;
   bool append_logs_{false};
+  /// launcher ssh: the ssh session that runs the server (`--once`); declared last, so that the
+  /// session ends (the remote server is stopped if it still runs) after the DDS client is gone.
+  std::unique_ptr<SshLauncher> ssh_;
 };
 
 }  // namespace vorloop::orchestrator

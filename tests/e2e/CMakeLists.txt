@@ -13,11 +13,11 @@ target_link_libraries(vl_test_rogue_participant PRIVATE vorloop::transport vorlo
                                                         nlohmann_json::nlohmann_json)
 
 foreach(t closed_loop learning checkpoint security faults recording control replay attach
-          netns_attach discovery_server)
+          netns_attach netns_ssh discovery_server)
   if(t STREQUAL "learning")
     set(labels "e2e;slow")
     set(timeout 900)
-  elseif(t STREQUAL "attach" OR t STREQUAL "netns_attach")
+  elseif(t STREQUAL "attach" OR t STREQUAL "netns_attach" OR t STREQUAL "netns_ssh")
     set(labels "e2e;dds")
     set(timeout 300)
   else()
