@@ -270,10 +270,15 @@ TEST(Interop, FrozenObserverNeitherAbortsNorSlowsTheRun) {
             << " % vs the slower); the observer used " << observer_cpu_s << " s of CPU\n";
   // The freeze was inside the run (the observer was stopped 1.5 s after the start, 2 s long).
   EXPECT_GT(wall, 3.5);
-  EXPECT_LE(wall, base * 1.05) << "the frozen observer slowed the run";
-  // Before the fix the body's write blocked for 1 s (max_blocking_time) at each full history.
+  // The precise check: no window waited for the observer. Before the fix the body's write
+  // blocked for 1 s (max_blocking_time) at each full history.
   const double max_step_us = s1["stage_us"]["step_round_trip"]["max_us"];
   EXPECT_LT(max_step_us, 500'000.0) << "a window waited for the frozen observer";
+  // The wall time only guards against a gross slow-down: on this shared 2-core machine two runs
+  // without an observer differed by 44 % (10.7 vs 15.4 s, CI rehearsal under CPU steal), and the
+  // observer's own CPU (1.6 s) competes with the run's three processes. One blocked write per
+  // history (1 s each, the defect) would add tens of seconds.
+  EXPECT_LE(wall, base * 1.5) << "the frozen observer slowed the run";
 }
 
 }  // namespace
