@@ -10,4 +10,6 @@ shift || true
 # Stale Fast DDS shared-memory segments of crashed processes can disturb DDS tests (docs/build.md).
 command -v fastdds >/dev/null 2>&1 && fastdds shm clean >/dev/null 2>&1 || true
 cd "$build"
-ctest --output-on-failure --label-exclude 'bench|open-defect' -j"$(nproc)" "$@"
+# ctest keeps only one --label-exclude, so more labels to leave out come in VL_TEST_EXCLUDE.
+ctest --output-on-failure --label-exclude "bench|open-defect${VL_TEST_EXCLUDE:+|$VL_TEST_EXCLUDE}" \
+  -j"$(nproc)" "$@"
