@@ -16,11 +16,27 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "common/transport/child_process.h"
 #include "tests/common/netns_hosts.h"
 
 namespace vorloop::testing {
+
+/// Processes whose command line contains `marker` (every namespace of the tests shares our pid
+/// namespace), for checks that nothing of a run is left behind.
+inline std::vector<pid_t> ProcessesWith(const std::string& marker) {
+  std::vector<pid_t> out;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator("/proc", ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::string cmdline = ReadWholeFile(e.path() / "cmdline");
+    for (char& c : cmdline) c = c == '\0' ? ' ' : c;
+    if (cmdline.find(marker) != std::string::npos) out.push_back(std::stoi(name));
+  }
+  return out;
+}
 
 inline constexpr const char* kSshd = "/usr/sbin/sshd";
 inline constexpr const char* kSshKeygen = "/usr/bin/ssh-keygen";

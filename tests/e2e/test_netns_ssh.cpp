@@ -22,21 +22,8 @@ namespace {
 
 using namespace std::chrono_literals;
 using vorloop::testing::NetnsHosts;
+using vorloop::testing::ProcessesWith;
 using vorloop::testing::SshdInHost;
-
-// Processes whose command line contains `marker` (all namespaces share our pid namespace).
-std::vector<pid_t> ProcessesWith(const std::string& marker) {
-  std::vector<pid_t> out;
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator("/proc", ec)) {
-    const std::string name = e.path().filename().string();
-    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
-    std::string cmdline = ReadFile(e.path() / "cmdline");
-    for (char& c : cmdline) c = c == '\0' ? ' ' : c;
-    if (cmdline.find(marker) != std::string::npos) out.push_back(std::stoi(name));
-  }
-  return out;
-}
 
 // Trials per run: 3 in CI (each run is three processes on a 2-core machine); the 60 with
 // VL_NETNS_TRIALS=60.

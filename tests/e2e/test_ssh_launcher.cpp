@@ -28,24 +28,11 @@ using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 using vorloop::testing::InNetns;
 using vorloop::testing::NetnsHosts;
+using vorloop::testing::ProcessesWith;
 using vorloop::testing::ReadWholeFile;
 using vorloop::testing::SshdInHost;
 
 namespace {
-
-// Processes (any namespace: they share our pid namespace) whose command line contains `marker`.
-std::vector<pid_t> ProcessesWith(const std::string& marker) {
-  std::vector<pid_t> out;
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator("/proc", ec)) {
-    const std::string name = e.path().filename().string();
-    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
-    std::string cmdline = ReadWholeFile(e.path() / "cmdline");
-    for (char& c : cmdline) c = c == '\0' ? ' ' : c;
-    if (cmdline.find(marker) != std::string::npos) out.push_back(std::stoi(name));
-  }
-  return out;
-}
 
 // Waits until no process has `marker` in its command line; false after `timeout`.
 bool GoneWithin(const std::string& marker, std::chrono::nanoseconds timeout) {
