@@ -468,6 +468,9 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       summary["replay"] = std::string("unavailable: ") + e.what();
     }
   }
+  if (controller)
+    controller->RefuseLoadingSwaps(summary["status"].get<std::string>(),
+                                   static_cast<uint64_t>(outcome.windows_done));
   if (tf_chain) {
     nlohmann::json swaps = nlohmann::json::array();
     for (const SwapRecord& r : tf_chain->swaps())
@@ -477,6 +480,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
                        {"sha256", r.sha256},
                        {"result", r.ok ? "swapped" : "refused"},
                        {"detail", r.reason},
+                       {"load_ms", r.load_ms},
                        {"prepare_ms", r.prepare_ms},
                        {"first_step_ms", r.first_step_ms},
                        {"apply_ms", r.apply_ms}});

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <future>
 #include <map>
 #include <random>
 
@@ -110,6 +111,14 @@ struct RunController::Impl {
     Clock::time_point received;
   };
   std::vector<PendingSwap> pending;
+  // Swaps whose plugin a loader thread is loading (file check, hash, dlopen, create: up to
+  // hundreds of ms on a busy disk, which must not stall the loop); adopted by Collect at the
+  // first barrier after they are done.
+  struct Loading {
+    std::unique_ptr<TfChain::SwapLoad> load;
+    std::future<void> done;  // declared after `load`: destroyed, i.e. waited for, first
+  };
+  std::vector<Loading> loading;
 
   struct Watched {
     std::filesystem::path file;
@@ -221,7 +230,7 @@ struct RunController::Impl {
                       "control request " + std::to_string(q.request_id())};
         if (q.has_params()) s.params_yaml = q.params_yaml();
         // OnSwap replies: now if refused or decided now (paused), else after its first step.
-        if (tfs.RequestSwap(s, k) && Held()) static_cast<void>(tfs.DecideSwapNow(s.tf, o.run_id));
+        StartSwap(s, k);
         return;
       }
     } else {
@@ -279,8 +288,43 @@ struct RunController::Impl {
       w.known = st;  // unchanged for one period: a finished rebuild (or a broken one: not retried)
       w.candidate.reset();
       pending.push_back({0, tfs.names()[i], now});
-      if (tfs.RequestSwap({tfs.names()[i], file, std::nullopt, "--watch-plugins"}, k) && Held())
-        static_cast<void>(tfs.DecideSwapNow(tfs.names()[i], o.run_id));
+      StartSwap({tfs.names()[i], file, std::nullopt, "--watch-plugins"}, k);
+    }
+  }
+
+  /// Begins a swap and hands its loading to a loader thread (inline if no thread can be made).
+  void StartSwap(const SwapRequest& s, uint64_t k) {
+    std::optional<TfChain::SwapLoad> begun = tfs.BeginSwap(s, k);
+    if (!begun) return;  // refused at once: OnSwap has replied
+    auto load = std::make_unique<TfChain::SwapLoad>(std::move(*begun));
+    TfChain::SwapLoad* raw = load.get();
+    std::future<void> done;
+    try {
+      done = std::async(std::launch::async, [raw] { TfChain::Load(*raw); });
+    } catch (const std::system_error&) {
+      TfChain::Load(*raw);
+      std::promise<void> loaded;
+      loaded.set_value();
+      done = loaded.get_future();
+    }
+    loading.push_back({std::move(load), std::move(done)});
+    Collect(k);
+  }
+
+  /// Adopts the swaps whose loading is done: pending for window k, or refused (OnSwap replies);
+  /// a swap adopted while the loop holds before window k is decided now by its trial step.
+  void Collect(uint64_t k) {
+    for (std::size_t i = 0; i < loading.size();) {
+      if (loading[i].done.wait_for(std::chrono::seconds(0)) != std::future_status::ready) {
+        ++i;
+        continue;
+      }
+      loading[i].done.get();
+      TfChain::SwapLoad s = std::move(*loading[i].load);
+      loading.erase(loading.begin() + static_cast<std::ptrdiff_t>(i));
+      const std::string tf = s.record.tf;
+      if (tfs.AdoptSwap(std::move(s), k) && Held())
+        static_cast<void>(tfs.DecideSwapNow(tf, o.run_id));
     }
   }
 };
@@ -299,6 +343,7 @@ bool RunController::BeforeWindow(uint64_t k) {
   m.window = k;
   m.Poll(k);
   m.Watch(k);
+  m.Collect(k);
   bool held = was_held;
   Clock::time_point last_hold{};
   while (m.paused && m.steps_left == 0 && !m.stop) {
@@ -309,11 +354,14 @@ bool RunController::BeforeWindow(uint64_t k) {
       m.o.hold(k);
       last_hold = Clock::now();
     }
-    if (m.requests && m.requests->WaitTake(&m.request, std::chrono::milliseconds(50)))
+    // A swap loading while paused is adopted within 5 ms of being loaded.
+    const auto wait = std::chrono::milliseconds(m.loading.empty() ? 50 : 5);
+    if (m.requests && m.requests->WaitTake(&m.request, wait))
       m.Handle(m.request, k);
     else if (!m.requests)
       break;  // nobody can resume: never hold forever
     m.Watch(k);
+    m.Collect(k);
   }
   if (m.stop) {
     m.status = "stopped";
@@ -332,6 +380,18 @@ bool RunController::BeforeWindow(uint64_t k) {
 }
 
 void RunController::AfterWindow(uint64_t k) { impl_->window = k + 1; }
+
+void RunController::RefuseLoadingSwaps(const std::string& status, uint64_t k) {
+  // A swap still loading is refused (and its requester answered) rather than dropped unsaid.
+  for (Impl::Loading& l : impl_->loading) {
+    l.done.wait();
+    l.load->record.ok = false;
+    l.load->record.reason = "the run ended (" + status + ") at window " + std::to_string(k) +
+                            " before the plugin had loaded";
+    static_cast<void>(impl_->tfs.AdoptSwap(std::move(*l.load), k));
+  }
+  impl_->loading.clear();
+}
 
 void RunController::Finish(const std::string& status, uint64_t k) {
   impl_->status = status;

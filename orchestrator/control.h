@@ -87,6 +87,9 @@ class RunController final : public LoopControl {
   void AfterWindow(uint64_t k) override;
   /// Announces the run's final status ("completed", "stopped", "aborted") at window k.
   void Finish(const std::string& status, uint64_t k);
+  /// [loop thread, the run over] Refuses the swaps whose plugin is still loading (waiting for
+  /// the loader), so that summary.json lists them and their requesters get an answer.
+  void RefuseLoadingSwaps(const std::string& status, uint64_t k);
 
   /// Called with every event as it happens (the recording's hook; none set by default).
   std::function<void(const ControlEvent&)> OnControlEvent;

@@ -27,7 +27,9 @@ struct SwapRecord {
   std::string params_yaml;  ///< the params the new instance is created with (for the recording)
   bool ok{false};
   std::string reason;         ///< why it was refused ("" if ok); what happened to the state if ok
-  double prepare_ms{0.0};     ///< load, check, create and state handover (between windows)
+  double load_ms{0.0};        ///< file check, SHA-256, dlopen of the copy, create (live runs:
+                              ///< on a loader thread, not a stall of the loop)
+  double prepare_ms{0.0};     ///< on the loop, between windows: port binding, state handover
   double first_step_ms{0.0};  ///< the guarded first step on the shadow inputs
   double apply_ms{0.0};       ///< in Run: shadow copies, first step, dropping the old instance
 };

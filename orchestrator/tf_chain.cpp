@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <mutex>
 #include <set>
+#include <tuple>
 
 #include "common/sha256.h"
 
@@ -234,21 +236,46 @@ void TfChain::Finish(SwapRecord record) {
   if (on_swap_) on_swap_(swaps_.back());
 }
 
-bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
+// The log of an instance created on the loader thread: what it logs while the loop thread may
+// be writing the run's log is kept, and passed on when the swap is adopted (loop thread); from
+// then on each message goes straight to the run's sink. The mutex is taken only when a swapped-in
+// plugin logs, which is not the TF step's steady state.
+struct DeferredLog {
+  tf::LogSink target;
+  std::mutex mutex;
+  bool live{false};
+  std::vector<std::tuple<int32_t, std::string, std::string>> kept;
+
+  void Log(int32_t level, std::string_view plugin, std::string_view msg) {
+    const std::lock_guard<std::mutex> lock(mutex);
+    if (live)
+      target(level, plugin, msg);
+    else
+      kept.emplace_back(level, std::string(plugin), std::string(msg));
+  }
+  void GoLive() {
+    const std::lock_guard<std::mutex> lock(mutex);
+    for (const auto& [level, plugin, msg] : kept) target(level, plugin, msg);
+    kept.clear();
+    live = true;
+  }
+};
+
+std::optional<TfChain::SwapLoad> TfChain::BeginSwap(const SwapRequest& request, uint64_t window) {
   const auto t0 = std::chrono::steady_clock::now();
   SwapRecord r;
   r.window = window;
   r.tf = request.tf;
   r.plugin = request.plugin.string();
-  const auto refuse = [&](const std::string& why) {
-    r.ok = false;
-    r.reason = why;
-    r.prepare_ms = MsSince(t0);
-    Finish(std::move(r));
-    return false;
-  };
   try {
     const auto it = std::find(names_.begin(), names_.end(), request.tf);
+    const auto refuse = [&](const std::string& why) {
+      r.ok = false;
+      r.reason = why;
+      r.prepare_ms = MsSince(t0);
+      Finish(std::move(r));
+      return std::nullopt;
+    };
     if (it == names_.end()) {
       std::string all;
       for (const std::string& n : names_) all += (all.empty() ? "" : ", ") + n;
@@ -259,41 +286,95 @@ bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
       if (p.entry == n)
         return refuse("a swap of '" + request.tf + "' is already pending for window " +
                       std::to_string(p.record.window));
-    Entry& e = entries_[n];
+    if (std::find(loading_.begin(), loading_.end(), n) != loading_.end())
+      return refuse("a swap of '" + request.tf + "' is already loading");
+    const Entry& e = entries_[n];
+    SwapLoad s;
+    s.entry = n;
+    s.running_ports = PortSet(e.instance->ports());
+    s.origin = request.origin;
+    s.log = std::make_shared<DeferredLog>();
+    s.log->target = log_;
+    s.file = request.plugin;
     r.params_yaml = request.params_yaml.value_or(e.params_yaml);
-    const std::string where = "plugin " + request.plugin.string() + ": ";
-    if (const std::string bad = CheckSharedObjectFile(request.plugin); !bad.empty())
+    r.prepare_ms = MsSince(t0);
+    s.record = std::move(r);
+    loading_.push_back(n);
+    return s;
+  } catch (const std::exception& ex) {  // out of memory while copying strings
+    r.ok = false;
+    r.reason = std::string("swap failed: ") + ex.what();
+    Finish(std::move(r));
+    return std::nullopt;
+  }
+}
+
+void TfChain::Load(SwapLoad& s) {
+  const auto t0 = std::chrono::steady_clock::now();
+  SwapRecord& r = s.record;
+  const auto refuse = [&](const std::string& why) {
+    r.ok = false;
+    r.reason = why;
+    s.instance.reset();
+    r.load_ms = MsSince(t0);
+  };
+  try {
+    const std::string where = "plugin " + s.file.string() + ": ";
+    if (const std::string bad = CheckSharedObjectFile(s.file); !bad.empty())
       return refuse(where + bad);
     try {
-      r.sha256 = Sha256OfFile(request.plugin);
+      r.sha256 = Sha256OfFile(s.file);
     } catch (const std::exception& ex) {
       return refuse(where + "cannot hash it: " + ex.what());
     }
-    std::unique_ptr<tf::PluginInstance> fresh;
-    std::shared_ptr<const tf::PluginLibrary> library;
     try {
-      library = std::make_shared<const tf::PluginLibrary>(request.plugin);
-      fresh = std::make_unique<tf::PluginInstance>(
-          library, request.tf, request.params_yaml.value_or(e.params_yaml),
-          request.origin + ": params of plugin '" + request.tf + "'", log_);
+      s.library = std::make_shared<const tf::PluginLibrary>(s.file);
+      std::shared_ptr<DeferredLog> log = s.log;
+      s.instance = std::make_unique<tf::PluginInstance>(
+          s.library, r.tf, r.params_yaml, s.origin + ": params of plugin '" + r.tf + "'",
+          [log](int32_t level, std::string_view plugin, std::string_view msg) {
+            log->Log(level, plugin, msg);
+          });
     } catch (const std::exception& ex) {
       return refuse(ex.what());
     }
-    const std::string had = PortSet(e.instance->ports()), has = PortSet(fresh->ports());
-    if (had != has)
+    if (const std::string has = PortSet(s.instance->ports()); has != s.running_ports)
       return refuse(where + "its ports [" + has + "] differ from those of the running plugin [" +
-                    had + "]");
+                    s.running_ports + "]");
+    r.ok = true;
+    r.load_ms = MsSince(t0);
+  } catch (const std::exception& ex) {  // e.g. out of memory while building a message
+    refuse(std::string("swap failed: ") + ex.what());
+  }
+}
+
+bool TfChain::AdoptSwap(SwapLoad s, uint64_t window) {
+  const auto t0 = std::chrono::steady_clock::now();
+  loading_.erase(std::remove(loading_.begin(), loading_.end(), s.entry), loading_.end());
+  s.log->GoLive();
+  SwapRecord r = std::move(s.record);
+  r.window = window;
+  const auto refuse = [&](const std::string& why) {
+    r.ok = false;
+    r.reason = why;
+    r.prepare_ms += MsSince(t0);
+    Finish(std::move(r));
+    return false;
+  };
+  if (!r.ok) return refuse(r.reason);
+  try {
+    Entry& e = entries_[s.entry];
     try {
-      fresh->Bind(e.in, e.out);
+      s.instance->Bind(e.in, e.out);
     } catch (const std::exception& ex) {
       return refuse(ex.what());
     }
     tf::PluginInstance& old = *e.instance;
     std::optional<std::vector<uint8_t>> handed;
-    if (old.has_state_extension() && fresh->has_state_extension()) {
+    if (old.has_state_extension() && s.instance->has_state_extension()) {
       try {
         std::vector<uint8_t> state = old.SaveState();
-        fresh->LoadState(state);
+        s.instance->LoadState(state);
         r.reason = "state handed over (" + std::to_string(state.size()) + " bytes)";
         handed = std::move(state);
       } catch (const std::exception& ex) {
@@ -304,15 +385,22 @@ bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
                  (old.has_state_extension() ? "the new plugin has" : "the old plugin has") +
                  " no state extension)";
     }
-    r.ok = true;
-    r.prepare_ms = MsSince(t0);
-    pending_.push_back({n, std::move(fresh), request.params_yaml.value_or(e.params_yaml),
-                        std::move(r), std::move(library), request.origin, std::move(handed),
+    r.prepare_ms += MsSince(t0);
+    std::string params = r.params_yaml;
+    pending_.push_back({s.entry, std::move(s.instance), std::move(params), std::move(r),
+                        std::move(s.library), std::move(s.origin), std::move(handed),
                         std::nullopt});
     return true;
-  } catch (const std::exception& ex) {  // e.g. out of memory while building a message
+  } catch (const std::exception& ex) {
     return refuse(std::string("swap failed: ") + ex.what());
   }
+}
+
+bool TfChain::RequestSwap(const SwapRequest& request, uint64_t window) {
+  std::optional<SwapLoad> s = BeginSwap(request, window);
+  if (!s) return false;
+  Load(*s);
+  return AdoptSwap(std::move(*s), window);
 }
 
 bool TfChain::DecideSwapNow(const std::string& tf, uint64_t run_id) {

@@ -12,15 +12,17 @@
 // outputs. No plugin reads another's output of the same window (docs/model.md §1.2: their order
 // is irrelevant).
 //
-// Hot swap (docs/control.md): RequestSwap, between two windows, prepares a new instance of a TF
-// (loaded from a private copy, ports checked against the running one, created, handed its state);
+// Hot swap (docs/control.md): a swap is begun between two windows (BeginSwap), loaded from a
+// private copy and created on any thread (Load: the slow part, a dlopen can take hundreds of ms
+// when the disk is busy, so a live run does it off the loop thread), and adopted between two
+// later windows (AdoptSwap: ports checked against the running instance, bound, handed its state);
 // the next Run() steps it first on a shadow copy of the inputs with crash signals caught and, if
 // that step succeeds, uses its outputs and drops the old instance; otherwise the old one is
 // stepped as if nothing happened. A library is unloaded when its last instance is gone.
 //
-// Threads: the orchestrator's loop thread only. Run() does not throw; after the first window it
-// does not allocate unless message sizes grow (decoding into reused message objects) or a swap
-// is pending.
+// Threads: the orchestrator's loop thread only, except Load. Run() does not throw; after the first
+// window it does not allocate unless message sizes grow (decoding into reused message objects) or a
+// swap is pending.
 #pragma once
 
 #include <cstdint>
@@ -37,6 +39,8 @@
 #include "transfer_functions/host/plugin_host.h"
 
 namespace vorloop::orchestrator {
+
+struct DeferredLog;  // tf_chain.cpp
 
 class TfChain {
  public:
@@ -68,10 +72,33 @@ class TfChain {
   void LoadStates(const std::vector<std::vector<uint8_t>>& states);
   const std::vector<std::string>& names() const { return names_; }
 
-  /// [between windows] Prepares replacing TF `request.tf` by `request.plugin`; `window` is the
-  /// window whose Run() will try the new plugin first. Returns false if refused now (the reason
-  /// is in the returned record, which is also listed in swaps() and given to the listener);
-  /// true if the swap is pending: the outcome is decided in Run(window). Never throws.
+  /// The loading phase of a swap: everything it needs from the chain is copied in by BeginSwap,
+  /// so that Load touches nothing of the chain and may run on another thread.
+  struct SwapLoad {
+    std::size_t entry{0};
+    std::string running_ports;  // of the running instance, for the port check
+    std::string origin;
+    std::shared_ptr<DeferredLog> log;  // the new instance's log: buffered until adopted
+    SwapRecord record;                 // tf, plugin, params; Load adds sha256, load_ms, a refusal
+    std::filesystem::path file;
+    std::shared_ptr<const tf::PluginLibrary> library;
+    std::unique_ptr<tf::PluginInstance> instance;
+  };
+  /// [loop thread, between windows] Begins replacing TF `request.tf` by `request.plugin`.
+  /// nullopt if refused at once (no such TF, or a swap of it is already loading or pending; the
+  /// refusal is listed in swaps() and given to the listener), else the work for Load and then
+  /// AdoptSwap. Never throws.
+  std::optional<SwapLoad> BeginSwap(const SwapRequest& request, uint64_t window);
+  /// [any thread] Checks the file (ELF), hashes it, loads a private copy, creates the instance
+  /// and compares its ports with the running one's; a failure is kept in `s` for AdoptSwap to
+  /// report. Touches no state of the chain. Never throws.
+  static void Load(SwapLoad& s);
+  /// [loop thread, between windows] Completes a loaded swap: refuses it (false: the reason is in
+  /// swaps() and given to the listener) or makes it pending for `window`, the window whose Run()
+  /// tries the new plugin first (true). Never throws.
+  bool AdoptSwap(SwapLoad s, uint64_t window);
+  /// [loop thread, between windows] BeginSwap, Load and AdoptSwap in one go (replay, tests):
+  /// the loading stalls the caller.
   bool RequestSwap(const SwapRequest& request, uint64_t window);
   /// [between windows, the loop paused before the pending swap's window k] Decides the pending
   /// swap of TF `tf` now instead of in Run(k): a throwaway instance of the new plugin (created
@@ -125,6 +152,7 @@ class TfChain {
   bool TryPending(std::size_t e, uint64_t run_id, uint64_t window, int64_t t_ns);
   tf::LogSink log_;
   std::vector<PendingSwap> pending_;
+  std::vector<std::size_t> loading_;  // entries with a swap begun but not adopted yet
   // The last window Run() evaluated: source_cdr_ still holds its inputs (for DecideSwapNow).
   bool has_last_{false};
   uint64_t last_window_{0};

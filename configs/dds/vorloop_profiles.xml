@@ -170,14 +170,17 @@
              participant (a tool, possibly frozen) must never make a write wait. The barrier
              writes sample k+1 of a step topic only after every participant has received
              sample k (step k+1 follows result k, result k+1 follows step k+1), so at most one
-             sample per topic is ever unreceived by a participant: 16 is ample, and the oldest
-             sample that a write replaces has long been received by every participant. -->
-        <historyQos><kind>KEEP_LAST</kind><depth>16</depth></historyQos>
+             sample per topic is ever unreceived by a participant, and the oldest sample that a
+             write replaces has long been received by every participant. The depth is for tools:
+             100 windows (1 s) are what a transient-local tool gets when it matches late (with 16,
+             a Cyclone observer whose discovery of the body took ~180 ms on a loaded machine
+             missed windows 0-2). -->
+        <historyQos><kind>KEEP_LAST</kind><depth>100</depth></historyQos>
         <resourceLimitsQos>
-          <max_samples>16</max_samples>
+          <max_samples>100</max_samples>
           <max_instances>1</max_instances>
-          <max_samples_per_instance>16</max_samples_per_instance>
-          <allocated_samples>16</allocated_samples>
+          <max_samples_per_instance>100</max_samples_per_instance>
+          <allocated_samples>100</allocated_samples>
         </resourceLimitsQos>
       </topic>
       <qos>
@@ -188,7 +191,7 @@
         </reliability>
         <!-- transient-local writer, volatile participant readers (below): a participant never
              gets an old sample (a volatile reader is sent none), while a tool that asks for
-             transient-local gets the last 16 samples when it matches, i.e. also the first
+             transient-local gets the last 100 samples when it matches, i.e. also the first
              windows if its discovery completed late -->
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
         <liveliness>

@@ -11,6 +11,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "common/sha256.h"
@@ -231,11 +232,49 @@ TEST(HotSwap, RefusesAnUnknownTfAndASecondSwapWhileOneIsPending) {
   EXPECT_EQ(r.Run(1).count, 2u + 1000u);
 }
 
+// A live run loads the plugin on a loader thread while the loop goes on (the control path):
+// windows run between BeginSwap and AdoptSwap with the old plugin, the swap takes effect at the
+// window it is adopted for, and a second swap of the TF is refused while the first is loading.
+TEST(HotSwap, LoadsOnAnotherThreadWhileTheOldPluginRunsAndTakesEffectWhenAdopted) {
+  const std::vector<Acc> ref = Reference(8);
+  Rig r;
+  for (uint64_t k = 0; k < 2; ++k) r.Run(k);
+  std::optional<TfChain::SwapLoad> s =
+      r.chain->BeginSwap({"acc", VL_TF_C_ACCUMULATOR_V2_PLUGIN, {}, "test"}, 2);
+  ASSERT_TRUE(s.has_value()) << r.chain->swaps().back().reason;
+  EXPECT_FALSE(r.chain->BeginSwap({"acc", VL_TF_C_ACCUMULATOR_PLUGIN, {}, "test"}, 2));
+  EXPECT_HAS(r.chain->swaps().back().reason, "already loading");
+  std::thread loader([&] { TfChain::Load(*s); });
+  for (uint64_t k = 2; k < 4; ++k) EXPECT_EQ(r.Run(k).count, ref[k].count) << "window " << k;
+  loader.join();
+  EXPECT_TRUE(s->record.ok) << s->record.reason;
+  EXPECT_GT(s->record.load_ms, 0.0);
+  EXPECT_EQ(s->record.sha256, Sha256OfFile(VL_TF_C_ACCUMULATOR_V2_PLUGIN));
+  ASSERT_TRUE(r.chain->AdoptSwap(std::move(*s), 4));
+  for (uint64_t k = 4; k < 6; ++k) {
+    const Acc got = r.Run(k);
+    EXPECT_EQ(got.hash, ref[k].hash) << "window " << k << ": the state was not handed over";
+    EXPECT_EQ(got.count, ref[k].count + 1000) << "window " << k << ": v2 is not running";
+  }
+  ASSERT_EQ(r.chain->swaps().size(), 2u);
+  EXPECT_EQ(r.chain->swaps()[1].window, 4u) << "the window it was adopted for";
+  EXPECT_TRUE(r.chain->swaps()[1].ok) << r.chain->swaps()[1].reason;
+  // A load that failed on the loader thread is refused when adopted, with its reason.
+  std::optional<TfChain::SwapLoad> bad =
+      r.chain->BeginSwap({"acc", VL_TF_C_ACCUMULATOR_PLUGIN ".missing", {}, "test"}, 6);
+  ASSERT_TRUE(bad.has_value());
+  TfChain::Load(*bad);
+  EXPECT_FALSE(r.chain->AdoptSwap(std::move(*bad), 6));
+  EXPECT_HAS(r.chain->swaps().back().reason, "no such file");
+  EXPECT_EQ(r.Run(6).count, ref[6].count + 1000) << "v2 keeps running";
+}
+
 TEST(HotSwap, WatchPluginsSwapsInARebuiltLibraryOnlyOnceItIsCompleteAndStable) {
   TempDir dir;
   const std::filesystem::path so = dir / "libacc.so";
   std::filesystem::copy_file(VL_TF_C_ACCUMULATOR_PLUGIN, so);
-  const std::vector<Acc> ref = Reference(8);
+  const uint64_t n = 600;  // windows at most; a load takes a few of them (loader thread)
+  const std::vector<Acc> ref = Reference(n);
   Rig r(so);
   std::ostringstream log;
   ControlOptions o;
@@ -250,30 +289,55 @@ TEST(HotSwap, WatchPluginsSwapsInARebuiltLibraryOnlyOnceItIsCompleteAndStable) {
     control.AfterWindow(k);
     return got;
   };
+  // Windows (1 ms apart, like a fast run) until the chain has `swaps` records (a refusal: the
+  // old plugin runs throughout).
+  const auto until_swaps = [&](std::size_t swaps) {
+    while (r.chain->swaps().size() < swaps && k < n) {
+      const Acc got = window();
+      const bool v2 = r.chain->swaps().size() == swaps && r.chain->swaps().back().ok;
+      EXPECT_EQ(got.count, ref[k].count + (v2 ? 1000 : 0)) << "window " << k;
+      ++k;
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    ASSERT_EQ(r.chain->swaps().size(), swaps) << "no swap decided within " << n << " windows";
+    ASSERT_LT(k, n);
+  };
   EXPECT_EQ(window().count, ref[k++].count);  // the first poll learns the file
-  // A rebuild being written: half of v2. Seen changed once, then unchanged: swapped in and
-  // refused (not an error of the run), never loaded.
+  // A rebuild being written: half of v2. Seen changed once, then unchanged: tried and refused
+  // (not an error of the run), never loaded.
   const std::string v2 = testing::ReadFile(VL_TF_C_ACCUMULATOR_V2_PLUGIN);
   testing::WriteFile(so, v2.substr(0, v2.size() / 2));
   EXPECT_EQ(window().count, ref[k++].count);  // changed: wait one poll
-  EXPECT_EQ(window().count, ref[k++].count);  // stable: tried, refused
-  ASSERT_EQ(r.chain->swaps().size(), 1u);
+  until_swaps(1);
   EXPECT_FALSE(r.chain->swaps()[0].ok);
   EXPECT_HAS(r.chain->swaps()[0].reason, "still being written");
-  EXPECT_EQ(window().count, ref[k++].count);  // not retried while the file stays the same
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(window().count, ref[k++].count);  // not retried
   EXPECT_EQ(r.chain->swaps().size(), 1u);
-  testing::WriteFile(so, v2);                      // the rebuild finished
-  EXPECT_EQ(window().count, ref[k++].count);       // changed: wait one poll
-  EXPECT_EQ(window().count, ref[k].count + 1000);  // stable: v2's first step is this window
-  ++k;
-  EXPECT_EQ(window().count, ref[k++].count + 1000);  // and it stays
+  testing::WriteFile(so, v2);                 // the rebuild finished
+  EXPECT_EQ(window().count, ref[k++].count);  // changed: wait one poll
+  const uint64_t stable = k;                  // the poll that finds it stable starts the load
+  // Adopted for the window after its loading is done; then decided by its first step there.
+  while (r.chain->swaps().size() < 2 && k < n) {
+    const Acc got = window();
+    const bool v2_ran = got.count == ref[k].count + 1000;
+    EXPECT_EQ(r.chain->swaps().size() == 2, v2_ran) << "window " << k;
+    if (!v2_ran) {
+      EXPECT_EQ(got.count, ref[k].count) << "window " << k;
+    }
+    ++k;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
   ASSERT_EQ(r.chain->swaps().size(), 2u);
+  const uint64_t at = k - 1;  // v2's first step
+  EXPECT_GE(at, stable);
+  EXPECT_EQ(window().count, ref[k++].count + 1000);  // and it stays
   EXPECT_TRUE(r.chain->swaps()[1].ok) << r.chain->swaps()[1].reason;
-  EXPECT_EQ(r.chain->swaps()[1].window, 5u);
+  EXPECT_EQ(r.chain->swaps()[1].window, at);
+  EXPECT_GT(r.chain->swaps()[1].load_ms, 0.0);
   ASSERT_EQ(control.events().size(), 2u);
   EXPECT_EQ(control.events()[1].origin, "watch");
-  EXPECT_EQ(control.events()[1].window, 5u);
-  EXPECT_HAS(log.str(), "control: window 5: swap (watch) done");
+  EXPECT_EQ(control.events()[1].window, at);
+  EXPECT_HAS(log.str(), "control: window " + std::to_string(at) + ": swap (watch) done");
 }
 
 TEST(HotSwap, CheckSharedObjectFileAcceptsARealPlugin) {
