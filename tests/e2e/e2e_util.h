@@ -42,6 +42,19 @@ inline std::string ReadFile(const fs::path& p) {
 
 inline nlohmann::json ReadJson(const fs::path& p) { return nlohmann::json::parse(ReadFile(p)); }
 
+/// The DDS domain of a run, from the orchestrator's start line ("..., DDS domain N profile P,
+/// ..." in its log); -1 if the log has none.
+inline int LoggedDomain(const std::string& log) {
+  const std::string key = "DDS domain ";
+  const std::size_t at = log.find(key);
+  if (at == std::string::npos) return -1;
+  try {
+    return std::stoi(log.substr(at + key.size()));
+  } catch (const std::exception&) {
+    return -1;
+  }
+}
+
 /// Number of data rows of a CSV file (lines minus the header).
 inline int CsvRows(const fs::path& p) {
   std::ifstream in(p);

@@ -134,6 +134,45 @@ TEST(Attach, HandStartedServersGiveTheLocalRunBitForBitTwiceInARow) {
             std::string::npos);
 }
 
+// Two orchestrators on one domain: the second finds the servers busy with the first's run and
+// gives up naming them and that run; the first run is not disturbed (same bits as a local run).
+TEST(Attach, ASecondOrchestratorFindsTheServersBusyAndTheFirstRunIsUnchanged) {
+  const fs::path dir = FreshDir("attach_busy");
+  const int domain = TestDomain();
+  const fs::path local = WriteExperimentConfig(dir, "local.yaml", {{"trials", "30"}});
+  const fs::path attach = AttachConfig(dir, "attach.yaml", 30, domain);
+  const fs::path second = AttachConfig(dir, "second.yaml", 1, domain);
+  {
+    std::string text = ReadFile(second);
+    text.replace(text.find("startup_timeout_ms: 8000"), 24, "startup_timeout_ms: 1500");
+    std::ofstream(second) << text;
+  }
+  auto brain = StartAttached("brain", "brain", domain, dir / "brain_attached.log");
+  auto body = StartAttached("body", "body", domain, dir / "body_attached.log");
+  const OrchestratorRun ref = RunOrchestrator(local, dir / "local", {"--seed", "4"});
+  ASSERT_TRUE(ref.status.ok()) << ref.log;
+
+  auto first = StartOrchestrator(attach, dir / "first", {"--seed", "4"});
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  while (CsvRows(dir / "first/cycles.csv") < 1 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(5ms);
+  ASSERT_GE(CsvRows(dir / "first/cycles.csv"), 1) << ReadFile(dir / "first.log");
+  const OrchestratorRun r = RunOrchestrator(second, dir / "second", {}, 60s);
+  const bool first_still_running = !first->WaitFor(0ms).has_value();
+  EXPECT_FALSE(r.status.ok()) << r.log;
+  EXPECT_NE(r.log.find("no attached server"), std::string::npos) << r.log;
+  EXPECT_NE(r.log.find("busy with run"), std::string::npos) << r.log;
+  EXPECT_TRUE(first_still_running) << "the first run ended before the second gave up: the test "
+                                      "did not see two orchestrators at once";
+
+  const auto st = first->WaitFor(120s);
+  ASSERT_TRUE(st.has_value()) << "the first run did not end";
+  EXPECT_TRUE(st->ok()) << st->Describe() << "\n" << ReadFile(dir / "first.log");
+  ExpectSameRun(dir / "local", dir / "first");
+  EXPECT_TRUE(Terminate(*brain).ok());
+  EXPECT_TRUE(Terminate(*body).ok());
+}
+
 TEST(Attach, RefusalsNameParticipantHostAndMismatch) {
   const fs::path dir = FreshDir("attach_refusals");
   const int domain = TestDomain();

@@ -5,6 +5,8 @@
 // second experiment (kind: tracking, body only) that runs on the same loop.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <signal.h>
 
 #include <thread>
@@ -73,6 +75,15 @@ void RunAndKillAfterTrial30(const fs::path& cfg, const fs::path& out,
     for (int i = 0; i < 2000 && Alive(p); ++i) std::this_thread::sleep_for(5ms);
   }
   shm.RemoveDead();
+  // The killed orchestrator's ports that the servers' writers re-created before they ended (a
+  // port without a lock file, which nothing ties to a process): the run's domain says they are
+  // this test's (shm_cleanup.h).
+  const bool in_process = std::find(extra.begin(), extra.end(), "--in-process") != extra.end();
+  const int domain = LoggedDomain(ReadFile(out.string() + ".log"));
+  if (!in_process) {
+    ASSERT_GE(domain, 0) << "no 'DDS domain N' in " << out.string() << ".log";
+    transport::RemoveDeadDomainPorts(domain);
+  }
 }
 
 TEST(Checkpoint, KilledOrchestratorResumesBitIdenticalOverDds) {

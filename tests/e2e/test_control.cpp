@@ -305,6 +305,12 @@ TEST_F(Control, ServersOfAPausedRunWhoseOrchestratorStoppedRunningEndByThemselve
   run->Signal(SIGKILL);
   static_cast<void>(run->WaitFor(10s));
   shm.RemoveDead();
+  // Its ports that the servers' and the control clients' writers re-created before they ended:
+  // on the run's domain and on this test's control domain, both this test's (shm_cleanup.h).
+  const int domain = LoggedDomain(ReadFile((dir / "frozen").string() + ".log"));
+  EXPECT_GE(domain, 0) << "no 'DDS domain N' in the run's log";
+  if (domain >= 0) transport::RemoveDeadDomainPorts(domain);
+  transport::RemoveDeadDomainPorts(std::stoi(std::getenv("VORLOOP_CONTROL_DOMAIN")));
   EXPECT_TRUE(all_ended) << "the servers of a stopped orchestrator still run after 15 s";
   // The backstop is 4 s, the peer lease 3 s: neither fires before 2.5 s.
   EXPECT_GT(waited, 2.5);

@@ -239,7 +239,9 @@ TEST(Faults, KillNineCleanUpLeavesARunOnAnotherDomainAlone) {
   const fs::path dir = FreshDir("faults_cleanup_other_run");
   const fs::path shm = dir / "shared.shm";
   const int domain = 1 + static_cast<int>(::getpid() % 101);
-  const fs::path cfg_b = WriteExperimentConfig(dir, "b.yaml", {{"trials", "8"}});
+  // Run b must still be in its loop when run a has cleaned up: 40 trials (8 were over by then on
+  // a quiet machine, and b's own clean exit had removed its files).
+  const fs::path cfg_b = WriteExperimentConfig(dir, "b.yaml", {{"trials", "40"}});
   const fs::path cfg_a =
       WriteExperimentConfig(dir, "a.yaml", {{"trials", "12"}, {"barrier_timeout_ms", "2000"}});
   IsolatedRun b = StartIsolated(
@@ -266,6 +268,7 @@ TEST(Faults, KillNineCleanUpLeavesARunOnAnotherDomainAlone) {
             std::string::npos)
       << a.Log();
   ASSERT_FALSE(b.orch->Poll().has_value()) << "run b ended before run a's clean-up: no proof";
+  ASSERT_LT(CsvRows(b.out / "cycles.csv"), 4000) << "run b's loop ended before run a's clean-up";
   for (const transport::ShmFile& f : owned_b) {
     struct stat now {};
     EXPECT_TRUE(::stat((shm / f.name).c_str(), &now) == 0 && now.st_ino == f.ino)

@@ -234,7 +234,9 @@ TEST(Interop, CycloneObserverSeesEveryWindowAndChangesNothing) {
 // loop: the run completes, bit-identical, and not more than 5 % slower than without it.
 TEST(Interop, FrozenObserverNeitherAbortsNorSlowsTheRun) {
   const fs::path dir = FreshDir("interop_frozen");
-  const fs::path cfg = UdpConfig(dir);
+  // 40 trials: long enough on a quiet machine (about 5 s) for a 2 s freeze inside the run.
+  const fs::path cfg = WriteExperimentConfig(
+      dir, "udp40.yaml", {{"trials", "40"}, {"participant_profile", "udp_loopback"}});
   const int domain = TestDomain();
   const OrchestratorRun solo = RunOrchestrator(cfg, dir / "solo", RunArgs(domain, "6"), 120s);
   ASSERT_TRUE(solo.status.ok()) << solo.log;
@@ -243,10 +245,17 @@ TEST(Interop, FrozenObserverNeitherAbortsNorSlowsTheRun) {
   auto observer = StartObserver(dir / "observed.txt", domain, kWindows, 100);
   std::this_thread::sleep_for(500ms);
   auto orch = StartOrchestrator(cfg, dir / "run", RunArgs(domain, "6"));
-  std::this_thread::sleep_for(1500ms);  // start-up (~0.5 s) plus about 1 s of windows
+  // Frozen once the run is under way (200 windows written), for 2 s: far longer than the
+  // writers' 100 kept samples take to fill.
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  while (CsvRows(dir / "run/cycles.csv") < 200 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(5ms);
+  ASSERT_GE(CsvRows(dir / "run/cycles.csv"), 200) << ReadFile(dir / "run.log");
   ASSERT_FALSE(observer->Poll()) << "observer ended early";
   ASSERT_EQ(::kill(observer->pid(), SIGSTOP), 0);
   std::this_thread::sleep_for(2s);
+  const bool froze_inside_the_run = !orch->Poll().has_value();
+  const int rows_at_thaw = CsvRows(dir / "run/cycles.csv");
   ASSERT_EQ(::kill(observer->pid(), SIGCONT), 0);
   const auto st = orch->WaitFor(120s);
   ASSERT_TRUE(st) << "run did not end";
@@ -268,8 +277,10 @@ TEST(Interop, FrozenObserverNeitherAbortsNorSlowsTheRun) {
   std::cout << "wall seconds: without observer " << solo_wall << " and " << solo2_wall
             << ", with an observer frozen for 2 s " << wall << " (" << (wall / base - 1) * 100
             << " % vs the slower); the observer used " << observer_cpu_s << " s of CPU\n";
-  // The freeze was inside the run (the observer was stopped 1.5 s after the start, 2 s long).
-  EXPECT_GT(wall, 3.5);
+  // The freeze was inside the run: it went on while the observer was stopped.
+  EXPECT_TRUE(froze_inside_the_run) << "the run ended while the observer was frozen";
+  EXPECT_LT(rows_at_thaw, 4000) << "the run ended while the observer was frozen";
+  EXPECT_GT(rows_at_thaw, 210) << "the run did not go on while the observer was frozen";
   // The precise check: no window waited for the observer. Before the fix the body's write
   // blocked for 1 s (max_blocking_time) at each full history.
   const double max_step_us = s1["stage_us"]["step_round_trip"]["max_us"];

@@ -20,11 +20,12 @@ run --trials 1 --out "" 2>"$work/e.log"; rc=$?
 grep -q "non-empty" "$work/e.log" || fail "--out '' message: $(cat "$work/e.log")"
 
 # Two runs into one --out: the second is refused while the first holds the lock.
-run --trials 3 --out "$work/a" 2>"$work/a1.log" &
+# 30 trials: a few seconds on a quiet machine (3 trials ended before the second run started).
+run --trials 30 --out "$work/a" 2>"$work/a1.log" &
 pids+=($!)
-for _ in $(seq 100); do [ -e "$work/a/.lock" ] && break; sleep 0.1; done
-sleep 0.5
+for _ in $(seq 300); do [ -e "$work/a/.lock" ] && break; sleep 0.02; done
 run --trials 1 --out "$work/a" 2>"$work/a2.log"; rc=$?
+kill -0 "${pids[0]}" 2>/dev/null || fail "the first run ended before the second was refused: no proof"
 [ "$rc" -eq 2 ] || fail "second run into a locked directory exited $rc"
 grep -q "another run is writing into this directory" "$work/a2.log" || fail "lock message: $(cat "$work/a2.log")"
 wait "${pids[0]}" || fail "the first run failed: $(cat "$work/a1.log")"
