@@ -725,7 +725,7 @@ TEST(Participant, ProfilesFromXmlAreApplied) {
     // Step topics: keep-last (a tool in the run's partition never makes a write wait),
     // transient-local writers for late tools, volatile participant readers.
     EXPECT_EQ(wq.history().kind, vt::dds::KEEP_LAST_HISTORY_QOS);
-    EXPECT_EQ(wq.history().depth, 16);
+    EXPECT_EQ(wq.history().depth, 100);  // 1 s of windows for a late tool (docs/interop.md)
     EXPECT_EQ(wq.durability().kind, vt::dds::TRANSIENT_LOCAL_DURABILITY_QOS);
     auto r = p.MakeReader<msg::BodyStep>("vl/qos/input");
     EXPECT_EQ(r->raw()->get_qos().durability().kind, vt::dds::VOLATILE_DURABILITY_QOS);
