@@ -5,7 +5,8 @@ add_library(vorloop_brain STATIC
   neurons.cpp
   network_spec.cpp
   plasticity_config.cpp
-  network.cpp)
+  network.cpp
+  huge_pages.cpp)
 add_library(vorloop::brain ALIAS vorloop_brain)
 target_include_directories(vorloop_brain PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(vorloop_brain PUBLIC vorloop::common PRIVATE vorloop::build_flags

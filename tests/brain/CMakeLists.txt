@@ -12,6 +12,8 @@ if(VL_BUILD_TESTS)
   vl_add_gtest(brain_network_test SOURCES network_test.cpp LIBS vorloop::brain
                LABELS "unit;fast" TIMEOUT 120)
   target_compile_definitions(brain_network_test PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  vl_add_gtest(brain_huge_pages_test SOURCES huge_pages_test.cpp LIBS vorloop::brain
+               LABELS "unit;fast" TIMEOUT 30)
   vl_add_gtest(brain_system_test SOURCES system_test.cpp
                LIBS vorloop::brain vorloop::test_alloc_counter LABELS "slow" TIMEOUT 300)
   target_compile_definitions(brain_system_test PRIVATE VL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

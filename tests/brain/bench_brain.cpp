@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "brain_server/huge_pages.h"
 #include "brain_server/network.h"
 #include "brain_server/network_spec.h"
 #include "brain_server/offline.h"
@@ -258,4 +259,12 @@ BENCHMARK(BM_OpenLoopVor)
 }  // namespace
 }  // namespace vorloop::brain
 
-BENCHMARK_MAIN();
+// As brain_server does: the large networks' start-up and run depend on huge pages.
+int main(int argc, char** argv) {
+  vorloop::brain::ReexecWithHugePageHeap(argv);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
