@@ -173,6 +173,56 @@ TEST(Attach, ASecondOrchestratorFindsTheServersBusyAndTheFirstRunIsUnchanged) {
   EXPECT_TRUE(Terminate(*body).ok());
 }
 
+// Ctrl-C of the orchestrator during an attached run (the servers on other hosts get no signal):
+// the run ends "interrupted" with exit code 130, the servers go back to their lobby, and the
+// next run on them completes as a local run does.
+TEST(Attach, CtrlCOfTheOrchestratorEndsTheRunAndTheServersServeTheNextOne) {
+  const fs::path dir = FreshDir("attach_sigint");
+  const int domain = TestDomain();
+  const fs::path local = WriteExperimentConfig(dir, "local.yaml", {{"trials", "3"}});
+  const fs::path attach_long = AttachConfig(dir, "long.yaml", 30, domain);
+  const fs::path attach = AttachConfig(dir, "attach.yaml", 3, domain);
+  auto brain = StartAttached("brain", "brain", domain, dir / "brain_attached.log");
+  auto body = StartAttached("body", "body", domain, dir / "body_attached.log");
+
+  auto run = StartOrchestrator(attach_long, dir / "interrupted", {"--seed", "4"});
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  while (CsvRows(dir / "interrupted/cycles.csv") < 100 &&
+         std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(5ms);
+  ASSERT_GE(CsvRows(dir / "interrupted/cycles.csv"), 100) << ReadFile(dir / "interrupted.log");
+  ASSERT_EQ(::kill(run->pid(), SIGINT), 0);
+  const auto st = run->WaitFor(30s);
+  ASSERT_TRUE(st.has_value()) << "the orchestrator did not end after SIGINT";
+  EXPECT_EQ(st->code, 130) << st->Describe() << "\n" << ReadFile(dir / "interrupted.log");
+  const auto s = ReadJson(dir / "interrupted/summary.json");
+  EXPECT_EQ(s["status"], "interrupted") << s.dump(1);
+  const int64_t k = s["interrupted_window"].get<int64_t>();
+  EXPECT_GT(k, 0);
+  EXPECT_LT(k, 3000);
+  EXPECT_EQ(CsvRows(dir / "interrupted/cycles.csv"), k) << "a row per window run, none cut";
+  // Both servers are back in their lobby, still running.
+  for (const char* who : {"brain", "body"}) {
+    const fs::path log = dir / (std::string(who) + "_attached.log");
+    const auto until = std::chrono::steady_clock::now() + 10s;
+    while (ReadFile(log).find("back in the lobby") == std::string::npos &&
+           std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(50ms);
+    EXPECT_NE(ReadFile(log).find("back in the lobby"), std::string::npos) << who << ":\n"
+                                                                          << ReadFile(log);
+  }
+  EXPECT_FALSE(brain->WaitFor(0ms).has_value()) << "the brain server exited";
+  EXPECT_FALSE(body->WaitFor(0ms).has_value()) << "the body server exited";
+
+  const OrchestratorRun ref = RunOrchestrator(local, dir / "local", {"--seed", "4"});
+  ASSERT_TRUE(ref.status.ok()) << ref.log;
+  const OrchestratorRun next = RunOrchestrator(attach, dir / "next", {"--seed", "4"}, 120s);
+  ASSERT_TRUE(next.status.ok()) << next.log << "\nbrain:\n" << ReadFile(dir / "brain_attached.log");
+  ExpectSameRun(dir / "local", dir / "next");
+  EXPECT_TRUE(Terminate(*brain).ok());
+  EXPECT_TRUE(Terminate(*body).ok());
+}
+
 TEST(Attach, RefusalsNameParticipantHostAndMismatch) {
   const fs::path dir = FreshDir("attach_refusals");
   const int domain = TestDomain();
