@@ -10,6 +10,7 @@
 #include <sys/types.h>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -62,6 +63,18 @@ inline int CsvRows(const fs::path& p) {
   std::string line;
   while (std::getline(in, line)) ++n;
   return n > 0 ? n - 1 : 0;
+}
+
+/// Waits (polling every 5 ms, at most `timeout`) until the CSV file has at least `rows` data rows;
+/// returns whether it got there.
+inline bool WaitForRows(const fs::path& p, int rows,
+                        std::chrono::seconds timeout = std::chrono::seconds(60)) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (CsvRows(p) < rows) {
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return true;
 }
 
 struct OrchestratorRun {

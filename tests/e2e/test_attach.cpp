@@ -153,10 +153,7 @@ TEST(Attach, ASecondOrchestratorFindsTheServersBusyAndTheFirstRunIsUnchanged) {
   ASSERT_TRUE(ref.status.ok()) << ref.log;
 
   auto first = StartOrchestrator(attach, dir / "first", {"--seed", "4"});
-  const auto deadline = std::chrono::steady_clock::now() + 60s;
-  while (CsvRows(dir / "first/cycles.csv") < 1 && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(5ms);
-  ASSERT_GE(CsvRows(dir / "first/cycles.csv"), 1) << ReadFile(dir / "first.log");
+  ASSERT_TRUE(WaitForRows(dir / "first/cycles.csv", 1)) << ReadFile(dir / "first.log");
   const OrchestratorRun r = RunOrchestrator(second, dir / "second", {}, 60s);
   const bool first_still_running = !first->WaitFor(0ms).has_value();
   EXPECT_FALSE(r.status.ok()) << r.log;
@@ -186,11 +183,8 @@ TEST(Attach, CtrlCOfTheOrchestratorEndsTheRunAndTheServersServeTheNextOne) {
   auto body = StartAttached("body", "body", domain, dir / "body_attached.log");
 
   auto run = StartOrchestrator(attach_long, dir / "interrupted", {"--seed", "4"});
-  const auto deadline = std::chrono::steady_clock::now() + 60s;
-  while (CsvRows(dir / "interrupted/cycles.csv") < 100 &&
-         std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(5ms);
-  ASSERT_GE(CsvRows(dir / "interrupted/cycles.csv"), 100) << ReadFile(dir / "interrupted.log");
+  ASSERT_TRUE(WaitForRows(dir / "interrupted/cycles.csv", 100))
+      << ReadFile(dir / "interrupted.log");
   ASSERT_EQ(::kill(run->pid(), SIGINT), 0);
   const auto st = run->WaitFor(30s);
   ASSERT_TRUE(st.has_value()) << "the orchestrator did not end after SIGINT";

@@ -247,10 +247,7 @@ TEST(Interop, FrozenObserverNeitherAbortsNorSlowsTheRun) {
   auto orch = StartOrchestrator(cfg, dir / "run", RunArgs(domain, "6"));
   // Frozen once the run is under way (200 windows written), for 2 s: far longer than the
   // writers' 100 kept samples take to fill.
-  const auto deadline = std::chrono::steady_clock::now() + 60s;
-  while (CsvRows(dir / "run/cycles.csv") < 200 && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(5ms);
-  ASSERT_GE(CsvRows(dir / "run/cycles.csv"), 200) << ReadFile(dir / "run.log");
+  ASSERT_TRUE(WaitForRows(dir / "run/cycles.csv", 200)) << ReadFile(dir / "run.log");
   ASSERT_FALSE(observer->Poll()) << "observer ended early";
   ASSERT_EQ(::kill(observer->pid(), SIGSTOP), 0);
   std::this_thread::sleep_for(2s);
