@@ -216,17 +216,31 @@ class DdsLink final : public RoleLink<Role> {
   std::chrono::nanoseconds last_compute() const override {
     return std::chrono::nanoseconds(client_->last_compute_ns());
   }
+  // A checkpoint's failure names the host of a server that is not a local process, as a failed
+  // window does (LinkSet::WithHost): a link cut during a checkpoint is reported there.
   std::vector<uint8_t> SaveState(uint64_t window) override {
-    return client_->SaveState(window, state_timeout_);
+    try {
+      return client_->SaveState(window, state_timeout_);
+    } catch (const std::runtime_error& e) {
+      throw std::runtime_error(WithWhere(e.what()));
+    }
   }
   void LoadState(uint64_t window, std::span<const uint8_t> bytes) override {
-    client_->LoadState(window, bytes, state_timeout_);
+    try {
+      client_->LoadState(window, bytes, state_timeout_);
+    } catch (const std::runtime_error& e) {
+      throw std::runtime_error(WithWhere(e.what()));
+    }
   }
   std::string config_sha256() const override { return client_->hello().config_sha256(); }
   std::string where() const override {
     if (process_) return "local pid " + std::to_string(process_->pid());
     const std::string where = attached_ ? attached_->Where() : "attached";
     return ssh_ ? where + " via ssh to " + ssh_->host() : where;
+  }
+  std::string WithWhere(const std::string& detail) const {
+    if (process_) return detail;
+    return detail + " (participant '" + this->name() + "' on " + where() + ")";
   }
   transport::ChildProcess* process() override { return process_.get(); }
   /// An attached server's final files (weights, its log of the run) come back over DDS.
