@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "common/transport/lobby.h"
+#include "common/transport/shm_cleanup.h"
 #include "tests/e2e/e2e_util.h"
 
 namespace vorloop::e2e {
@@ -19,6 +20,18 @@ using namespace std::chrono_literals;
 // A domain of this test process's own (the servers wait on it; tests of other processes use
 // other domains).
 int TestDomain() { return 120 + static_cast<int>(::getpid() % 60); }
+
+// A server process has two participants (lobby and run). Their samples go through the SHM
+// transport (intraprocess delivery is off, common/transport/dds.cpp), and a port of a deleted
+// run participant can be re-created by the lobby's writers with no lock file, which nothing ties
+// to a process once the server has ended. The domain is this test process's own, so its dead
+// ports go after the test (shm_cleanup.h).
+class RemoveDeadPortsOfTheTestDomain : public ::testing::Environment {
+ public:
+  void TearDown() override { transport::RemoveDeadDomainPorts(TestDomain()); }
+};
+[[maybe_unused]] ::testing::Environment* const kRemoveDeadPorts =
+    ::testing::AddGlobalTestEnvironment(new RemoveDeadPortsOfTheTestDomain);
 
 // rvor.yaml with `trials`, the participants attached (optionally with a `host:`), the domain set.
 fs::path AttachConfig(const fs::path& dir, const std::string& name, int trials, int domain,
