@@ -41,8 +41,7 @@ void LoadProfiles(const std::filesystem::path& xml) {
   // delivered its announcements straight into the other's listener while holding its own PDP
   // mutex, and the listener needs the other's PDP mutex. Seen 3 times in 18 ASan runs of
   // Attach.Refusals..., with backtraces (docs/transport.md, "A deadlock of two participants in one
-  // process"). The samples then go
-  // through the SHM or UDP transport, as between processes.
+  // process"). The samples then go through the SHM or UDP transport, as between processes.
   eprosima::fastrtps::LibrarySettingsAttributes library =
       eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings();
   library.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
