@@ -35,12 +35,12 @@ void LoadProfiles(const std::filesystem::path& xml) {
          "' could not be parsed as Fast DDS 2.9 XML profiles (see the Fast DDS error above)");
   }
   loaded.insert(key);
-  // Intraprocess delivery off, whatever the XML says: a process with two participants (a lobby
-  // server's lobby and run participants, the orchestrator's run and control participants)
-  // deadlocked in Fast DDS 2.9 when both matched endpoints at once. Each participant's discovery
+  // Intraprocess delivery off, whatever the XML says: a lobby server's two participants (lobby and
+  // run) deadlocked in Fast DDS 2.9 when both matched endpoints at once (the orchestrator has two
+  // as well, run and control). Each participant's discovery
   // delivered its announcements straight into the other's listener while holding its own PDP
-  // mutex, and the listener needs the other's PDP mutex. Seen 3 times in 18 ASan runs of
-  // Attach.Refusals..., with backtraces (docs/transport.md, "A deadlock of two participants in one
+  // mutex, and the listener needs the other's PDP mutex. Caught with backtraces in a loop of
+  // ASan runs of Attach.Refusals... (docs/transport.md, "A deadlock of two participants in one
   // process"). The samples then go through the SHM or UDP transport, as between processes.
   eprosima::fastrtps::LibrarySettingsAttributes library =
       eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings();

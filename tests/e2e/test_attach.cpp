@@ -33,13 +33,15 @@ class RemoveDeadPortsOfTheTestDomain : public ::testing::Environment {
 [[maybe_unused]] ::testing::Environment* const kRemoveDeadPorts =
     ::testing::AddGlobalTestEnvironment(new RemoveDeadPortsOfTheTestDomain);
 
-// rvor.yaml with `trials`, the participants attached (optionally with a `host:`), the domain set.
+// rvor.yaml with `trials`, the participants attached (optionally with a `host:`), the domain and
+// the start-up timeout set.
 fs::path AttachConfig(const fs::path& dir, const std::string& name, int trials, int domain,
-                      const std::string& brain_host = {}) {
-  const fs::path p = WriteExperimentConfig(dir, name,
-                                           {{"trials", std::to_string(trials)},
-                                            {"domain_id", std::to_string(domain)},
-                                            {"startup_timeout_ms", "8000"}});
+                      const std::string& brain_host = {}, int startup_timeout_ms = 8000) {
+  const fs::path p =
+      WriteExperimentConfig(dir, name,
+                            {{"trials", std::to_string(trials)},
+                             {"domain_id", std::to_string(domain)},
+                             {"startup_timeout_ms", std::to_string(startup_timeout_ms)}});
   std::string text = ReadFile(p);
   const std::string from = "launcher: local}";
   for (std::size_t pos = 0; (pos = text.find(from, pos)) != std::string::npos;)
@@ -72,6 +74,16 @@ std::unique_ptr<transport::ChildProcess> StartAttached(
   spec.stderr_file = log;
   spec.env = std::move(env);
   return std::make_unique<transport::ChildProcess>(spec);
+}
+
+// The text of `log` once it contains `text`, or after 10 s whatever it holds then.
+std::string WaitForLog(const fs::path& log, const std::string& text) {
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  std::string now;
+  while ((now = ReadFile(log)).find(text) == std::string::npos &&
+         std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(50ms);
+  return now;
 }
 
 // SIGTERM, then the exit status within 10 s.
@@ -154,12 +166,7 @@ TEST(Attach, ASecondOrchestratorFindsTheServersBusyAndTheFirstRunIsUnchanged) {
   const int domain = TestDomain();
   const fs::path local = WriteExperimentConfig(dir, "local.yaml", {{"trials", "30"}});
   const fs::path attach = AttachConfig(dir, "attach.yaml", 30, domain);
-  const fs::path second = AttachConfig(dir, "second.yaml", 1, domain);
-  {
-    std::string text = ReadFile(second);
-    text.replace(text.find("startup_timeout_ms: 8000"), 24, "startup_timeout_ms: 1500");
-    std::ofstream(second) << text;
-  }
+  const fs::path second = AttachConfig(dir, "second.yaml", 1, domain, {}, 1500);
   auto brain = StartAttached("brain", "brain", domain, dir / "brain_attached.log");
   auto body = StartAttached("body", "body", domain, dir / "body_attached.log");
   const OrchestratorRun ref = RunOrchestrator(local, dir / "local", {"--seed", "4"});
@@ -210,13 +217,9 @@ TEST(Attach, CtrlCOfTheOrchestratorEndsTheRunAndTheServersServeTheNextOne) {
   EXPECT_EQ(CsvRows(dir / "interrupted/cycles.csv"), k) << "a row per window run, none cut";
   // Both servers are back in their lobby, still running.
   for (const char* who : {"brain", "body"}) {
-    const fs::path log = dir / (std::string(who) + "_attached.log");
-    const auto until = std::chrono::steady_clock::now() + 10s;
-    while (ReadFile(log).find("back in the lobby") == std::string::npos &&
-           std::chrono::steady_clock::now() < until)
-      std::this_thread::sleep_for(50ms);
-    EXPECT_NE(ReadFile(log).find("back in the lobby"), std::string::npos) << who << ":\n"
-                                                                          << ReadFile(log);
+    const std::string log =
+        WaitForLog(dir / (std::string(who) + "_attached.log"), "back in the lobby");
+    EXPECT_NE(log.find("back in the lobby"), std::string::npos) << who << ":\n" << log;
   }
   EXPECT_FALSE(brain->WaitFor(0ms).has_value()) << "the brain server exited";
   EXPECT_FALSE(body->WaitFor(0ms).has_value()) << "the body server exited";
@@ -237,10 +240,7 @@ TEST(Attach, RefusalsNameParticipantHostAndMismatch) {
 
   {  // nobody there: the message lists who was seen (only the body)
     auto body = StartAttached("body", "body", domain, dir / "body0.log");
-    const fs::path cfg = AttachConfig(dir, "nobrain.yaml", 1, domain);
-    std::string text = ReadFile(cfg);
-    text.replace(text.find("startup_timeout_ms: 8000"), 24, "startup_timeout_ms: 3000");
-    std::ofstream(cfg) << text;
+    const fs::path cfg = AttachConfig(dir, "nobrain.yaml", 1, domain, {}, 3000);
     const auto t0 = std::chrono::steady_clock::now();
     const OrchestratorRun r = RunOrchestrator(cfg, dir / "nobrain", {}, 60s);
     const auto took = std::chrono::steady_clock::now() - t0;
@@ -254,10 +254,7 @@ TEST(Attach, RefusalsNameParticipantHostAndMismatch) {
   auto body = StartAttached("body", "body", domain, dir / "body.log");
   {  // wrong expected host: the brain on this host is not the one the config asks for
     auto brain = StartAttached("brain", "brain", domain, dir / "brain_host.log");
-    const fs::path cfg = AttachConfig(dir, "host.yaml", 1, domain, "no-such-host");
-    std::string text = ReadFile(cfg);
-    text.replace(text.find("startup_timeout_ms: 8000"), 24, "startup_timeout_ms: 3000");
-    std::ofstream(cfg) << text;
+    const fs::path cfg = AttachConfig(dir, "host.yaml", 1, domain, "no-such-host", 3000);
     const OrchestratorRun r = RunOrchestrator(cfg, dir / "host", {}, 60s);
     EXPECT_FALSE(r.status.ok());
     EXPECT_NE(r.log.find("no attached server 'brain' on host no-such-host"), std::string::npos)
@@ -286,12 +283,8 @@ TEST(Attach, RefusalsNameParticipantHostAndMismatch) {
         << env << "\n"
         << r.log;
     // The refused server went back to its lobby (the orchestrator sent it a Shutdown).
-    const auto deadline = std::chrono::steady_clock::now() + 10s;
-    std::string log;
-    while (std::chrono::steady_clock::now() < deadline &&
-           (log = ReadFile(dir / ("brain" + std::to_string(i - 1) + ".log")))
-                   .find("back in the lobby") == std::string::npos)
-      std::this_thread::sleep_for(100ms);
+    const std::string log =
+        WaitForLog(dir / ("brain" + std::to_string(i - 1) + ".log"), "back in the lobby");
     EXPECT_NE(log.find("back in the lobby"), std::string::npos) << log;
     EXPECT_TRUE(Terminate(*brain).ok());
   }
