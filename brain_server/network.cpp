@@ -173,9 +173,18 @@ struct Network::Pool {
   double parallel_ns{0.0};
   double serial_ns{0.0};
   // Main thread only: per population, the moving average of the wall time (ns per window) of its
-  // integration and of the deliveries into it over the measured_windows serial windows measured.
+  // integration and of the deliveries into it over the measured_windows windows measured (serial
+  // ones, and timed ones on the pool).
   std::vector<double> population_ns;
   int64_t measured_windows{0};
+  // A timed window on the pool: set by the main thread before it releases the workers (the
+  // barrier orders it); each population's owner adds that population's time to window_ns, so
+  // every entry has one writer. Read by the main thread after the window's last barrier.
+  bool timed{false};
+  struct alignas(64) PopulationTime {
+    double ns{0.0};
+  };
+  std::vector<PopulationTime> window_ns;
   // Scratch of Resplit (sized when the pool starts, so that AdvanceWindow allocates nothing).
   std::vector<int> order, owner;
   std::vector<double> load;
@@ -206,6 +215,7 @@ void Network::SetThreads(int threads) {
   if (threads == 1) return;
   pool_ = std::make_unique<Pool>(threads);
   pool_->population_ns.assign(static_cast<size_t>(num_populations()), 0.0);
+  pool_->window_ns.assign(static_cast<size_t>(num_populations()), {});
   pool_->order.assign(static_cast<size_t>(num_populations()), 0);
   pool_->owner.assign(static_cast<size_t>(num_populations()), 0);
   pool_->load.assign(static_cast<size_t>(threads), 0.0);
@@ -821,18 +831,25 @@ void Network::AdvanceWindow(StepObserver* observer) {
   // With a pool, each window runs either on the pool or serially, whichever was faster lately
   // (wall time; the results are the same). Every 64 windows one of each is measured, so a loaded
   // machine, where a descheduled partner makes every step barrier slow, falls back to one thread.
-  // The serial windows of phases 1 and 32 also measure each population's cost, and the split
-  // follows those measurements (see RunMeasuredWindow).
-  bool on_pool = false, measure = false;
+  // The serial windows of phases 1 and 32 also measure each population's cost (see
+  // RunMeasuredWindow), and so does every fourth window on the pool (timed by each thread), and
+  // the split follows those measurements: a network's activity, and with it the cost of the
+  // deliveries into each population, changes as it runs (the 100x network's VN deliveries grow
+  // from under a third to half of a window over its first 150 ms), so a split fixed by one early
+  // measurement is soon unbalanced (docs/brain.md "The split follows the run").
+  bool on_pool = false, measure = false, timed = false;
   if (pool_ && observer == nullptr) {
     const int64_t phase = pool_->windows++ % 64;
     measure = phase == 1 || phase == 32;
     on_pool = phase == 0 ? true
               : measure  ? false
                          : pool_->serial_ns == 0.0 || pool_->parallel_ns <= pool_->serial_ns;
+    timed = on_pool && phase % 4 == 2;
   }
   const auto t0 = std::chrono::steady_clock::now();
   if (on_pool) {
+    pool_->timed = timed;
+    if (timed) std::fill(pool_->window_ns.begin(), pool_->window_ns.end(), Pool::PopulationTime{});
     pool_->barrier.Wait();  // releases the workers into this window
     RunWindowPart(0);
     step_ += spec_.steps_per_window;
@@ -856,7 +873,22 @@ void Network::AdvanceWindow(StepObserver* observer) {
             .count());
     double& average = on_pool ? pool_->parallel_ns : pool_->serial_ns;
     average = average == 0.0 ? ns : 0.75 * average + 0.25 * ns;
-    if (measure) Resplit();
+    if (timed) {
+      // The populations' times summed are what this window would have cost serially: the
+      // estimate of the serial window that is compared with the pool from now on. It is of the
+      // same window, so a network whose activity is still growing (every window dearer than the
+      // last) does not make an older serial measurement look cheaper than the pool.
+      double serial_estimate = 0.0;
+      for (size_t p = 0; p < pool_->population_ns.size(); ++p) {
+        double& a = pool_->population_ns[p];
+        const double x = pool_->window_ns[p].ns;
+        a = pool_->measured_windows == 0 ? x : 0.5 * a + 0.5 * x;
+        serial_estimate += x;
+      }
+      pool_->serial_ns = serial_estimate;
+      ++pool_->measured_windows;
+    }
+    if (measure || timed) Resplit();
   }
   for (auto& e : thread_events_) {
     synaptic_events_ += e.n;
@@ -1063,17 +1095,42 @@ void Network::RecordStep(int64_t k) {
 // k; one barrier per step makes the spikes of step k visible to all. Delivering step k-1 at the
 // start of step k changes no result: delays are >= 1 step, so nothing delivered then is read
 // before step k+1, and each ring / rule still sees its operations in the serial order.
+//
+// In a timed window each population's deliveries and integration run back to back under one clock
+// reading (TimedPart); the order of independent populations does not matter, so the results are
+// the same.
 void Network::RunWindowPart(int thread) {
   const int64_t first = step_;
   const int64_t end = step_ + spec_.steps_per_window;
+  const bool timed = pool_->timed;
   for (int64_t k = first; k < end; ++k) {
-    if (k > first) DeliverPart(thread, k - 1);
-    EvolvePart(thread, k);
+    if (timed) {
+      TimedPart(thread, k, k > first, true);
+    } else {
+      if (k > first) DeliverPart(thread, k - 1);
+      EvolvePart(thread, k);
+    }
     pool_->barrier.Wait();
     if (thread == 0) RecordStep(k);
   }
-  DeliverPart(thread, end - 1);
+  if (timed) {
+    TimedPart(thread, end, true, false);
+  } else {
+    DeliverPart(thread, end - 1);
+  }
   pool_->barrier.Wait();
+}
+
+void Network::TimedPart(int thread, int64_t k, bool deliver, bool evolve) {
+  int64_t* events = &thread_events_[static_cast<size_t>(thread)].n;
+  for (int p = 0; p < num_populations(); ++p) {
+    if (owner_[static_cast<size_t>(p)] != thread) continue;
+    const auto t0 = std::chrono::steady_clock::now();
+    if (deliver) DeliverInto(p, k - 1, events);
+    if (evolve) EvolvePopulation(p, k);
+    pool_->window_ns[static_cast<size_t>(p)].ns +=
+        std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count();
+  }
 }
 
 }  // namespace vorloop::brain

@@ -259,6 +259,9 @@ class Network {
   /// Appends the spikes of step k to the window record and advances the read-outs (thread 0).
   void RecordStep(int64_t k);
   void RunWindowPart(int thread);
+  /// A timed window's step k of `thread`: per owned population, the deliveries of step k - 1 (if
+  /// `deliver`) and the integration of step k (if `evolve`), timed into the pool's window_ns.
+  void TimedPart(int thread, int64_t k, bool deliver, bool evolve);
   const StepSpikes& Spikes(int pop, int64_t k) const;
   /// Adds m * w_e to the post ring at step k + D_e for every synapse e of row `pre`; returns the
   /// number of synapses.
