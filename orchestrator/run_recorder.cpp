@@ -1,8 +1,8 @@
 #include "orchestrator/run_recorder.h"
 
 #include <array>
+#include <charconv>
 #include <cstring>
-#include <limits>
 #include <stdexcept>
 
 #include "common/checked_io.h"
@@ -23,6 +23,20 @@ std::string Lower(std::string s) {
 bool HasMicrocomplexes(const std::string& population) {
   return population == "PC" || population == "VN" || population == "IO";
 }
+// Appends `x` in the shortest form that reads back as the same double (std::to_chars): the files
+// are compared bit for bit, and a window's line of ~300 numbers is formatted on the loop's thread
+// between two barriers, where an ostream with 17 digits took ~110 us per window
+// (docs/run_outputs.md).
+void AppendNumber(std::string& line, double x) {
+  char buf[32];  // the shortest form of any double needs at most 24 characters
+  const std::to_chars_result r = std::to_chars(buf, buf + sizeof buf, x);
+  line.append(buf, r.ptr);
+}
+void AppendNumber(std::string& line, uint64_t x) {
+  char buf[24];
+  const std::to_chars_result r = std::to_chars(buf, buf + sizeof buf, x);
+  line.append(buf, r.ptr);
+}
 }  // namespace
 
 RunRecorder::RunRecorder(const std::filesystem::path& dir, int windows_per_trial, double window_s,
@@ -38,6 +52,7 @@ RunRecorder::RunRecorder(const std::filesystem::path& dir, int windows_per_trial
   std::filesystem::create_directories(dir_);
   if (!resume) OpenFiles(std::ios::out | std::ios::trunc);
   records_.reserve(1 << 16);
+  line_.reserve(1 << 13);
 }
 
 void RunRecorder::OpenFiles(std::ios::openmode mode) {
@@ -46,8 +61,6 @@ void RunRecorder::OpenFiles(std::ios::openmode mode) {
   if (write_spikes_) spikes_.open(dir_ / "spikes.bin", mode | std::ios::binary);
   if (!cycles_ || !trials_ || (write_spikes_ && !spikes_))
     throw std::runtime_error(dir_.string() + ": cannot open the run files (cycles.csv, ...)");
-  cycles_.precision(std::numeric_limits<double>::max_digits10);
-  trials_.precision(std::numeric_limits<double>::max_digits10);
 }
 
 void RunRecorder::SaveState(state::StateWriter& w) {
@@ -169,7 +182,7 @@ void RunRecorder::Begin(const msg::BrainOutput& first, const msg::BrainInput& ra
     if (rates.devices()[d].device() == mf_name_) mf_device_ = static_cast<int>(d);
     if (rates.devices()[d].device() == cf_name_) cf_device_ = static_cast<int>(d);
   }
-  // (OpenFiles set enough digits to read every double back exactly: the files are compared.)
+  // (Numbers are written in their shortest exact form, AppendNumber: the files are compared.)
   if (first.steps() == 0)
     throw std::runtime_error("BrainOutput of window 0 reports 0 brain steps per window");
   steps_per_window_ = static_cast<int>(first.steps());
@@ -244,13 +257,21 @@ bool RunRecorder::WriteWindow(uint64_t window, const CycleSignals& s, const msg:
     spikes_.write(reinterpret_cast<const char*>(records_.data()),
                   static_cast<std::streamsize>(records_.size() * sizeof(Record)));
 
-  cycles_ << window << ',' << s.t_s << ',' << s.p_h << ',' << s.v_h << ',' << s.p_e << ',' << s.v_e
-          << ',' << s.cmd_head << ',' << s.cmd_eye << ',' << s.r_ag << ',' << s.r_an << ',' << s.e;
+  line_.clear();
+  AppendNumber(line_, window);
+  for (double x : {s.t_s, s.p_h, s.v_h, s.p_e, s.v_e, s.cmd_head, s.cmd_eye, s.r_ag, s.r_an, s.e}) {
+    line_ += ',';
+    AppendNumber(line_, x);
+  }
   for (int d : {mf_device_, cf_device_}) {
     if (d < 0 || d >= static_cast<int>(rates.devices().size())) continue;
-    for (double r : rates.devices()[d].rates_hz()) cycles_ << ',' << r;
+    for (double r : rates.devices()[d].rates_hz()) {
+      line_ += ',';
+      AppendNumber(line_, r);
+    }
   }
-  cycles_ << '\n';
+  line_ += '\n';
+  cycles_.write(line_.data(), static_cast<std::streamsize>(line_.size()));
   // A failed stream only sets a flag: checking it every window costs nothing and stops the run at
   // the first lost byte rather than at the trial end.
   CheckStream(cycles_, dir_ / "cycles.csv");
@@ -258,8 +279,16 @@ bool RunRecorder::WriteWindow(uint64_t window, const CycleSignals& s, const msg:
 
   if (!acc_->AddWindow(static_cast<int64_t>(window), s.v_h, s.v_e, counts_)) return false;
   const TrialMetrics& m = acc_->last();
-  trials_ << m.trial << ',' << m.mae_rad_s << ',' << m.vor_gain << ',' << m.vor_phase_deg;
-  for (double r : m.rates_hz) trials_ << ',' << r;
+  line_.clear();
+  AppendNumber(line_, static_cast<uint64_t>(m.trial));
+  for (double x : {m.mae_rad_s, m.vor_gain, m.vor_phase_deg}) {
+    line_ += ',';
+    AppendNumber(line_, x);
+  }
+  for (double r : m.rates_hz) {
+    line_ += ',';
+    AppendNumber(line_, r);
+  }
   // The brain reports the statistics of the trial's last window iff it was asked to; a missing
   // report leaves the columns empty rather than misaligned.
   const bool have_stats =
@@ -267,14 +296,15 @@ bool RunRecorder::WriteWindow(uint64_t window, const CycleSignals& s, const msg:
       std::equal(stat_names_.begin(), stat_names_.end(), brain.stat_names().begin());
   std::vector<double> stats;
   for (std::size_t i = 0; i < stat_names_.size(); ++i) {
-    trials_ << ',';
+    line_ += ',';
     if (have_stats) {
-      trials_ << brain.stat_values()[i];
+      AppendNumber(line_, brain.stat_values()[i]);
       stats.push_back(brain.stat_values()[i]);
     }
   }
   weight_stats_.push_back(std::move(stats));
-  trials_ << '\n';
+  line_ += '\n';
+  trials_.write(line_.data(), static_cast<std::streamsize>(line_.size()));
   FlushFiles();
   return true;
 }

@@ -100,6 +100,7 @@ class RunRecorder {
   };
   static_assert(sizeof(Record) == 12);
   std::vector<Record> records_;
+  std::string line_;  // the CSV line being formatted (capacity kept between windows)
   Sha256 raster_;
   std::string raster_hex_;
   int mf_device_{-1}, cf_device_{-1};
