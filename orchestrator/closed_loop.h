@@ -86,13 +86,17 @@ class RunObserver;
 class LoopControl;
 
 /// The windows [first, last) of a run, top to bottom (see closed_loop.cpp): observers before,
-/// all links stepped, TFs, observers after, trial ends. `at_trial_end(trial, next_window)` runs
-/// after the observers' AfterTrial (the checkpoint). Throws std::runtime_error naming the
-/// participant or plugin and the window on the first failure; *next_window is then the window
-/// that failed. If `*stop` becomes non-zero, the loop ends before the next window by throwing
-/// RunInterrupted (the windows before it are complete: their observers have run).
-/// that failed. `control` (may be null) is asked before every window whether to go on (it may
-/// hold the loop while paused, or apply a swap); a stop throws RunStopped.
+/// all links stepped, TFs, observers after, trial ends. The observers' AfterWindow(k) of a window
+/// inside a trial runs during window k+1's Step, while the servers compute (LinkSet::Step's
+/// `meanwhile`; the links then still hold window k's outputs and window k+1's inputs); at a
+/// trial's or the run's last window it runs at once, before AfterTrial.
+/// `at_trial_end(trial, next_window)` runs after the observers' AfterTrial (the checkpoint).
+/// Throws std::runtime_error naming the participant or plugin and the window on the first
+/// failure; *next_window is then the window that failed. If `*stop` becomes non-zero, the loop
+/// ends before the next window by throwing RunInterrupted. However the loop ends, the windows
+/// before the one it ends at are complete: their observers have run. `control` (may be null) is
+/// asked before every window whether to go on (it may hold the loop while paused, or apply a
+/// swap); a stop throws RunStopped.
 struct LoopTimings {
   transport::LogHistogram tf, overhead, round_trip;
 };

@@ -51,7 +51,8 @@ class RunObserver {
   /// Before window k is sent: may add requests to the participants' inputs.
   virtual void BeforeWindow(uint64_t /*k*/) {}
   /// After window k's transfer functions: the links hold window k's outputs and window k+1's
-  /// inputs.
+  /// inputs. Inside a trial it runs while window k+1 is computed by the servers, after
+  /// BeforeWindow(k+1) (RunWindows); at a trial's last window before AfterTrial.
   virtual void AfterWindow(uint64_t k) = 0;
   /// After the last window of trial `trial` (1-based).
   virtual void AfterTrial(int /*trial*/) {}

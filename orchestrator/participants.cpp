@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <exception>
 #include <fstream>
 #include <optional>
 #include <stdexcept>
@@ -310,15 +311,30 @@ std::string LinkSet::WithHost(const std::string& server, const std::string& deta
   return detail + " (participant '" + server + "' on " + l->where() + ")";
 }
 
-LinkStepResult LinkSet::Step(uint64_t window) {
+LinkStepResult LinkSet::Step(uint64_t window, const std::function<void()>& meanwhile) {
+  std::exception_ptr meanwhile_error;
+  LinkStepResult r = StepAll(window, meanwhile, &meanwhile_error);
+  if (meanwhile_error) std::rethrow_exception(meanwhile_error);
+  return r;
+}
+
+LinkStepResult LinkSet::StepAll(uint64_t window, const std::function<void()>& meanwhile,
+                                std::exception_ptr* meanwhile_error) {
   LinkStepResult r;
   const auto t0 = Clock::now();
   if (barrier_) {  // 1. every server gets its input and starts computing
     const transport::BarrierResult sent = barrier_->Send(window);
     if (!sent.ok) return {false, sent.server, WithHost(sent.server, sent.detail), {}, {}};
   }
+  if (meanwhile) {  // 2. the caller's work while the servers compute
+    try {
+      meanwhile();
+    } catch (...) {
+      *meanwhile_error = std::current_exception();
+    }
+  }
   std::chrono::nanoseconds local_compute{0};
-  for (Link* l : local_) {  // 2. meanwhile, the in-process engines, one after the other
+  for (Link* l : local_) {  // 3. meanwhile, the in-process engines, one after the other
     std::string detail;
     if (!l->StepLocal(window, window_ns_, &detail))
       return {
@@ -331,7 +347,7 @@ LinkStepResult LinkSet::Step(uint64_t window) {
   }
   // The critical path: the in-process engines run one after the other, the servers in parallel.
   r.max_compute = local_compute;
-  if (barrier_) {  // 3. the barrier: every server's reply for this window
+  if (barrier_) {  // 4. the barrier: every server's reply for this window
     const transport::BarrierResult done = barrier_->Wait(window);
     if (!done.ok) return {false, done.server, WithHost(done.server, done.detail), {}, {}};
     for (Link* l : view_)

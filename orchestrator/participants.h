@@ -16,6 +16,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <exception>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -91,7 +92,12 @@ class LinkSet {
   }
 
   /// Advances every participant through window `window` (consecutive from next_window()).
-  LinkStepResult Step(uint64_t window);
+  /// `meanwhile` (may be empty) runs once the servers have their step and before the in-process
+  /// engines step and the replies are awaited, i.e. while the servers compute: the links still
+  /// hold the previous window's outputs and this window's inputs. An exception it throws is
+  /// rethrown after the window is complete (or has failed), so the barrier is never left with a
+  /// window in flight.
+  LinkStepResult Step(uint64_t window, const std::function<void()>& meanwhile = {});
   uint64_t next_window() const { return next_window_; }
   /// After the participants' states were loaded: the next Step is `window`.
   void ResumeAt(uint64_t window);
@@ -110,6 +116,9 @@ class LinkSet {
  private:
   /// `detail` of a failure of `server`, with the host of an attached server appended.
   std::string WithHost(const std::string& server, const std::string& detail) const;
+  /// Step without the rethrow: an exception of `meanwhile` is stored in *meanwhile_error.
+  LinkStepResult StepAll(uint64_t window, const std::function<void()>& meanwhile,
+                         std::exception_ptr* meanwhile_error);
 
   std::vector<std::unique_ptr<Link>> links_;
   std::vector<Link*> view_;

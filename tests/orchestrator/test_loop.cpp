@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
+#include <csignal>
 #include <functional>
 #include <memory>
 #include <string>
@@ -69,22 +71,37 @@ struct Loop {
   }
 };
 
-/// What one window of Loop({"a", "b", "c"}) with the echo TF on "a" must call, in order.
-std::vector<std::string> ExpectedWindow(uint64_t k, int windows_per_trial,
-                                        const std::vector<std::string>& names) {
-  const std::string ks = std::to_string(k);
-  std::vector<std::string> w{"before o1 " + ks, "before o2 " + ks};
-  for (const std::string& n : names) w.push_back("step " + n + " " + ks);
-  for (const char* c :
-       {"tf:encode a", "tf:clear a", "tf:merge a vorloop::test::Bytes", "tf:finish a"})
-    w.push_back(c);
-  w.push_back("after o1 " + ks);
-  w.push_back("after o2 " + ks);
-  if ((k + 1) % static_cast<uint64_t>(windows_per_trial) == 0) {
-    const std::string t = std::to_string((k + 1) / static_cast<uint64_t>(windows_per_trial));
-    w.push_back("trial o1 " + t);
-    w.push_back("trial o2 " + t);
-    w.push_back("at_trial_end " + t + " " + std::to_string(k + 1));
+/// What windows [first, last) of Loop({"a", "b", "c"}) with the echo TF on "a" must call, in
+/// order. The observers' "after" of a window inside a trial comes during the next window's step
+/// (after its "before", ahead of its links); at a trial's or the run's last window at once.
+std::vector<std::string> ExpectedRun(uint64_t first, uint64_t last, int windows_per_trial,
+                                     const std::vector<std::string>& names) {
+  std::vector<std::string> w;
+  const auto trial_end = [&](uint64_t k) {
+    return (k + 1) % static_cast<uint64_t>(windows_per_trial) == 0;
+  };
+  for (uint64_t k = first; k < last; ++k) {
+    const std::string ks = std::to_string(k);
+    w.push_back("before o1 " + ks);
+    w.push_back("before o2 " + ks);
+    if (k > first && !trial_end(k - 1)) {
+      w.push_back("after o1 " + std::to_string(k - 1));
+      w.push_back("after o2 " + std::to_string(k - 1));
+    }
+    for (const std::string& n : names) w.push_back("step " + n + " " + ks);
+    for (const char* c :
+         {"tf:encode a", "tf:clear a", "tf:merge a vorloop::test::Bytes", "tf:finish a"})
+      w.push_back(c);
+    if (trial_end(k) || k + 1 == last) {
+      w.push_back("after o1 " + ks);
+      w.push_back("after o2 " + ks);
+    }
+    if (trial_end(k)) {
+      const std::string t = std::to_string((k + 1) / static_cast<uint64_t>(windows_per_trial));
+      w.push_back("trial o1 " + t);
+      w.push_back("trial o2 " + t);
+      w.push_back("at_trial_end " + t + " " + std::to_string(k + 1));
+    }
   }
   return w;
 }
@@ -92,10 +109,7 @@ std::vector<std::string> ExpectedWindow(uint64_t k, int windows_per_trial,
 TEST(RunWindows, CallsObserversLinksTfsThenTrialEndsInThisOrder) {
   Loop loop({"a", "b", "c"});
   loop.Run(0, 4, 2);
-  std::vector<std::string> expected;
-  for (uint64_t k = 0; k < 4; ++k)
-    for (std::string& c : ExpectedWindow(k, 2, {"a", "b", "c"})) expected.push_back(c);
-  EXPECT_EQ(loop.log->calls, expected);
+  EXPECT_EQ(loop.log->calls, ExpectedRun(0, 4, 2, {"a", "b", "c"}));
   EXPECT_EQ(loop.next_window, 4);
   EXPECT_EQ(loop.links->next_window(), 4u);
   EXPECT_EQ(loop.timings.round_trip.count(), 4u);
@@ -150,12 +164,14 @@ TEST(RunWindows, AFailingLinkStopsTheRunAtThatWindowNamingItAndTheWindow) {
   EXPECT_NE(message.find("injected failure"), std::string::npos) << message;
   EXPECT_EQ(loop.next_window, 3) << "the window that failed";
 
-  // Windows 0..2 complete (trial 1 ended at window 1); in window 3, 'a' (before 'b') ran, 'b'
-  // failed, 'c' was not stepped; no TF, observer or trial end after that.
-  std::vector<std::string> expected;
-  for (uint64_t k = 0; k < 3; ++k)
-    for (std::string& c : ExpectedWindow(k, 2, {"a", "b", "c"})) expected.push_back(c);
-  for (const char* c : {"before o1 3", "before o2 3", "step a 3", "step b 3"})
+  // Windows 0..2 complete (trial 1 ended at window 1) and observed (window 2 during window 3's
+  // step); in window 3, 'a' (before 'b') ran, 'b' failed, 'c' was not stepped; no TF, observer or
+  // trial end after that.
+  std::vector<std::string> expected = ExpectedRun(0, 2, 2, {"a", "b", "c"});
+  for (const char* c :
+       {"before o1 2", "before o2 2", "step a 2", "step b 2", "step c 2", "tf:encode a",
+        "tf:clear a", "tf:merge a vorloop::test::Bytes", "tf:finish a", "before o1 3",
+        "before o2 3", "after o1 2", "after o2 2", "step a 3", "step b 3"})
     expected.push_back(c);
   EXPECT_EQ(loop.log->calls, expected);
   EXPECT_EQ(loop.fakes[2]->seen_inputs().size(), 3u);
@@ -190,7 +206,52 @@ TEST(RunWindows, AFailingTfStopsTheRunNamingThePluginAndTheWindow) {
   EXPECT_NE(message.find("window 2"), std::string::npos) << message;
   EXPECT_EQ(loop.next_window, 2);
   EXPECT_TRUE(loop.log->With("after o1 2").empty());
+  // Window 1, whose observers were to run during window 2, was observed before the loop ended.
+  EXPECT_EQ(loop.log->With("after o1 1").size(), 1u);
   EXPECT_EQ(loop.log->With("step a").size(), 3u);
+}
+
+TEST(RunWindows, AStopRequestedMidTrialEndsTheLoopWithEveryFinishedWindowObserved) {
+  Loop loop({"a"});
+  std::atomic<int> stop{0};
+  // Set while window 3 is computed (window 2's observers run then): window 3 completes, and
+  // the loop ends before window 4 with window 3 observed.
+  loop.obs[0]->after_window = [&](uint64_t k) {
+    if (k == 2) stop = SIGINT;
+  };
+  try {
+    RunWindows(*loop.links, *loop.tfs, loop.observers, 7, 0, 10, 10, 10'000'000, nullptr,
+               &loop.timings, &loop.next_window, &stop);
+    FAIL() << "no exception";
+  } catch (const RunInterrupted& e) {
+    EXPECT_EQ(e.signal(), SIGINT);
+    EXPECT_NE(std::string(e.what()).find("before window 4"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(loop.next_window, 4);
+  EXPECT_EQ(loop.log->With("step a").size(), 4u);
+  for (uint64_t k = 0; k < 4; ++k) {
+    EXPECT_EQ(loop.log->With("after o1 " + std::to_string(k)).size(), 1u) << k;
+    EXPECT_EQ(loop.log->With("after o2 " + std::to_string(k)).size(), 1u) << k;
+  }
+}
+
+TEST(RunWindows, AnObserverFailingWhileTheNextWindowIsComputedEndsTheRunAfterThatWindow) {
+  Loop loop({"a", "b"});
+  loop.obs[1]->after_window = [](uint64_t k) {
+    if (k == 1) throw std::runtime_error("cycles.csv: No space left on device");
+  };
+  try {
+    loop.Run(0, 10, 10);
+    FAIL() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()), "cycles.csv: No space left on device");
+  }
+  // Window 1's observers ran during window 2's step, which was completed (every link stepped)
+  // before the failure left the loop; window 2's transfer functions did not run.
+  EXPECT_EQ(loop.next_window, 2);
+  EXPECT_EQ(loop.links->next_window(), 3u);
+  EXPECT_EQ(loop.log->With("step b").size(), 3u);
+  EXPECT_EQ(loop.log->With("tf:finish").size(), 2u);
 }
 
 TEST(RunWindows, AnEncodeFailureNamesTheParticipantAndTheWindow) {
