@@ -17,7 +17,7 @@ endforeach()
 # /dev/shm before the first of them, the check after the last (ctest runs fixture setups first
 # and cleanups last); any file left by a test that killed a process and did not clean up after it
 # fails the check (shm_check.cpp). The e2e tests run after the check (DEPENDS), so that what they
-# leave is not blamed on the DDS tests (docs/faults.md: one of them still leaves files).
+# leave is not blamed on the DDS tests (docs/faults.md: measured alone, none leaves files now).
 add_executable(vl_shm_check shm_check.cpp)
 target_link_libraries(vl_shm_check PRIVATE vorloop::transport vorloop::build_flags)
 set(vl_shm_snapshot ${CMAKE_CURRENT_BINARY_DIR}/shm_before_dds_tests.txt)

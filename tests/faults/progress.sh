@@ -14,8 +14,11 @@ cp -r "$src/configs" "$work/configs"
 sed -i -e 's/^\(  windows_per_trial:\) *[0-9]*/\1 1000000/' -e 's/^\(  trials:\) *[0-9]*/\1 1/' \
   "$work/configs/experiments/rvor.yaml"
 grep -q "windows_per_trial: 1000000" "$work/configs/experiments/rvor.yaml" || fail "config edit failed"
+# --no-control: the run is killed with -9 below, and a killed run's control participant would
+# leave its shared-memory files in /dev/shm; with every participant in-process and no control
+# topic the run has no DDS participant at all.
 "$bin/orchestrator" run "$work/configs/experiments/rvor.yaml" --in-process --no-figures \
-  --out "$work/run" 2>"$work/err.log" &
+  --no-control --out "$work/run" 2>"$work/err.log" &
 pid=$!
 sleep 12
 kill -0 "$pid" 2>/dev/null || { cat "$work/err.log"; fail "the run ended early"; }
