@@ -159,7 +159,7 @@ void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<
     }
     throw std::runtime_error(what);
   };
-  const std::function<void()> observe_meanwhile = observe_deferred;
+  const std::function<void()> observe_meanwhile = observe_deferred, nothing;
   for (uint64_t k = first; k < last; ++k) {
     *next_window = static_cast<int64_t>(k);
     if (stop != nullptr && stop->load() != 0) {
@@ -172,7 +172,7 @@ void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<
     }
     for (const auto& o : obs) o->BeforeWindow(k);  // 0
     const LinkStepResult step =
-        links.Step(k, deferred ? observe_meanwhile : std::function<void()>{});  // 1 (and 3 of k-1)
+        links.Step(k, deferred ? observe_meanwhile : nothing);  // 1 (and 3 of k-1)
     if (!step.ok) fail(step.detail);
     timings->round_trip.Record(step.round_trip);
     timings->overhead.Record(step.round_trip - step.max_compute);
