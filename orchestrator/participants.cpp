@@ -314,7 +314,16 @@ std::string LinkSet::WithHost(const std::string& server, const std::string& deta
 LinkStepResult LinkSet::Step(uint64_t window, const std::function<void()>& meanwhile) {
   std::exception_ptr meanwhile_error;
   LinkStepResult r = StepAll(window, meanwhile, &meanwhile_error);
-  if (meanwhile_error) std::rethrow_exception(meanwhile_error);
+  if (!meanwhile_error) return r;
+  if (r.ok) std::rethrow_exception(meanwhile_error);
+  // Both failed: the window's failure leads, the other is added rather than lost.
+  try {
+    std::rethrow_exception(meanwhile_error);
+  } catch (const std::exception& e) {
+    r.detail += std::string(" (and the work done meanwhile failed: ") + e.what() + ")";
+  } catch (...) {
+    r.detail += " (and the work done meanwhile failed)";
+  }
   return r;
 }
 

@@ -95,8 +95,9 @@ class LinkSet {
   /// `meanwhile` (may be empty) runs once the servers have their step and before the in-process
   /// engines step and the replies are awaited, i.e. while the servers compute: the links still
   /// hold the previous window's outputs and this window's inputs. An exception it throws is
-  /// rethrown after the window is complete (or has failed), so the barrier is never left with a
-  /// window in flight.
+  /// rethrown after the window is complete, so the barrier is never left with a window in
+  /// flight; if the window failed too, the failure is returned with that exception's message
+  /// appended to its detail.
   LinkStepResult Step(uint64_t window, const std::function<void()>& meanwhile = {});
   uint64_t next_window() const { return next_window_; }
   /// After the participants' states were loaded: the next Step is `window`.

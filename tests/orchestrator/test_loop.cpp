@@ -178,6 +178,24 @@ TEST(RunWindows, AFailingLinkStopsTheRunAtThatWindowNamingItAndTheWindow) {
   EXPECT_EQ(loop.log->With("at_trial_end"), std::vector<std::string>{"at_trial_end 1 2"});
 }
 
+TEST(RunWindows, AWindowThatFailsWhileTheObserversFailTooReportsBoth) {
+  Loop loop({"a", "b"});
+  loop.fakes[1]->FailAt(2);
+  loop.obs[0]->after_window = [](uint64_t k) {
+    if (k == 1) throw std::runtime_error("cycles.csv: No space left on device");
+  };
+  std::string message;
+  try {
+    loop.Run(0, 10, 10);
+  } catch (const std::runtime_error& e) {
+    message = e.what();
+  }
+  EXPECT_NE(message.find("participant 'b' failed window 2: injected failure"), std::string::npos)
+      << message;
+  EXPECT_NE(message.find("cycles.csv: No space left on device"), std::string::npos) << message;
+  EXPECT_EQ(loop.next_window, 2);
+}
+
 TEST(RunWindows, LinkSetStepReportsTheFailedParticipant) {
   Loop loop({"a", "b"});
   loop.fakes[1]->FailAt(0);
