@@ -139,7 +139,7 @@ void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<
   // The observers of a window inside a trial run during the next window's Step, while the servers
   // compute (the links still hold that window's outputs and the next one's inputs): their work,
   // writing the run files, is then off the critical path. At a trial's last window, at the run's
-  // last, and before the loop ends in any other way, they run at once, so that trial ends,
+  // last, and however else the loop ends (the catch below), they run at once, so that trial ends,
   // checkpoints and the run's end see every finished window observed.
   std::optional<uint64_t> deferred;
   const auto observe_deferred = [&] {
@@ -148,63 +148,45 @@ void RunWindows(LinkSet& links, TfChain& tfs, const std::vector<std::unique_ptr<
     deferred.reset();
     for (const auto& o : obs) o->AfterWindow(w);  // 3 (of window w)
   };
-  // A failure leaves the loop with the windows before it observed; an observer that fails then
-  // too adds its message rather than hiding the first cause.
-  const auto fail = [&](const std::string& what) {
-    try {
-      observe_deferred();
-    } catch (const std::exception& e) {
-      throw std::runtime_error(
-          what + " (and the observers of the window before it failed: " + e.what() + ")");
-    }
-    throw std::runtime_error(what);
-  };
   const std::function<void()> observe_meanwhile = observe_deferred, nothing;
-  for (uint64_t k = first; k < last; ++k) {
-    *next_window = static_cast<int64_t>(k);
-    if (stop != nullptr && stop->load() != 0) {
-      observe_deferred();
-      throw RunInterrupted(stop->load(), k);
-    }
-    if (control != nullptr && !control->BeforeWindow(k)) {
-      observe_deferred();
-      throw RunStopped(k);
-    }
-    for (const auto& o : obs) o->BeforeWindow(k);  // 0
-    const LinkStepResult step =
-        links.Step(k, deferred ? observe_meanwhile : nothing);  // 1 (and 3 of k-1)
-    if (!step.ok) fail(step.detail);
-    timings->round_trip.Record(step.round_trip);
-    timings->overhead.Record(step.round_trip - step.max_compute);
+  try {
+    for (uint64_t k = first; k < last; ++k) {
+      *next_window = static_cast<int64_t>(k);
+      if (stop != nullptr && stop->load() != 0) throw RunInterrupted(stop->load(), k);
+      if (control != nullptr && !control->BeforeWindow(k)) throw RunStopped(k);
+      for (const auto& o : obs) o->BeforeWindow(k);  // 0
+      const LinkStepResult step =
+          links.Step(k, deferred ? observe_meanwhile : nothing);  // 1 (and 3 of k-1)
+      if (!step.ok) throw std::runtime_error(step.detail);
+      timings->round_trip.Record(step.round_trip);
+      timings->overhead.Record(step.round_trip - step.max_compute);
 
-    const auto tf_start = Clock::now();
-    std::string tf_error;
-    try {
+      const auto tf_start = Clock::now();
       const bool replayed = replace_tfs && replace_tfs(k);  // replay as tfs: recorded inputs k+1
       if (!replayed && !tfs.Run(run_id, k, static_cast<int64_t>(k) * window_ns))  // 2
-        tf_error = "transfer functions: " + tfs.error();
-    } catch (const std::exception& e) {
-      tf_error = e.what();
-    }
-    if (!tf_error.empty()) fail(tf_error);
-    timings->tf.Record(Clock::now() - tf_start);
+        throw std::runtime_error("transfer functions: " + tfs.error());
+      timings->tf.Record(Clock::now() - tf_start);
 
-    deferred = k;
-    const bool trial_end = (k + 1) % static_cast<uint64_t>(windows_per_trial) == 0;
-    if (trial_end || k + 1 == last) observe_deferred();  // 3
-    if (control != nullptr) {
-      std::string control_error;
-      try {
-        control->AfterWindow(k);
-      } catch (const std::exception& e) {
-        control_error = e.what();
-      }
-      if (!control_error.empty()) fail(control_error);
+      deferred = k;
+      const bool trial_end = (k + 1) % static_cast<uint64_t>(windows_per_trial) == 0;
+      if (trial_end || k + 1 == last) observe_deferred();  // 3
+      if (control != nullptr) control->AfterWindow(k);
+      if (!trial_end) continue;
+      const int trial = static_cast<int>((k + 1) / static_cast<uint64_t>(windows_per_trial));
+      for (const auto& o : obs) o->AfterTrial(trial);
+      if (at_trial_end) at_trial_end(trial, k + 1);
     }
-    if (!trial_end) continue;
-    const int trial = static_cast<int>((k + 1) / static_cast<uint64_t>(windows_per_trial));
-    for (const auto& o : obs) o->AfterTrial(trial);
-    if (at_trial_end) at_trial_end(trial, k + 1);
+  } catch (const std::exception& first_error) {
+    // The loop ends (a stop, a signal, a failure) with the windows before it observed; an
+    // observer that fails then too adds its message rather than hiding the first cause.
+    try {
+      observe_deferred();
+    } catch (const std::exception& e) {
+      throw std::runtime_error(std::string(first_error.what()) +
+                               " (and the observers of the window before it failed: " + e.what() +
+                               ")");
+    }
+    throw;
   }
   *next_window = static_cast<int64_t>(last);
 }
