@@ -157,6 +157,29 @@ std::unique_ptr<Link> MakeLink(const ParticipantSpec& spec, const LaunchOptions&
 
 LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
     : window_ns_(static_cast<uint64_t>(c.window_ns)) {
+  try {
+    Start(c, o);
+  } catch (...) {
+    // ~LinkSet does not run for a constructor that throws. The servers started so far get
+    // SIGTERM from their ChildProcess (they have no run to shut down from yet) and die with
+    // their Fast DDS files: record what they and we own while all still live, then end them in
+    // the destructor's order and remove those files.
+    for (auto& l : links_)
+      if (const transport::ChildProcess* p = l->process(); p != nullptr) {
+        std::vector<transport::ShmFile> f = transport::OwnedShmFiles(p->pid());
+        shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
+      }
+    if (participant_) {
+      std::vector<transport::ShmFile> f = transport::OwnedShmFiles(::getpid());
+      shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
+    }
+    server_killed_ = !shm_owned_.empty();
+    TearDown();
+    throw;
+  }
+}
+
+void LinkSet::Start(const ExperimentConfig& c, const LaunchOptions& o) {
   const bool any_dds = std::any_of(c.participants.begin(), c.participants.end(),
                                    [](const ParticipantSpec& p) { return p.link == "dds"; });
   ServerArgs common;
@@ -264,7 +287,9 @@ LinkSet::LinkSet(std::vector<std::unique_ptr<Link>> local_links) : links_(std::m
   }
 }
 
-LinkSet::~LinkSet() {
+LinkSet::~LinkSet() { TearDown(); }
+
+void LinkSet::TearDown() {
   barrier_.reset();
   clock_writer_.reset();
   links_.clear();  // the DDS clients before the participant they belong to (reaps the servers)

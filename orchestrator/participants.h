@@ -115,21 +115,30 @@ class LinkSet {
   int domain_id() const { return domain_id_; }
 
  private:
+  /// The constructor's work; if it throws, the constructor ends what it started (TearDown).
+  void Start(const ExperimentConfig& config, const LaunchOptions& options);
+  /// Ends the links (reaping their servers), then the participant; removes the Fast DDS files
+  /// of shm_owned_ that nobody uses any more if a server was killed.
+  void TearDown();
   /// `detail` of a failure of `server`, with the host of an attached server appended.
   std::string WithHost(const std::string& server, const std::string& detail) const;
   /// Step without the rethrow: an exception of `meanwhile` is stored in *meanwhile_error.
   LinkStepResult StepAll(uint64_t window, const std::function<void()>& meanwhile,
                          std::exception_ptr* meanwhile_error);
 
+  // Declared before everything that holds its readers and writers: if the constructor throws,
+  // the members are destroyed in reverse order without ~LinkSet, and a DDS link destroyed after
+  // the participant deletes readers that delete_contained_entities() freed already (a segfault
+  // in Fast DDS's delete_datareader instead of the start-up failure's report).
+  std::unique_ptr<transport::Participant> participant_;
+  // rt/clock (ROS 2 /clock): the simulated time after every completed window, for outside tools.
+  std::unique_ptr<transport::Writer<rosgraph_msgs::msg::Clock>> clock_writer_;
+  std::unique_ptr<rosgraph_msgs::msg::Clock> clock_;
   std::vector<std::unique_ptr<Link>> links_;
   std::vector<Link*> view_;
   std::vector<Link*> local_;  // stepped in this thread
   std::vector<StepTap*> taps_;
-  std::unique_ptr<transport::Participant> participant_;
   std::unique_ptr<transport::Barrier> barrier_;  // over the DDS links, if any
-  // rt/clock (ROS 2 /clock): the simulated time after every completed window, for outside tools.
-  std::unique_ptr<transport::Writer<rosgraph_msgs::msg::Clock>> clock_writer_;
-  std::unique_ptr<rosgraph_msgs::msg::Clock> clock_;
   uint64_t window_ns_{10'000'000};
   uint64_t next_window_{0};
   bool stopped_{false};

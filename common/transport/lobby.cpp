@@ -358,9 +358,9 @@ class Lobby {
     };
     r.serving = [this](StepServerBase* s) { signals_.Serving(s); };
     int code = 2;
-    std::unique_ptr<Writer<att::ResultFile>> files;
     {
       std::unique_ptr<Participant> p;
+      std::unique_ptr<Writer<att::ResultFile>> files;  // after p: destroyed before it
       try {
         p = std::make_unique<Participant>(TransportConfigFor(r.args), "vorloop " + args_.name);
         files = p->MakeWriter<att::ResultFile>(topics::Files(args_.name),
@@ -388,7 +388,6 @@ class Lobby {
           err_ << role_ << " server '" << args_.name << "': the files of run " << req.run_id()
                << " did not reach the orchestrator: " << sent << std::endl;
       }
-      files.reset();
     }
     std::error_code ec;
     std::filesystem::remove_all(r.args.out_dir, ec);

@@ -462,6 +462,38 @@ void RunSingleFault(const Case& c, int at_window, const fs::path& dir) {
   EXPECT_TRUE(ShmFiles(r.shm).empty()) << "left in /dev/shm: " << Join(ShmFiles(r.shm));
 }
 
+// A run that fails at start-up after a server link exists: the brain is launched locally, the
+// body is to be attached and no lobby serves it on this domain, so the join times out while the
+// brain's link holds DDS readers. Those must be deleted before the orchestrator's participant:
+// on 24 Dec the constructor's unwinding deleted the participant first and the orchestrator
+// segfaulted in Fast DDS's delete_datareader (3 of 3 runs with a 100 ms start-up timeout, and
+// one run of the concurrent case) instead of saying why the run did not start.
+TEST(Faults, AStartUpFailureAfterTheFirstLinkIsReportedAndLeavesNothingBehind) {
+  const fs::path dir = FreshDir("faults_startup_failure");
+  const std::string domain = std::to_string(1 + ::getpid() % 101);
+  const fs::path cfg =
+      WriteExperimentConfig(dir, "rvor.yaml", {{"trials", "1"}, {"startup_timeout_ms", "1500"}});
+  std::string text = ReadFile(cfg);
+  const std::size_t at = text.find("launcher: local}", text.find("{name: body,"));
+  ASSERT_NE(at, std::string::npos) << text;
+  text.replace(at, std::string("launcher: local}").size(), "launcher: attach}");
+  std::ofstream(cfg) << text;
+  IsolatedRun r = StartIsolated(cfg, dir / "run", {"--domain", domain, "--quiet"});
+  pid_t brain = -1;
+  for (auto until = Clock::now() + 20s; Clock::now() < until && brain < 0 && !r.orch->Poll();) {
+    brain = ServerPid(r, "brain");
+    std::this_thread::sleep_for(2ms);
+  }
+  const auto st = r.orch->WaitFor(60s);
+  ASSERT_TRUE(st.has_value()) << "the orchestrator hung\n" << r.Log();
+  EXPECT_FALSE(st->signaled) << st->Describe() << "\n" << r.Log();
+  EXPECT_EQ(st->code, 1) << st->Describe() << "\n" << r.Log();
+  EXPECT_NE(r.Log().find("participant 'body'"), std::string::npos) << r.Log();
+  EXPECT_GT(brain, 0) << "the brain server was never launched, so no link existed: " << r.Log();
+  EXPECT_FALSE(Alive(brain)) << "orphan brain_server";
+  EXPECT_TRUE(ShmFiles(r.shm).empty()) << "left in /dev/shm: " << Join(ShmFiles(r.shm));
+}
+
 // Issue 11 defect 4: four runs on one domain at once (two pairs with the same seed) each complete
 // with the spike hash of the same run alone. The first run is under way (at the matrix's window)
 // when the other three start, so their discovery and first windows overlap its steps. All four
