@@ -250,17 +250,35 @@ VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, i
   const double* col0 = readout_by_coeff_.data();
   const int dim = tables_.dim;
   int64_t L = first_lag;
+  // Each memcpy below is one unaligned 32-byte load or store into or from a register. (Copying
+  // the block of four V4 through an array made g++ 12's x86-64-v4 clone move it with two 64-byte
+  // stores to the stack and read it back in 32-byte halves; the forwarding of those stores
+  // failed, and on the AVX-512 machine of 25 Dec this loop took 44 % of the 60 s drive, measured
+  // with perf annotate.)
   for (; L + 16 <= last_lag + 1; L += 16) {
-    V4 t[4], acc[4];
-    std::memcpy(t, col0 + L, sizeof(t));
+    V4 t0, t1, t2, t3;
+    std::memcpy(&t0, col0 + L, sizeof t0);
+    std::memcpy(&t1, col0 + L + 4, sizeof t1);
+    std::memcpy(&t2, col0 + L + 8, sizeof t2);
+    std::memcpy(&t3, col0 + L + 12, sizeof t3);
     const V4 x0 = {x[0], x[0], x[0], x[0]};
-    for (int q = 0; q < 4; ++q) acc[q] = x0 * t[q];
+    V4 acc0 = x0 * t0, acc1 = x0 * t1, acc2 = x0 * t2, acc3 = x0 * t3;
     for (int c = 1; c < dim; ++c) {
-      std::memcpy(t, col0 + static_cast<size_t>(c) * rows + L, sizeof(t));
+      const double* t = col0 + static_cast<size_t>(c) * rows + L;
+      std::memcpy(&t0, t, sizeof t0);
+      std::memcpy(&t1, t + 4, sizeof t1);
+      std::memcpy(&t2, t + 8, sizeof t2);
+      std::memcpy(&t3, t + 12, sizeof t3);
       const V4 xc = {x[c], x[c], x[c], x[c]};
-      for (int q = 0; q < 4; ++q) acc[q] += xc * t[q];
+      acc0 += xc * t0;
+      acc1 += xc * t1;
+      acc2 += xc * t2;
+      acc3 += xc * t3;
     }
-    std::memcpy(out + L, acc, sizeof(acc));
+    std::memcpy(out + L, &acc0, sizeof acc0);
+    std::memcpy(out + L + 4, &acc1, sizeof acc1);
+    std::memcpy(out + L + 8, &acc2, sizeof acc2);
+    std::memcpy(out + L + 12, &acc3, sizeof acc3);
   }
   for (; L <= last_lag; ++L) {
     double acc = x[0] * col0[L];
