@@ -148,23 +148,16 @@ SshLauncher::SshLauncher(const SshLaunchSpec& spec)
   if (::pipe2(fds, O_CLOEXEC) != 0) {
     throw std::runtime_error("pipe2 for ssh to '" + host_ + "' failed: " + std::strerror(errno));
   }
-  // The read end must survive exec (it becomes ssh's stdin below); the write end stays
-  // close-on-exec, so that no other child of this process ever holds it and its closing is seen.
-  if (::fcntl(fds[0], F_SETFD, 0) != 0) {
-    const int err = errno;
-    ::close(fds[0]);
-    ::close(fds[1]);
-    throw std::runtime_error("fcntl for ssh to '" + host_ + "' failed: " + std::strerror(err));
-  }
+  // The read end becomes ssh's stdin (ChildSpec::stdin_fd); both ends are close-on-exec, so that
+  // no other child of this process ever holds the write end and its closing is seen.
   stdin_write_ = fds[1];
-  // ChildProcess has no stdin redirection: bash puts the pipe on ssh's fd 0 and execs ssh (the
-  // child's pid is ssh's own). bash, not sh: dash cannot redirect a descriptor above 9.
+  // Through bash's exec (same pid: the child's pid is ssh's own) for the PATH lookup of a bare
+  // `ssh` executable name.
   transport::ChildSpec child;
   child.executable = "/bin/bash";
-  const std::string fd = std::to_string(fds[0]);
-  child.args = {"-c", "exec \"$0\" \"$@\" 0<&" + fd + " " + fd + "<&-",
-                spec.target.ssh_executable.string()};
+  child.args = {"-c", "exec \"$0\" \"$@\"", spec.target.ssh_executable.string()};
   child.args.insert(child.args.end(), ssh_args.begin(), ssh_args.end());
+  child.stdin_fd = fds[0];
   child.stdout_file = log_;
   child.stderr_file = log_;
   child.append_output = true;

@@ -490,7 +490,11 @@ BarrierResult Barrier::WaitReady() {
           failed_ = true;
           return {false, next_window_, l->name_,
                   "server '" + l->name_ + "' did not announce READY for run " +
-                      std::to_string(l->run_id_) + " within " + Ms(opts_.ready_timeout)};
+                      std::to_string(l->run_id_) + " within " + Ms(opts_.ready_timeout) +
+                      " (matched: " + std::to_string(l->hello_reader_->matched_writers()) +
+                      " writer(s) of " + topics::Hello(l->name_) + ", " +
+                      std::to_string(l->step_matched_readers()) + " step reader(s), " +
+                      std::to_string(l->result_matched_writers()) + " result writer(s))"};
         }
       }
       for (ServerLink* l : links_) {

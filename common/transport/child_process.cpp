@@ -1,6 +1,7 @@
 #include "common/transport/child_process.h"
 
 #include <fcntl.h>
+#include <linux/close_range.h>
 #include <poll.h>
 #include <signal.h>
 #include <sys/prctl.h>
@@ -104,8 +105,17 @@ ChildProcess::ChildProcess(const ChildSpec& spec) : name_(spec.executable.filena
       if (::getppid() != parent) ChildFail(pipe_fds[1], ESRCH);  // parent already gone
     }
     if (spec.own_process_group && ::setpgid(0, 0) != 0) ChildFail(pipe_fds[1], errno);
+    if (spec.stdin_fd >= 0 && ::dup2(spec.stdin_fd, STDIN_FILENO) < 0)
+      ChildFail(pipe_fds[1], errno);
     if (out_fd >= 0 && ::dup2(out_fd, STDOUT_FILENO) < 0) ChildFail(pipe_fds[1], errno);
     if (err_fd >= 0 && ::dup2(err_fd, STDERR_FILENO) < 0) ChildFail(pipe_fds[1], errno);
+    // Nothing of ours but stdin/stdout/stderr reaches the program (a descriptor it needs is
+    // passed as one of those: ChildSpec::stdin_fd). Fast DDS opens its shared-
+    // memory lock files ("_el", "_sl") without O_CLOEXEC and holds flock()s on them; an inherited
+    // descriptor shares the lock, so a server would keep its orchestrator's participant looking
+    // alive to every other process after the orchestrator died (seen: each local server held
+    // its orchestrator's 4 lock files).
+    if (::close_range(3, ~0U, CLOSE_RANGE_CLOEXEC) != 0) ChildFail(pipe_fds[1], errno);
     ::execve(argv[0], argv.data(), envp.data());
     ChildFail(pipe_fds[1], errno);
   }

@@ -28,8 +28,9 @@ struct ExitStatus {
 };
 
 struct ChildSpec {
-  std::filesystem::path executable;   // absolute, or relative to the current directory (no PATH)
-  std::vector<std::string> args;      // argv[1..]; argv[0] is the executable
+  std::filesystem::path executable;  // absolute, or relative to the current directory (no PATH)
+  std::vector<std::string> args;     // argv[1..]; argv[0] is the executable
+  int stdin_fd{-1};  // >= 0: becomes the child's stdin (dup2; the caller keeps and closes it)
   std::filesystem::path stdout_file;  // created/truncated; empty = inherit
   std::filesystem::path stderr_file;  // created/truncated; empty = inherit
   bool append_output{false};          // append to stdout_file/stderr_file instead of truncating

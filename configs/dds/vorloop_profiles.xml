@@ -3,7 +3,10 @@
   Fast DDS 2.9 QoS profiles of vorloop (docs/transport.md explains every choice).
 
   Participant profiles, selected by name (TransportConfig::participant_profile):
-    shm           shared memory only: processes on one host. No UDP socket at all.
+    shm           processes on one host: user data over shared memory, discovery over UDPv4 on
+                  127.0.0.1 (initial peers: participant ids 0..31 of this host). Discovery over
+                  shared memory wedged new participants' listeners in Fast DDS 2.9.1 when
+                  another participant of the domain exited meanwhile (docs/faults.md).
     udp_loopback  UDPv4 on 127.0.0.1 only: interface white list, unicast discovery through initial
                   peers (participant ids 0..7 of this host), no multicast anywhere.
   Neither uses the builtin transports (they would multicast on every NIC; traffic off loopback is
@@ -77,6 +80,16 @@
           <address>127.0.0.1</address>
         </interfaceWhiteList>
       </transport_descriptor>
+      <!-- discovery of the shm profile: SPDP/SEDP only (the shared-memory transport, first in
+           the profile's list, carries the user data to participants on this host) -->
+      <transport_descriptor>
+        <transport_id>vl_udp_discovery</transport_id>
+        <type>UDPv4</type>
+        <maxInitialPeersRange>32</maxInitialPeersRange>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
     </transport_descriptors>
 
     <participant profile_name="shm">
@@ -88,9 +101,16 @@
             <!-- 100 ms: a tool that joins late is answered within 100 ms (docs/interop.md) -->
             <leaseAnnouncement><sec>0</sec><nanosec>100000000</nanosec></leaseAnnouncement>
           </discovery_config>
+          <metatrafficUnicastLocatorList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </metatrafficUnicastLocatorList>
+          <initialPeersList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </initialPeersList>
         </builtin>
         <userTransports>
           <transport_id>vl_shm</transport_id>
+          <transport_id>vl_udp_discovery</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>

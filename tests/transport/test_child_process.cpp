@@ -1,3 +1,4 @@
+#include <fcntl.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -45,6 +46,25 @@ TEST(ChildProcess, RedirectsOutputAndReportsExitCode) {
   EXPECT_EQ(st->Describe(), "exited with code 3");
   EXPECT_EQ(ReadFile(dir / "out.txt"), "out-42\n");
   EXPECT_EQ(ReadFile(dir / "err.txt"), "err\n");
+  fs::remove_all(dir);
+}
+
+// A descriptor of the parent without O_CLOEXEC (as Fast DDS opens its shared-memory lock files,
+// with an flock() on them) must not reach the child: sharing it would share the lock.
+TEST(ChildProcess, TheChildInheritsNoDescriptorButStdio) {
+  const fs::path dir = TempDir();
+  const int fd = ::open((dir / "lock").c_str(), O_RDWR | O_CREAT, 0644);  // no O_CLOEXEC
+  ASSERT_GE(fd, 3);
+  vt::ChildSpec spec;
+  spec.executable = "/bin/sh";
+  const std::string n = std::to_string(fd);
+  spec.args = {"-c", "if [ -e /proc/$$/fd/" + n + " ]; then echo inherited; else echo closed; fi"};
+  spec.stdout_file = dir / "out.txt";
+  vt::ChildProcess p(spec);
+  const auto st = p.WaitFor(10s);
+  ASSERT_TRUE(st && st->ok());
+  EXPECT_EQ(ReadFile(dir / "out.txt"), "closed\n");
+  ::close(fd);
   fs::remove_all(dir);
 }
 

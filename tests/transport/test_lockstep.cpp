@@ -17,6 +17,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
+#include <fastrtps/utils/IPLocator.h>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 
@@ -717,7 +719,20 @@ TEST(Participant, ProfilesFromXmlAreApplied) {
     vt::Participant p(cfg, "vl_test_qos");
     const auto pq = p.raw()->get_qos();
     EXPECT_FALSE(pq.transport().use_builtin_transports) << profile;
-    ASSERT_EQ(pq.transport().user_transports.size(), 1u) << profile;
+    const bool shm = std::string(profile) == "shm";
+    // shm: user data over shared memory (first, so it is chosen for peers on this host),
+    // discovery over UDP on 127.0.0.1 only (docs/faults.md, the wedged shared-memory listener).
+    ASSERT_EQ(pq.transport().user_transports.size(), shm ? 2u : 1u) << profile;
+    if (shm) {
+      EXPECT_NE(std::dynamic_pointer_cast<eprosima::fastdds::rtps::SharedMemTransportDescriptor>(
+                    pq.transport().user_transports[0]),
+                nullptr);
+    }
+    const auto& meta = pq.wire_protocol().builtin.metatrafficUnicastLocatorList;
+    ASSERT_EQ(meta.size(), 1u) << profile;
+    EXPECT_EQ(meta.begin()->kind, LOCATOR_KIND_UDPv4) << profile;
+    EXPECT_EQ(eprosima::fastrtps::rtps::IPLocator::toIPv4string(*meta.begin()), "127.0.0.1");
+    EXPECT_TRUE(pq.wire_protocol().builtin.metatrafficMulticastLocatorList.empty()) << profile;
     EXPECT_EQ(pq.wire_protocol().builtin.discovery_config.leaseDuration.seconds, 3);
     auto w = p.MakeWriter<msg::BodyStep>("vl/qos/input");
     const auto wq = w->raw()->get_qos();
