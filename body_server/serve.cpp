@@ -72,8 +72,9 @@ int RunAttachedBody(transport::AttachedRun& run) {
 int RunBodyServe(const ServerArgs& args, std::ostream& err) {
   if (args.attach) return transport::RunLobby(args, "body", RunAttachedBody, err);
   try {
-    BodyService service(args.config, args.urdf);
+    // The participant first: its discovery with the orchestrator runs while the body is built.
     transport::Participant participant(transport::TransportConfigFor(args), "vorloop " + args.name);
+    BodyService service(args.config, args.urdf);
     return ServeRun(service, participant, args, err, [](transport::StepServerBase*) {});
   } catch (const std::exception& e) {
     err << "body server '" << args.name << "': " << e.what() << "\n";

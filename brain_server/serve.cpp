@@ -56,9 +56,11 @@ int RunAttachedBrain(transport::AttachedRun& run) {
 int RunBrainServe(const ServerArgs& args, std::ostream& err) {
   if (args.attach) return transport::RunLobby(args, "brain", RunAttachedBrain, err);
   try {
+    // The participant first: its discovery with the orchestrator runs while the network is
+    // built (the endpoints follow in ServeRun).
+    transport::Participant participant(transport::TransportConfigFor(args), "vorloop " + args.name);
     BrainService service(args.config, args.seed);
     PrintNetworkSummary(service.network(), err);
-    transport::Participant participant(transport::TransportConfigFor(args), "vorloop " + args.name);
     return ServeRun(service, participant, args, err, [](transport::StepServerBase*) {});
   } catch (const std::exception& e) {
     err << "brain server '" << args.name << "': " << e.what() << "\n";

@@ -120,7 +120,8 @@ std::unique_ptr<body::BodyService> MakeService<BodyRole>(const ParticipantSpec& 
 template <class Role>
 std::unique_ptr<Link> MakeLink(const ParticipantSpec& spec, const LaunchOptions& o,
                                transport::Participant* dds, const ServerArgs& common,
-                               std::chrono::nanoseconds state_timeout, const JoinOptions& join) {
+                               std::chrono::nanoseconds state_timeout, const JoinOptions& join,
+                               std::unique_ptr<transport::ChildProcess> launched) {
   if (spec.link == "in-process")
     return std::make_unique<InProcessLink<Role>>(spec.name, MakeService<Role>(spec, o), o.out_dir);
   if (spec.launcher == "attach") {
@@ -149,8 +150,13 @@ std::unique_ptr<Link> MakeLink(const ParticipantSpec& spec, const LaunchOptions&
                                            std::move(attached), o.out_dir, o.append_logs,
                                            std::move(ssh));
   }
-  return std::make_unique<DdsLink<Role>>(
-      spec.name, *dds, o.run_id, LaunchLocal(spec, Role::kExecutable, common, o), state_timeout);
+  if (!launched) launched = LaunchLocal(spec, Role::kExecutable, common, o);
+  return std::make_unique<DdsLink<Role>>(spec.name, *dds, o.run_id, std::move(launched),
+                                         state_timeout);
+}
+
+const char* ExecutableOf(const ParticipantSpec& spec) {
+  return spec.role == "brain" ? BrainRole::kExecutable : BodyRole::kExecutable;
 }
 
 }  // namespace
@@ -169,6 +175,10 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
         std::vector<transport::ShmFile> f = transport::OwnedShmFiles(p->pid());
         shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
       }
+    for (const auto& [name, p] : launched_) {
+      std::vector<transport::ShmFile> f = transport::OwnedShmFiles(p->pid());
+      shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
+    }
     if (participant_) {
       std::vector<transport::ShmFile> f = transport::OwnedShmFiles(::getpid());
       shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
@@ -209,6 +219,20 @@ void LinkSet::Start(const ExperimentConfig& c, const LaunchOptions& o) {
     tc.peer_lease = std::chrono::milliseconds(PeerLeaseMs(c.barrier_timeout_ms));
     common.peer_lease_ms = tc.peer_lease.count();
     domain_id_ = tc.domain_id;
+    // The local servers start first: building their engines and participants then overlaps
+    // the creation of ours (about 90 ms), and their READY announcement is latched, so none is
+    // missed. (Not with `replace`: a test may put another link in their place.)
+    if (!o.replace) {
+      for (const ParticipantSpec& spec : c.participants) {
+        if (spec.link != "dds" || spec.launcher != "local") continue;
+        if (spec.role != "brain" && spec.role != "body") continue;  // refused below, by name
+        try {
+          launched_.emplace(spec.name, LaunchLocal(spec, ExecutableOf(spec), common, o));
+        } catch (const std::exception& e) {
+          throw std::runtime_error(spec.where + ": participant '" + spec.name + "': " + e.what());
+        }
+      }
+    }
     participant_ = std::make_unique<transport::Participant>(tc, "vorloop orchestrator");
     clock_writer_ = participant_->MakeWriter<rosgraph_msgs::msg::Clock>(
         transport::topics::kRos2Clock, tc.observer_writer_profile);
@@ -230,11 +254,18 @@ void LinkSet::Start(const ExperimentConfig& c, const LaunchOptions& o) {
     std::unique_ptr<Link> link;
     try {
       if (o.replace) link = o.replace(spec);
+      std::unique_ptr<transport::ChildProcess> launched;
+      if (const auto it = launched_.find(spec.name); it != launched_.end()) {
+        launched = std::move(it->second);
+        launched_.erase(it);
+      }
       if (link) {
       } else if (spec.role == "brain")
-        link = MakeLink<BrainRole>(spec, o, participant_.get(), common, state_timeout, join);
+        link = MakeLink<BrainRole>(spec, o, participant_.get(), common, state_timeout, join,
+                                   std::move(launched));
       else if (spec.role == "body")
-        link = MakeLink<BodyRole>(spec, o, participant_.get(), common, state_timeout, join);
+        link = MakeLink<BodyRole>(spec, o, participant_.get(), common, state_timeout, join,
+                                  std::move(launched));
       else
         throw std::runtime_error("unknown role '" + spec.role + "'");
     } catch (const std::exception& e) {
@@ -292,7 +323,8 @@ LinkSet::~LinkSet() { TearDown(); }
 void LinkSet::TearDown() {
   barrier_.reset();
   clock_writer_.reset();
-  links_.clear();  // the DDS clients before the participant they belong to (reaps the servers)
+  links_.clear();     // the DDS clients before the participant they belong to (reaps the servers)
+  launched_.clear();  // servers started for links that were never made (a failed start)
   participant_.reset();
   // A server that was killed left its shared memory behind; our participant is gone too, so of
   // what the run owned, whatever nobody else uses now is dead.

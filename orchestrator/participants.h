@@ -19,10 +19,12 @@
 #include <exception>
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "common/transport/child_process.h"
 #include "common/transport/shm_cleanup.h"
 #include "orchestrator/experiment_config.h"
 #include "orchestrator/link.h"
@@ -135,6 +137,8 @@ class LinkSet {
   std::unique_ptr<transport::Writer<rosgraph_msgs::msg::Clock>> clock_writer_;
   std::unique_ptr<rosgraph_msgs::msg::Clock> clock_;
   std::vector<std::unique_ptr<Link>> links_;
+  // Local servers started before the participant, until their links take them (Start).
+  std::map<std::string, std::unique_ptr<transport::ChildProcess>> launched_;
   std::vector<Link*> view_;
   std::vector<Link*> local_;  // stepped in this thread
   std::vector<StepTap*> taps_;

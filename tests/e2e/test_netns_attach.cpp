@@ -153,7 +153,9 @@ TEST_F(NetnsAttach, UdpAcrossThreeHostsEqualsTheLocalShmRun) {
 }
 
 TEST_F(NetnsAttach, LinkCutMidRunIsReportedWithHostAndResumeCompletesTheRun) {
-  const int trials = 4;
+  // Long enough that the cut, 300 ms after the first checkpoint (end of trial 1), falls inside
+  // the run: 4 trials at 9-13x real time ended before it once (25 Dec).
+  const int trials = 20;
   const fs::path local =
       WriteExperimentConfig(dir_, "local.yaml", {{"trials", std::to_string(trials)}});
   const OrchestratorRun ref = RunOrchestrator(local, dir_ / "local", {"--seed", "5"});
