@@ -21,6 +21,7 @@ add_library(vorloop_orchestrator STATIC
   replay_publish.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/recording/idl_texts.cpp
   closed_loop.cpp
+  teardown_watchdog.cpp
   ssh_launcher.cpp)
 add_library(vorloop::orchestrator ALIAS vorloop_orchestrator)
 # The recording's schemas: the IDL texts of idl/, embedded at build time.

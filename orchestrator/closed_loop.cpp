@@ -11,6 +11,7 @@
 // Time is the integer window index k; T_k = k · window_ns. The loop knows no experiment: what is
 // recorded comes from the observers of the experiment's kind (orchestrator/experiments/).
 #include "orchestrator/closed_loop.h"
+#include "orchestrator/teardown_watchdog.h"
 
 #include <signal.h>
 #include <unistd.h>
@@ -539,6 +540,13 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
     return outcome;
   }
   for (auto& o : observers) o->AfterSummary();
+  // Everything the run produces is written; what follows is the teardown of the participants,
+  // the control server and the plugins (the locals above), which Fast DDS 2.9 once never
+  // finished (docs/faults.md). The caller disarms the watchdog when it is done.
+  if (options.teardown_watchdog != nullptr)
+    options.teardown_watchdog->Arm(
+        std::chrono::seconds(20), ExitCode(outcome),
+        (options.out_dir / "summary.json").string() + " and the other files");
   return outcome;
 }
 

@@ -23,13 +23,18 @@ class LoopControl;
 class StepTap;
 class TfChain;
 
+class TeardownWatchdog;
+
 struct RunOptions {
   std::filesystem::path out_dir;    // the run directory (created)
   std::filesystem::path bin_dir;    // brain_server, body_server
   std::filesystem::path plot_tool;  // tools/plot_run.py ("" = no figures)
   bool progress{true};              // a line per trial on the progress stream
   int checkpoint_every{0};          // trials between checkpoints (0 = none)
-  std::string resume_from;          // a checkpoint in out_dir/checkpoints ("" = a new run)
+  // Armed once everything the run writes is complete, for the teardown that follows (not
+  // owned; nullptr = none). The caller disarms it after RunExperiment returned.
+  TeardownWatchdog* teardown_watchdog{nullptr};
+  std::string resume_from;  // a checkpoint in out_dir/checkpoints ("" = a new run)
   /// Set (by a signal handler, any thread) to the signal that asks the run to stop; read between
   /// windows. nullptr = never stopped.
   const std::atomic<int>* stop_signal{nullptr};
@@ -60,6 +65,13 @@ struct RunOutcome {
   int signal{0};            // the signal that interrupted the run (summary status "interrupted")
   bool stopped{false};      // ended early by a stop request (a clean end, not an error)
 };
+
+/// The exit status of `orchestrator run` for `o`: 0 completed or stopped, 128 + signal when
+/// interrupted, else 1.
+inline int ExitCode(const RunOutcome& o) {
+  if (o.signal != 0) return 128 + o.signal;  // the shell's convention for a signal
+  return o.completed || o.stopped ? 0 : 1;
+}
 
 /// Thrown by RunWindows when a stop request ends the run before window `window`.
 class RunStopped : public std::runtime_error {

@@ -29,6 +29,7 @@
 #include "orchestrator/recording/run_recording.h"
 #include "orchestrator/recording/tools.h"
 #include "orchestrator/replay.h"
+#include "orchestrator/teardown_watchdog.h"
 #include "transfer_functions/host/plugin_host.h"
 #include "vorloop/version.h"
 
@@ -320,12 +321,15 @@ int Run(const Invocation& inv, bool resume) {
   std::cerr << ", output " << options.out_dir.string() << "\n";
   InstallStopHandlers();
   vorloop::orchestrator::RunOutcome outcome;
+  vorloop::orchestrator::TeardownWatchdog teardown_watchdog;
+  options.teardown_watchdog = &teardown_watchdog;
   try {
     outcome = vorloop::orchestrator::RunExperiment(config, options, std::cerr);
   } catch (const std::exception& e) {  // e.g. the run directory cannot be created
     std::cerr << "orchestrator: " << e.what() << "\n";
     return 1;
   }
+  teardown_watchdog.Disarm();  // RunExperiment's teardown has finished
   std::cerr << "orchestrator: "
             << (outcome.completed     ? "completed"
                 : outcome.stopped     ? "stopped"
@@ -333,8 +337,7 @@ int Run(const Invocation& inv, bool resume) {
                                       : "ABORTED")
             << "; results in " << options.out_dir.string() << " (summary.json, trials.csv"
             << (config.draw_figures ? ", figures/" : "") << ")\n";
-  if (outcome.signal != 0) return 128 + outcome.signal;  // the shell's convention for a signal
-  return outcome.completed || outcome.stopped ? 0 : 1;
+  return vorloop::orchestrator::ExitCode(outcome);
 }
 
 /// orchestrator inspect|export|recover REC ... (docs/recording.md); -1 if args are not one.

@@ -4,7 +4,7 @@
 vl_add_gtest(orchestrator_tests
              SOURCES test_trial_metrics.cpp test_loop.cpp test_tf_chain.cpp test_run_recorder.cpp
                      test_experiment_config.cpp test_checkpoint.cpp test_recording.cpp
-                     test_hot_swap.cpp test_replay_swaps.cpp
+                     test_hot_swap.cpp test_replay_swaps.cpp test_teardown_watchdog.cpp
              LIBS vorloop::orchestrator LABELS "unit;fast" TIMEOUT 60)
 # Real plugins: the C test plugins of tests/transfer_functions (c_echo: TF ABI 1.0, no
 # extensions; c_accumulator: with state) and the four r-VOR plugins.
