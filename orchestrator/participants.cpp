@@ -170,19 +170,7 @@ LinkSet::LinkSet(const ExperimentConfig& c, const LaunchOptions& o)
     // SIGTERM from their ChildProcess (they have no run to shut down from yet) and die with
     // their Fast DDS files: record what they and we own while all still live, then end them in
     // the destructor's order and remove those files.
-    for (auto& l : links_)
-      if (const transport::ChildProcess* p = l->process(); p != nullptr) {
-        std::vector<transport::ShmFile> f = transport::OwnedShmFiles(p->pid());
-        shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
-      }
-    for (const auto& [name, p] : launched_) {
-      std::vector<transport::ShmFile> f = transport::OwnedShmFiles(p->pid());
-      shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
-    }
-    if (participant_) {
-      std::vector<transport::ShmFile> f = transport::OwnedShmFiles(::getpid());
-      shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
-    }
+    RecordOwnedShm();
     server_killed_ = !shm_owned_.empty();
     TearDown();
     throw;
@@ -302,13 +290,20 @@ void LinkSet::Start(const ExperimentConfig& c, const LaunchOptions& o) {
     // What the run's processes own in /dev/shm, while they all live: the only files the
     // clean-up after a killed server may remove (shm_cleanup.h). Every participant has created
     // its segment and its listening ports by now.
-    shm_owned_ = transport::OwnedShmFiles(::getpid());
-    for (auto& l : links_)
-      if (const transport::ChildProcess* p = l->process(); p != nullptr) {
-        std::vector<transport::ShmFile> f = transport::OwnedShmFiles(p->pid());
-        shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
-      }
+    RecordOwnedShm();
   }
+}
+
+void LinkSet::RecordOwnedShm() {
+  shm_owned_.clear();
+  const auto add = [this](pid_t pid) {
+    std::vector<transport::ShmFile> f = transport::OwnedShmFiles(pid);
+    shm_owned_.insert(shm_owned_.end(), f.begin(), f.end());
+  };
+  if (participant_) add(::getpid());
+  for (auto& l : links_)
+    if (const transport::ChildProcess* p = l->process(); p != nullptr) add(p->pid());
+  for (const auto& [name, p] : launched_) add(p->pid());
 }
 
 LinkSet::LinkSet(std::vector<std::unique_ptr<Link>> local_links) : links_(std::move(local_links)) {

@@ -119,6 +119,9 @@ class LinkSet {
  private:
   /// The constructor's work; if it throws, the constructor ends what it started (TearDown).
   void Start(const ExperimentConfig& config, const LaunchOptions& options);
+  /// shm_owned_ := what this process (if it has a participant) and the live servers own in
+  /// /dev/shm now.
+  void RecordOwnedShm();
   /// Ends the links (reaping their servers), then the participant; removes the Fast DDS files
   /// of shm_owned_ that nobody uses any more if a server was killed.
   void TearDown();

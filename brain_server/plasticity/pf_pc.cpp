@@ -252,9 +252,9 @@ VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, i
   int64_t L = first_lag;
   // Each memcpy below is one unaligned 32-byte load or store into or from a register. (Copying
   // the block of four V4 through an array made g++ 12's x86-64-v4 clone move it with two 64-byte
-  // stores to the stack and read it back in 32-byte halves; the forwarding of those stores
-  // failed, and on the AVX-512 machine of 25 Dec this loop took 44 % of the 60 s drive, measured
-  // with perf annotate.)
+  // stores to the stack and read it back in 32-byte halves, and the forwarding of those stores
+  // failed (perf annotate on the AVX-512 machine of 25 Dec). Registers only: the 60 s drive
+  // about 7 % faster, docs/brain.md.)
   for (; L + 16 <= last_lag + 1; L += 16) {
     V4 t0, t1, t2, t3;
     std::memcpy(&t0, col0 + L, sizeof t0);
