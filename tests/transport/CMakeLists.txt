@@ -93,4 +93,25 @@ if(VL_BUILD_BENCHMARKS)
            COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:bench_floor> "-DARGS=--rounds 500"
                    "-DEXPECT=\"mechanism\": \"futex\"" -P ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke.cmake)
   set_tests_properties(bench_floor_smoke PROPERTIES LABELS "bench" TIMEOUT 60)
+  # The bare round trip for each delivery Fast DDS offers on one host (reliable / best effort x
+  # shared-memory transport / data sharing), with its own bounded message type (bench_ping.idl;
+  # data sharing refuses unbounded types): docs/transport.md, "Delivery modes".
+  set(vl_ping_dir ${CMAKE_CURRENT_BINARY_DIR}/gen/bench_ping)
+  set(vl_ping_srcs ${vl_ping_dir}/bench_ping.cxx ${vl_ping_dir}/bench_pingPubSubTypes.cxx)
+  add_custom_command(
+    OUTPUT ${vl_ping_srcs} ${vl_ping_dir}/bench_ping.h ${vl_ping_dir}/bench_pingPubSubTypes.h
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${vl_ping_dir}
+    COMMAND ${VL_FASTDDSGEN} -replace -d ${vl_ping_dir} ${CMAKE_CURRENT_SOURCE_DIR}/bench_ping.idl
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_ping.idl
+    COMMENT "fastddsgen bench_ping.idl"
+    VERBATIM)
+  add_executable(bench_delivery bench_delivery.cpp floor_peer.cpp ${vl_ping_srcs})
+  # Generated code is not ours: a SYSTEM include, as for vorloop::msgs.
+  target_include_directories(bench_delivery SYSTEM PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/gen)
+  target_link_libraries(bench_delivery PRIVATE vorloop::transport vorloop::build_flags)
+  add_test(NAME bench_delivery_smoke
+           COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:bench_delivery>
+                   "-DARGS=--windows 200 --block 100" "-DEXPECT=\"best_effort_datasharing\":"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke.cmake)
+  set_tests_properties(bench_delivery_smoke PROPERTIES LABELS "bench" TIMEOUT 60)
 endif()
