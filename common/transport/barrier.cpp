@@ -272,6 +272,7 @@ Barrier::Barrier(std::vector<ServerLink*> links, BarrierOptions opts)
   timings_.wait.resize(links_.size());
   timings_.compute.resize(links_.size());
   timings_.ready.resize(links_.size());
+  timings_.resends.assign(links_.size(), 0);
   exited_at_ns_ = std::make_unique<std::atomic<int64_t>[]>(links_.size());
   for (size_t i = 0; i < links_.size(); ++i) {
     ServerLink* l = links_[i];
@@ -320,6 +321,12 @@ void Barrier::WatchProcesses() {
       }
     }
   }
+}
+
+Clock::time_point Barrier::NextWake(Clock::time_point deadline) const {
+  for (const ServerLink* l : links_)
+    if (l->done_at_ == Clock::time_point{}) deadline = std::min(deadline, l->next_resend_);
+  return deadline;
 }
 
 void Barrier::Sleep(Clock::time_point deadline) {
@@ -407,6 +414,10 @@ std::string Barrier::LateReport(const ServerLink& l, uint64_t window) const {
     if (!state.empty()) s += ": its process is " + state;
   }
   s += "; last status: " + l.LastStatusText();
+  if (l.resends_this_window_ > 0) {
+    s += "; its step was re-sent " + std::to_string(l.resends_this_window_) +
+         " time(s) without an answer";
+  }
   if (self_stall_ > std::chrono::nanoseconds::zero()) {
     s += "; note: the orchestrator itself did not run for " + Ms(self_stall_) +
          " of this window (stopped or starved), so part of the delay is its own";
@@ -580,6 +591,17 @@ BarrierResult Barrier::Send(uint64_t window) {
   }
   sent_at_ = Clock::now();
   timings_.send.Record(sent_at_ - send_start_);
+  for (ServerLink* l : links_) {
+    l->resends_this_window_ = 0;
+    if (opts_.resend_after.count() <= 0) {
+      l->next_resend_ = Clock::time_point::max();
+      continue;
+    }
+    // A slow server (a large network) is not re-sent every window: at least 4 x its last compute.
+    l->resend_delay_ = std::max<std::chrono::nanoseconds>(
+        opts_.resend_after, 4 * std::chrono::nanoseconds(l->last_compute_ns()));
+    l->next_resend_ = sent_at_ + l->resend_delay_;
+  }
   in_flight_ = true;
   return {true, window, {}, {}};
 }
@@ -632,13 +654,26 @@ BarrierResult Barrier::Wait(uint64_t window) {
       std::string server;
       std::string dead = CheckAlive(i, &server);
       if (!dead.empty()) return fail({false, window, std::move(server), std::move(dead)});
+      if (Clock::now() >= l.next_resend_) {
+        // No result yet: the step or its result may have been lost (a best-effort reader).
+        if (!l.ResendStep()) {
+          return fail({false, window, l.name_,
+                       "could not re-send the step of window " + std::to_string(window) +
+                           " to server '" + l.name_ +
+                           "' (DDS write failed); last status: " + l.LastStatusText()});
+        }
+        ++l.resends_this_window_;
+        ++timings_.resends[i];
+        l.resend_delay_ *= 2;
+        l.next_resend_ = Clock::now() + l.resend_delay_;
+      }
     }
     if (done == links_.size()) break;
     const auto now = Clock::now();
     if (now >= deadline) {
       // After a stall of this process, its receive threads deliver late: wait for them a little.
       if (now < stall_grace_until_) {
-        Sleep(stall_grace_until_);
+        Sleep(NextWake(stall_grace_until_));
         continue;
       }
       for (ServerLink* l : links_) {
@@ -646,7 +681,7 @@ BarrierResult Barrier::Wait(uint64_t window) {
         return fail({false, window, l->name_, LateReport(*l, window)});
       }
     }
-    Sleep(deadline);
+    Sleep(NextWake(deadline));
   }
   const auto t_done = Clock::now();
   timings_.round_trip.Record(t_done - send_start_);
@@ -729,6 +764,10 @@ std::string Barrier::TimingsJson() const {
     std::snprintf(num, sizeof num, "{\"hello\":%.1f,\"matched\":%.1f,\"joined\":%.1f}", t.hello_ms,
                   t.matched_ms, t.joined_ms);
     s += ",\"" + links_[i]->name_ + "\":" + num;
+  }
+  s += "},\"resends\":{";
+  for (size_t i = 0; i < links_.size(); ++i) {
+    s += (i ? ",\"" : "\"") + links_[i]->name_ + "\":" + std::to_string(timings_.resends[i]);
   }
   return s + "}}";
 }

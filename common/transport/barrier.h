@@ -13,6 +13,14 @@
 // replace one server's complete state (checkpoint/resume, vl/<server>/state_*), and
 // Barrier::ResumeAt(k) lets a barrier over servers whose state was just loaded continue at k.
 //
+// Re-sends. With the `shm` participant profile the participants' step-topic readers are best
+// effort (Participant::StepReaderProfile, configs/dds/vorloop_profiles.xml): fewer messages per
+// window, but DDS no longer repairs a lost sample. So Wait() publishes a server's step again
+// when its result is late (BarrierOptions::resend_after, doubling), and a server answers a
+// request of the window it has just computed with that window's result again, without running
+// it twice (step_server.h). A re-send changes nothing but the time: every window is computed
+// once, in order. The count per server is in TimingsJson ("resends") and in a late report.
+//
 // Nothing here depends on wall-clock time except the timeouts. Send/Wait never hang: every wait
 // is bounded by BarrierOptions::reply_timeout. After a failure the caller calls Shutdown() (stops
 // the servers that are still alive) and destroys the ChildProcesses (kills what remains).
@@ -83,6 +91,8 @@ class ServerLink {
   ServerLink(Participant& p, std::string name, uint64_t run_id);
   /// Fills the step request (and the input's run_id/window) of `window` and publishes the step.
   virtual bool WriteStep(uint64_t window, uint64_t duration_ns) = 0;
+  /// Publishes the last WriteStep's sample again, as it was sent (a re-send, see Barrier).
+  virtual bool ResendStep() = 0;
   /// Takes every pending result; the one of (run, window), if any, has its reply swapped into
   /// *reply (and, if STEP_OK, its output becomes output()). Returns whether it was found.
   virtual bool TakeResult(uint64_t window, msg::StepReply* reply) = 0;
@@ -126,6 +136,11 @@ class ServerLink {
   bool seen_alive_{false};
   uint64_t expected_window_{0};
   Clock::time_point done_at_{};
+  // Re-sends of the window in flight (see Barrier, "Re-sends"): when the next one is due, the
+  // delay after it, and how many were sent.
+  Clock::time_point next_resend_{};
+  std::chrono::nanoseconds resend_delay_{0};
+  uint64_t resends_this_window_{0};
 
   std::unique_ptr<Writer<msg::StateRequest>> state_writer_;
   std::unique_ptr<Reader<msg::StateReply>> state_reader_;
@@ -146,7 +161,8 @@ class ServerClient final : public ServerLink {
   ServerClient(Participant& p, std::string name, uint64_t run_id)
       : ServerLink(p, name, run_id),
         steps_(p.MakeWriter<StepOf<In>>(topics::Input(name), {}, RunPartition(run_id))),
-        results_(p.MakeReader<ResultOf<Out>>(topics::Output(name), {}, RunPartition(run_id))) {
+        results_(p.MakeReader<ResultOf<Out>>(topics::Output(name), p.StepReaderProfile(),
+                                             RunPartition(run_id))) {
     step_.request().server(name);
   }
 
@@ -166,8 +182,12 @@ class ServerClient final : public ServerLink {
     r.duration_ns(duration_ns);
     step_.input().run_id(run_id());
     step_.input().window(window);
-    return steps_->Write(step_);
+    // The caller may change next_input() before the window's result is in; a re-send must
+    // repeat what was sent. Copy-assignment: no allocation once the capacities have grown.
+    sent_ = step_;
+    return steps_->Write(sent_);
   }
+  bool ResendStep() override { return steps_->Write(sent_); }
   bool TakeResult(uint64_t window, msg::StepReply* reply) override {
     bool found = false;
     while (results_->Take(&scratch_)) {
@@ -190,6 +210,7 @@ class ServerClient final : public ServerLink {
   std::unique_ptr<Writer<StepOf<In>>> steps_;
   std::unique_ptr<Reader<ResultOf<Out>>> results_;
   StepOf<In> step_;
+  StepOf<In> sent_;        // the sample of the window in flight, as sent (for re-sends)
   ResultOf<Out> result_;   // the last STEP_OK result; output() is its output
   ResultOf<Out> scratch_;  // samples are taken into this, then swapped into result_
 };
@@ -197,6 +218,10 @@ class ServerClient final : public ServerLink {
 struct BarrierOptions {
   std::chrono::nanoseconds ready_timeout{std::chrono::seconds(20)};  // start-up + discovery
   std::chrono::nanoseconds reply_timeout{std::chrono::seconds(5)};   // per window
+  // A server without a result this long after Send gets its step again (see "Re-sends"): the
+  // first re-send after max(resend_after, 4 x its last compute time), then after twice the
+  // previous delay. 0 = never re-send.
+  std::chrono::nanoseconds resend_after{std::chrono::milliseconds(20)};
   std::chrono::nanoseconds window_duration{std::chrono::milliseconds(10)};
   std::chrono::nanoseconds shutdown_timeout{std::chrono::seconds(2)};
 };
@@ -225,7 +250,8 @@ struct BarrierTimings {
     double hello_ms{-1}, matched_ms{-1}, joined_ms{-1};
   };
   std::vector<Ready> ready;
-  double ready_ms{-1};  // WaitReady() returned ready
+  double ready_ms{-1};            // WaitReady() returned ready
+  std::vector<uint64_t> resends;  // per server: steps re-sent (see Barrier, "Re-sends")
 };
 
 class Barrier {
@@ -269,7 +295,8 @@ class Barrier {
   uint64_t next_window() const { return next_window_; }
   const BarrierTimings& timings() const { return timings_; }
   /// {"send":{...},"round_trip":{...},"blocked":{...},"wait":{"brain":{...},...},
-  ///  "compute":{...},"ready_ms":{"total":..,"brain":{"hello":..,"matched":..,"joined":..},...}}
+  ///  "compute":{...},"ready_ms":{"total":..,"brain":{"hello":..,"matched":..,"joined":..},...},
+  ///  "resends":{"brain":N,...}}
   std::string TimingsJson() const;
 
  private:
@@ -287,6 +314,9 @@ class Barrier {
   static constexpr std::chrono::milliseconds kStallSlack{200};
   // After a stall, the reply timeout is extended by this (our receive threads were frozen too).
   static constexpr std::chrono::milliseconds kStallGrace{1000};
+  /// `deadline`, or the earlier time at which a server without a result is due for a re-send.
+  std::chrono::steady_clock::time_point NextWake(
+      std::chrono::steady_clock::time_point deadline) const;
   /// Sleeps in the WaitSet until a result, a discovery change, a process exit or `deadline`.
   void Sleep(std::chrono::steady_clock::time_point deadline);
   // Reads the discovery statuses so that the WaitSet does not stay awake, and takes pending

@@ -94,6 +94,17 @@ Participant::Participant(const TransportConfig& cfg, std::string_view name) : cf
                     "' (Fast DDS refuses a governance or permissions file whose signature, "
                     "subject or validity does not match; see its log above)"));
   }
+  step_reader_profile_ = cfg.step_reader_profile;
+  if (step_reader_profile_.empty()) {
+    // Fast DDS answers "is this profile defined?" only through a Subscriber (or Publisher).
+    const std::string own = "vl_step." + cfg.participant_profile;
+    dds::DataReaderQos probe;
+    dds::Subscriber* sub = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+    const bool defined = sub != nullptr &&
+                         sub->get_datareader_qos_from_profile(own, probe) == ReturnCode::RETCODE_OK;
+    if (sub != nullptr) participant_->delete_subscriber(sub);
+    step_reader_profile_ = defined ? own : cfg.reader_profile;
+  }
 }
 
 Participant::~Participant() {

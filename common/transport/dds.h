@@ -55,6 +55,10 @@ struct TransportConfig {
   std::string participant_profile{"shm"};  // <participant profile_name=...> in profiles_xml
   std::string writer_profile{"vl_reliable"};
   std::string reader_profile{"vl_reliable"};
+  // The participant's own readers of the step topics (vl/<server>/input in a server,
+  // vl/<server>/output in the orchestrator). "" = "vl_step.<participant_profile>" if profiles_xml
+  // defines that data_reader profile, else reader_profile (see Participant::StepReaderProfile).
+  std::string step_reader_profile;
   std::string latched_writer_profile{"vl_latched"};  // for ServerHello (late joiners get it)
   std::string latched_reader_profile{"vl_latched"};
   std::string state_writer_profile{"vl_state"};  // vl/<server>/state_* (saved state, chunked)
@@ -124,6 +128,12 @@ class Participant {
     return std::unique_ptr<Reader<Msg>>(new Reader<Msg>(this, CreateReader(t, profile, partition)));
   }
 
+  /// The data_reader profile of this participant's step-topic readers: cfg.step_reader_profile,
+  /// or if that is empty "vl_step.<participant_profile>" when the XML defines it (the `shm`
+  /// profile's is best effort: configs/dds/vorloop_profiles.xml), else cfg.reader_profile.
+  /// Resolved once, in the constructor. Writers of those topics always use cfg.writer_profile.
+  const std::string& StepReaderProfile() const { return step_reader_profile_; }
+
   const TransportConfig& config() const { return cfg_; }
   dds::DomainParticipant* raw() { return participant_; }
 
@@ -163,6 +173,7 @@ class Participant {
   void DeleteReader(dds::DataReader* r);
 
   TransportConfig cfg_;
+  std::string step_reader_profile_;  // see StepReaderProfile()
   dds::DomainParticipant* participant_{nullptr};
   std::map<std::string, dds::Publisher*, std::less<>> publishers_;
   std::map<std::string, dds::Subscriber*, std::less<>> subscribers_;

@@ -105,8 +105,8 @@ void StepServerBase::PublishHello(msg::ServerState state, uint64_t next_window) 
   hello_->Write(h);
 }
 
-bool StepServerBase::Answer(msg::StepStatus status, std::string detail, uint64_t compute_ns,
-                            uint64_t expected, bool with_output) {
+void StepServerBase::FillReply(msg::StepStatus status, std::string detail, uint64_t compute_ns,
+                               uint64_t expected) {
   const msg::StepRequest& req = request();
   reply_.run_id(req.run_id());
   reply_.window(req.window());
@@ -115,6 +115,11 @@ bool StepServerBase::Answer(msg::StepStatus status, std::string detail, uint64_t
   reply_.detail(std::move(detail));
   reply_.expected_window(expected);
   reply_.compute_ns(compute_ns);
+}
+
+bool StepServerBase::Answer(msg::StepStatus status, std::string detail, uint64_t compute_ns,
+                            uint64_t expected, bool with_output) {
+  FillReply(status, std::move(detail), compute_ns, expected);
   if (!WaitResultMatched()) return false;
   return PublishResult(&reply_, with_output);
 }
@@ -394,6 +399,13 @@ ServeResult StepServerBase::Serve() {
                    "join probe of run " + std::to_string(opts_.run_id) + " answered by server '" +
                        opts_.server + "' (pid " + std::to_string(::getpid()) + ")",
                    0, expected, false);
+      } else if (r.window() == repeat_window_ && r.window() + 1 == expected) {
+        // A re-sent request of the window just computed: its result was lost on the way (a
+        // best-effort reader) or is still on its way. The same result again, not a second run
+        // of the handler (which would be window expected's state, not this one's).
+        published = PublishResult(&repeat_reply_, true);
+      } else if (r.window() == opts_.test_drop_request_of) {
+        opts_.test_drop_request_of = UINT64_MAX;
       } else if (r.window() != expected) {
         published =
             Answer(msg::STEP_REFUSED_OUT_OF_ORDER,
@@ -415,7 +427,18 @@ ServeResult StepServerBase::Serve() {
           ++expected;
           ++result.windows_done;
         }
-        published = Answer(status, std::move(detail), compute_ns, expected, ok);
+        if (ok && r.window() == opts_.test_drop_result_of) {
+          opts_.test_drop_result_of = UINT64_MAX;
+          FillReply(status, std::move(detail), compute_ns, expected);  // computed, not published
+        } else {
+          published = Answer(status, std::move(detail), compute_ns, expected, ok);
+        }
+        if (ok) {
+          repeat_reply_ = reply_;  // copy-assignment: the strings reuse their capacity
+          repeat_window_ = r.window();
+        } else {
+          repeat_window_ = UINT64_MAX;
+        }
         last_request = Clock::now();
       }
       if (!published) {
@@ -427,6 +450,9 @@ ServeResult StepServerBase::Serve() {
 
     while (state_requests_->Take(&state_request_)) {
       last_request = Clock::now();
+      // A loaded state makes the cached result another history's: no repeats across state
+      // requests (the barrier re-sends only within a window, never across a save or load).
+      repeat_window_ = UINT64_MAX;
       HandleStateRequest(&expected);
       last_request = Clock::now();
     }

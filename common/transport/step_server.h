@@ -69,6 +69,11 @@ struct StepServerOptions {
   /// STEP_HANDLER_FAILED, the expected window is then unchanged); it should then leave the
   /// previous state intact or the orchestrator must not step the server any more.
   std::function<void(std::span<const uint8_t> bytes, uint64_t window)> load_state;
+  /// Test hooks that stand for a lost best-effort sample (the re-send tests): the first request
+  /// of window `test_drop_request_of` is taken and ignored, as if it never arrived; the first
+  /// result of window `test_drop_result_of` is computed but not published. UINT64_MAX = none.
+  uint64_t test_drop_request_of{UINT64_MAX};
+  uint64_t test_drop_result_of{UINT64_MAX};
 };
 
 enum class ServeEnd { kShutdown, kOrchestratorLost, kIdleTimeout, kTransportError, kStopRequested };
@@ -113,6 +118,10 @@ class StepServerBase {
 
  private:
   void PublishHello(msg::ServerState state, uint64_t next_window);
+  /// Sets reply_ for the taken request.
+  void FillReply(msg::StepStatus status, std::string detail, uint64_t compute_ns,
+                 uint64_t expected);
+  /// FillReply, then publishes it (with the handler's output if `with_output`).
   bool Answer(msg::StepStatus status, std::string detail, uint64_t compute_ns, uint64_t expected,
               bool with_output);
   bool WaitResultMatched();
@@ -148,6 +157,10 @@ class StepServerBase {
   dds::StatusCondition* step_condition_{nullptr};
   msg::StepReply reply_;  // scratch, reused (its strings keep their capacity)
   bool result_matched_{false};
+  // The reply of the last window computed with STEP_OK (its output is still the derived class's
+  // result), for a re-sent request of that window (barrier.h, "Re-sends"); UINT64_MAX = none.
+  msg::StepReply repeat_reply_;
+  uint64_t repeat_window_{UINT64_MAX};
 
   std::unique_ptr<Reader<msg::StateRequest>> state_requests_;
   std::unique_ptr<Writer<msg::StateReply>> state_replies_;
@@ -179,7 +192,8 @@ class StepServer final : public StepServerBase {
   StepServer(Participant& participant, StepServerOptions opts, Handler handler)
       : StepServerBase(participant, opts),
         handler_(std::move(handler)),
-        steps_(participant.MakeReader<StepOf<In>>(topics::Input(opts.server), {},
+        steps_(participant.MakeReader<StepOf<In>>(topics::Input(opts.server),
+                                                  participant.StepReaderProfile(),
                                                   RunPartition(opts.run_id))),
         results_(participant.MakeWriter<ResultOf<Out>>(topics::Output(opts.server), {},
                                                        RunPartition(opts.run_id))) {

@@ -26,7 +26,19 @@
                   lose nothing: the barrier's lockstep leaves at most one sample per topic that a
                   participant has not yet received. Writers transient-local, participant readers
                   volatile (they never get old samples); a tool that asks for transient-local
-                  gets the last 16 samples on matching.
+                  gets the last 100 samples on matching.
+    vl_step.shm   the participants' own readers of the step topics (a server's input reader, the
+                  orchestrator's result readers) when the participant profile is `shm`
+                  (TransportConfig::step_reader_profile, dds.h: "vl_step.P" for participant
+                  profile P if this file defines it, else vl_reliable): best effort. The writers stay
+                  vl_reliable, so reliable tools still get every window. A best-effort reader
+                  sends no acknowledgements and its writer expects none: fewer messages and
+                  thread wake-ups per window, and the barrier's median on 2 cores fell from
+                  203-211 to 122 us (docs/transport.md, "best-effort step readers"). On one host over shared memory a sample is lost
+                  only if a queue overflows, which the lockstep (one sample per topic in
+                  flight) does not allow; should one be lost anyway, the barrier re-sends the
+                  step after a delay and the server answers a repeated window with the same
+                  result (barrier.h, "Re-sends").
     vl_latched    ServerHello: transient-local keep-last, so that a reader created after the
                   server announced itself still gets the announcement.
     vl_state      vl/<server>/state_request and state_reply (saved state, MBs in chunks of
@@ -239,6 +251,30 @@
       <qos>
         <data_sharing><kind>OFF</kind></data_sharing>
         <reliability><kind>RELIABLE</kind></reliability>
+        <durability><kind>VOLATILE</kind></durability>
+        <liveliness>
+          <kind>AUTOMATIC</kind>
+          <lease_duration><sec>1</sec><nanosec>0</nanosec></lease_duration>
+        </liveliness>
+      </qos>
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+    </data_reader>
+
+    <!-- vl_reliable's reader, best effort (see the header): the step topics' own readers with
+         the shm participant profile -->
+    <data_reader profile_name="vl_step.shm">
+      <topic>
+        <historyQos><kind>KEEP_ALL</kind></historyQos>
+        <resourceLimitsQos>
+          <max_samples>256</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>256</max_samples_per_instance>
+          <allocated_samples>16</allocated_samples>
+        </resourceLimitsQos>
+      </topic>
+      <qos>
+        <data_sharing><kind>OFF</kind></data_sharing>
+        <reliability><kind>BEST_EFFORT</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
         <liveliness>
           <kind>AUTOMATIC</kind>

@@ -572,6 +572,48 @@ TEST_P(LockstepTest, KilledServerIsReportedWithNameAndWindow) {
   EXPECT_TRUE(st->ok()) << st->Describe();
 }
 
+// A lost sample (best-effort step readers with the shm profile: Participant::StepReaderProfile)
+// costs a re-send, not the run: the server ignores the first request of window 2 and computes
+// window 4 without publishing its first result; the barrier re-sends both steps, the server
+// answers the repeated window 4 with the same result without computing it again, and every
+// window gets the output of its own input. The server computed 8 windows for 8 steps.
+TEST_P(LockstepTest, ALostStepOrResultIsReSentAndEachWindowIsComputedOnce) {
+  auto proc =
+      StartPeer("serve", "brain", "brain", {"--drop-request-of", "2", "--drop-result-of", "4"});
+  vt::Participant& p = Orchestrator();
+  vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
+  brain.WatchProcess(proc.get());
+  vt::Barrier barrier({&brain});
+  ASSERT_TRUE(barrier.WaitReady().ok);
+  for (uint64_t k = 0; k < 8; ++k) {
+    FillBrainInput(k, &brain.next_input());
+    const auto t0 = Clock::now();
+    ASSERT_TRUE(barrier.Send(k).ok);
+    // The caller may change the next input while the window is in flight: a re-send repeats
+    // what was sent, not this.
+    FillBrainInput(k + 100, &brain.next_input());
+    const vt::BarrierResult r = barrier.Wait(k);
+    ASSERT_TRUE(r.ok) << r.detail;
+    const auto elapsed = Clock::now() - t0;
+    msg::BrainInput sent;
+    FillBrainInput(k, &sent);
+    ExpectBrainOutput(k, sent, brain.output());
+    // Windows 2 and 4 waited for one re-send (20 ms); the others for none.
+    if (k == 2 || k == 4) {
+      EXPECT_GE(elapsed, 20ms) << "window " << k;
+    }
+  }
+  EXPECT_EQ(barrier.timings().resends[0], 2u);
+  EXPECT_NE(barrier.TimingsJson().find("\"resends\":{\"brain\":2}"), std::string::npos)
+      << barrier.TimingsJson();
+  EXPECT_TRUE(barrier.Shutdown("test done").empty());
+  const auto b = proc->WaitFor(5s);
+  ASSERT_TRUE(b);
+  EXPECT_TRUE(b->ok()) << b->Describe();
+  EXPECT_NE(ReadFile(run_dir_ / "brain_serve.out").find("after 8 windows"), std::string::npos)
+      << ReadFile(run_dir_ / "brain_serve.out");
+}
+
 TEST_P(LockstepTest, LateServerIsReportedAfterTheReplyTimeout) {
   auto proc = StartPeer("serve", "body", "body", {"--work-us", "1500000"});
   vt::Participant& p = Orchestrator();
@@ -694,6 +736,17 @@ TEST(Participant, BadDomainAndMissingXmlAreRejected) {
   }
 }
 
+// TransportConfig::step_reader_profile overrides the XML's "vl_step.<participant profile>".
+TEST(Participant, AnExplicitStepReaderProfileIsUsed) {
+  vt::TransportConfig cfg;
+  cfg.domain_id = vt::DomainIdFromPid();
+  cfg.profiles_xml = VL_DDS_PROFILES_XML;
+  cfg.participant_profile = "shm";
+  cfg.step_reader_profile = "vl_reliable";
+  vt::Participant p(cfg, "vl_test_step_profile");
+  EXPECT_EQ(p.StepReaderProfile(), "vl_reliable");
+}
+
 TEST(Participant, UnknownEndpointProfileIsReported) {
   vt::TransportConfig cfg;
   cfg.domain_id = vt::DomainIdFromPid();
@@ -745,6 +798,13 @@ TEST(Participant, ProfilesFromXmlAreApplied) {
     auto r = p.MakeReader<msg::BodyStep>("vl/qos/input");
     EXPECT_EQ(r->raw()->get_qos().durability().kind, vt::dds::VOLATILE_DURABILITY_QOS);
     EXPECT_EQ(r->raw()->get_qos().reliability().kind, vt::dds::RELIABLE_RELIABILITY_QOS);
+    // The participants' own step readers: best effort on one host over shared memory (the
+    // writers above stay reliable for tools), reliable over UDP.
+    EXPECT_EQ(p.StepReaderProfile(), shm ? "vl_step.shm" : "vl_reliable") << profile;
+    auto sr_step = p.MakeReader<msg::BodyStep>("vl/qos/input2", p.StepReaderProfile());
+    EXPECT_EQ(sr_step->raw()->get_qos().reliability().kind,
+              shm ? vt::dds::BEST_EFFORT_RELIABILITY_QOS : vt::dds::RELIABLE_RELIABILITY_QOS);
+    EXPECT_EQ(sr_step->raw()->get_qos().durability().kind, vt::dds::VOLATILE_DURABILITY_QOS);
     EXPECT_EQ(wq.reliable_writer_qos().times.heartbeatPeriod.seconds, 0);
     EXPECT_EQ(wq.reliable_writer_qos().times.heartbeatPeriod.nanosec, 10'000'000u);
     EXPECT_EQ(wq.liveliness().lease_duration.seconds, 1);

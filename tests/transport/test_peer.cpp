@@ -2,7 +2,7 @@
 //
 //   transport_test_peer --mode serve --role brain|body --name NAME --domain D --profile P
 //                       --run-id R [--idle-timeout-ms T] [--work-us U] [--fail-at-window W]
-//                       [--state-bytes N]
+//                       [--state-bytes N] [--drop-request-of W] [--drop-result-of W]
 //   transport_test_peer --mode client --name NAME --domain D --profile P --run-id R --windows N
 //                       [--body NAME] [--keep-stepping 1] [--reply-timeout-ms T]
 //   Both modes: [--profiles XML] (default: configs/dds/vorloop_profiles.xml).
@@ -16,6 +16,9 @@
 //   body:  JointCommands -> JointState. joint i = command i: position = value + window,
 //          velocity = 2 * value, effort = mode (0/1/2); sim_time_ns = (window + 1) * duration.
 //          The same state is published as ROS 2 sensor_msgs/JointState on rt/icub/joints.
+//   --drop-request-of W / --drop-result-of W: the first request of window W is ignored / its
+//          first result is computed but not published, as if a best-effort sample were lost
+//          (StepServerOptions::test_drop_*; the re-send tests).
 //   --state-bytes N: the server can save and load its state, an opaque blob of N bytes
 //          (initially byte i = i % 251) that load_state replaces with whatever it is given
 //          (for the state transfer timings). Without it the server has no save_state/load_state.
@@ -120,6 +123,10 @@ vt::StepServerOptions ServerOptions(const Args& a, const std::string& role) {
   o.run_id = static_cast<uint64_t>(a.GetInt("run-id", 0, INT64_MAX));
   o.config_sha256 = std::string(64, role == "brain" ? 'b' : 'd');
   o.idle_timeout = std::chrono::milliseconds(a.GetInt("idle-timeout-ms", 1, 3'600'000, "30000"));
+  const int64_t drop_request = a.GetInt("drop-request-of", -1, INT64_MAX, "-1");
+  const int64_t drop_result = a.GetInt("drop-result-of", -1, INT64_MAX, "-1");
+  if (drop_request >= 0) o.test_drop_request_of = static_cast<uint64_t>(drop_request);
+  if (drop_result >= 0) o.test_drop_result_of = static_cast<uint64_t>(drop_result);
   const int64_t state_bytes = a.GetInt("state-bytes", -1, int64_t{1} << 30, "-1");
   if (state_bytes >= 0) {
     // Shared by both functions; Serve() calls them in its own thread, one at a time.
