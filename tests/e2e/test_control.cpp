@@ -327,7 +327,10 @@ TEST_F(Control, WatchPluginsSwapsInACompleteRebuildAndNeverAHalfWrittenOne) {
   const fs::path so = plugins / "libvl_tf_eye_twist.so";
   const fs::path original = BinDir().parent_path() / "lib" / "libvl_tf_eye_twist.so";
   fs::copy_file(original, so);
-  fs::path config = WriteExperimentConfig(dir, "rvor.yaml", {{"trials", "20"}});
+  // 60 trials: the three file changes below are each noticed and answered some hundred windows
+  // later (about 700 apart on 25 Dec, 0.5 s), and a 20-trial run, 1.3 s at 15x real time, ended
+  // before the third one.
+  fs::path config = WriteExperimentConfig(dir, "rvor.yaml", {{"trials", "60"}});
   {
     std::string text = ReadFile(config);
     const std::string at = "plugin: eye_twist";
@@ -388,7 +391,7 @@ TEST_F(Control, WatchPluginsSwapsInACompleteRebuildAndNeverAHalfWrittenOne) {
     EXPECT_NE(log.find(at), std::string::npos) << at << "\n" << log;
   }
   EXPECT_LT(sw[0]["window"].get<int64_t>(), sw[2]["window"].get<int64_t>());
-  EXPECT_EQ(CsvRows(out / "cycles.csv"), 2000);
+  EXPECT_EQ(CsvRows(out / "cycles.csv"), 6000);
 }
 
 }  // namespace
