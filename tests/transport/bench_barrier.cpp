@@ -6,7 +6,9 @@
 //                 [--rates R] [--check-targets]
 //
 // bare:    this process writes StepRequest{k} to a pong process (this binary, --pong), which
-//          answers StepReply{k} (WaitSet wake-up, take, write): one message each way.
+//          answers StepReply{k} (WaitSet wake-up, take, write): one message each way. The
+//          readers use the participant's step-reader profile (Participant::StepReaderProfile:
+//          best effort with shm), as the barrier's do, the writers vl_reliable.
 // fanout2: the same to two pongs at once (one message each way per peer): the floor for any
 //          barrier over two servers.
 // barrier: Barrier::Step(k) with two no-work servers (transport_test_peer brain + body): per
@@ -26,6 +28,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <string>
 #include <thread>
@@ -60,7 +63,7 @@ vt::TransportConfig Config(int domain, const std::string& profile) {
 
 int Pong(int domain, const std::string& profile, const std::string& name) {
   vt::Participant p(Config(domain, profile), "vl_bench_" + name);
-  auto requests = p.MakeReader<msg::StepRequest>(PingTopic(name));
+  auto requests = p.MakeReader<msg::StepRequest>(PingTopic(name), p.StepReaderProfile());
   auto replies = p.MakeWriter<msg::StepReply>(PongTopic(name));
   msg::StepRequest req;
   msg::StepReply reply;
@@ -119,9 +122,9 @@ std::string Measure(const Bench& b, const fs::path& self) {
   const double participant_ms =
       std::chrono::duration<double, std::milli>(Clock::now() - t_participant).count();
   auto ping = p.MakeWriter<msg::StepRequest>(PingTopic("pong"));
-  auto pong_replies = p.MakeReader<msg::StepReply>(PongTopic("pong"));
+  auto pong_replies = p.MakeReader<msg::StepReply>(PongTopic("pong"), p.StepReaderProfile());
   auto ping2 = p.MakeWriter<msg::StepRequest>(PingTopic("pong2"));
-  auto pong2_replies = p.MakeReader<msg::StepReply>(PongTopic("pong2"));
+  auto pong2_replies = p.MakeReader<msg::StepReply>(PongTopic("pong2"), p.StepReaderProfile());
   vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id);
   vt::ServerClient<msg::JointCommands, msg::JointState> body(p, "body", run_id);
   brain.WatchProcess(&brain_proc);
@@ -171,13 +174,26 @@ std::string Measure(const Bench& b, const fs::path& self) {
         if (done >= 0) f.second->Record(Clock::now() - s);
       }
     }
+    // The reply of window k_bare from `r`. The readers are the participants' step readers
+    // (best effort with the shm profile, as the barrier's): a ping written before the pong's
+    // reader had matched ours is dropped, so in the warm-up a ping without a reply within 100 ms
+    // is written again (`again`); afterwards a lost sample fails the bench.
+    const auto await = [&](vt::Reader<msg::StepReply>* r, const std::function<bool()>& again) {
+      for (int attempts = 0;; ++attempts) {
+        const bool warm = done < 0 && attempts < 50;
+        while (r->WaitTake(&reply,
+                           warm ? std::chrono::nanoseconds(100ms) : std::chrono::nanoseconds(5s))) {
+          if (reply.window() == k_bare) return;
+        }
+        if (!warm) throw std::runtime_error("pong timed out");
+        if (!again()) throw std::runtime_error("ping write failed");
+      }
+    };
     for (int i = 0; i < n; ++i) {  // bare round trips
       req.window(k_bare);
       const auto s = Clock::now();
       if (!ping->Write(req)) throw std::runtime_error("ping write failed");
-      do {
-        if (!pong_replies->WaitTake(&reply, 5s)) throw std::runtime_error("pong timed out");
-      } while (reply.window() != k_bare);
+      await(pong_replies.get(), [&] { return ping->Write(req); });
       if (done >= 0) bare.Record(Clock::now() - s);
       ++k_bare;
     }
@@ -185,11 +201,8 @@ std::string Measure(const Bench& b, const fs::path& self) {
       req.window(k_bare);
       const auto s = Clock::now();
       if (!ping->Write(req) || !ping2->Write(req)) throw std::runtime_error("ping write failed");
-      for (auto* r : {pong_replies.get(), pong2_replies.get()}) {
-        do {
-          if (!r->WaitTake(&reply, 5s)) throw std::runtime_error("pong timed out");
-        } while (reply.window() != k_bare);
-      }
+      await(pong_replies.get(), [&] { return ping->Write(req); });
+      await(pong2_replies.get(), [&] { return ping2->Write(req); });
       if (done >= 0) fanout.Record(Clock::now() - s);
       ++k_bare;
     }
