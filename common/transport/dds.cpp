@@ -17,6 +17,20 @@ namespace {
   throw DdsError(message);
 }
 
+// Fast DDS 2.9.1's DomainParticipantFactory is a static shared instance whose destructor, run at
+// the process's exit, sleeps 100 ms before stopping Fast DDS's log thread
+// (DomainParticipantFactory.cpp: `sleep_for(milliseconds(100))`), long after every participant of
+// ours was deleted: every vorloop process paid 100 ms at exit (strace: a 100 ms clock_nanosleep
+// right before exit_group), and the orchestrator waits for its local servers' exits. One
+// reference that is never released keeps that destructor from running. What it would still do
+// is free Fast DDS's type factories and stop the log thread, which Fast DDS's own log resources
+// also do at exit; our participants are deleted by ~Participant either way.
+void KeepTheFactoryUntilExit() {
+  static const auto* const keep = new std::shared_ptr<dds::DomainParticipantFactory>(
+      dds::DomainParticipantFactory::get_shared_instance());
+  static_cast<void>(keep);
+}
+
 // The XML file is parsed once per process; later loads of the same file are no-ops (loading it
 // again makes Fast DDS log an error for every profile already defined). Participants may be
 // created in several threads (e.g. a test's in-process server), hence the lock.
@@ -24,6 +38,7 @@ void LoadProfiles(const std::filesystem::path& xml) {
   static std::mutex mutex;
   static std::set<std::string> loaded;
   const std::lock_guard<std::mutex> lock(mutex);
+  KeepTheFactoryUntilExit();
   const std::string key = std::filesystem::absolute(xml).lexically_normal().string();
   if (loaded.count(key) != 0) return;
   if (!std::filesystem::exists(xml)) {
