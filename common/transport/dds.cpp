@@ -20,8 +20,9 @@ namespace {
 // Fast DDS 2.9.1's DomainParticipantFactory is a static shared instance whose destructor, run at
 // the process's exit, sleeps 100 ms before stopping Fast DDS's log thread
 // (DomainParticipantFactory.cpp: `sleep_for(milliseconds(100))`), long after every participant of
-// ours was deleted: every vorloop process paid 100 ms at exit (strace: a 100 ms clock_nanosleep
-// right before exit_group), and the orchestrator waits for its local servers' exits. One
+// ours was deleted: every vorloop process spent about 100 ms at exit (strace: the orchestrator's
+// 100 ms clock_nanosleep right before exit_group, a 100 ms gap in each server), and the
+// orchestrator waits for its local servers' exits. One
 // reference that is never released keeps that destructor from running. What it would still do
 // is free Fast DDS's type factories and stop the log thread, which Fast DDS's own log resources
 // also do at exit; our participants are deleted by ~Participant either way.
@@ -38,7 +39,6 @@ void LoadProfiles(const std::filesystem::path& xml) {
   static std::mutex mutex;
   static std::set<std::string> loaded;
   const std::lock_guard<std::mutex> lock(mutex);
-  KeepTheFactoryUntilExit();
   const std::string key = std::filesystem::absolute(xml).lexically_normal().string();
   if (loaded.count(key) != 0) return;
   if (!std::filesystem::exists(xml)) {
@@ -80,6 +80,7 @@ Participant::Participant(const TransportConfig& cfg, std::string_view name) : cf
     Fail("DDS domain id " + std::to_string(cfg.domain_id) +
          " is out of range [0, 232] (higher ids overflow the RTPS port numbers)");
   }
+  KeepTheFactoryUntilExit();
   LoadProfiles(cfg.profiles_xml);
   auto* factory = dds::DomainParticipantFactory::get_instance();
   dds::DomainParticipantQos qos;
