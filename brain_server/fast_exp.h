@@ -9,21 +9,30 @@
 
 namespace vorloop::brain {
 
-/// e^x for x <= 0 (x is clamped to [-708, 0]).
-inline double ExpNonPositive(double x) {
-  x = x < -708.0 ? -708.0 : x;
-  x = x > 0.0 ? 0.0 : x;
+/// e^x for x <= 0 (x is clamped to [-708, 0]), for T = double or a GCC vector of doubles (then
+/// lane by lane; `U` is the unsigned 64-bit integer of the same shape). One source for both, so a
+/// lane of a vector computes exactly what the scalar call computes.
+///
+/// Always inlined: with a vector T no call passing a vector is made, so the ABI note g++ gives for
+/// vector arguments (-Wpsabi) does not apply.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"
+template <class T, class U>
+[[gnu::always_inline]] inline T ExpNonPositiveT(T x) {
+  const T lo = T{} - 708.0, zero = T{};
+  x = x < lo ? lo : x;
+  x = x > zero ? zero : x;
   // x = k ln2 + r, |r| <= ln2 / 2, k = nearest integer to x / ln2 (round-to-nearest via the
   // 1.5 * 2^52 shift, which also leaves k in the low mantissa bits).
   constexpr double kLog2e = 1.4426950408889634074;
   constexpr double kLn2Hi = 6.93147180369123816490e-01;
   constexpr double kLn2Lo = 1.90821492927058770002e-10;
   constexpr double kShift = 0x1.8p52;
-  const double t = x * kLog2e + kShift;
-  const double kd = t - kShift;
-  const double r = (x - kd * kLn2Hi) - kd * kLn2Lo;
+  const T t = x * kLog2e + kShift;
+  const T kd = t - kShift;
+  const T r = (x - kd * kLn2Hi) - kd * kLn2Lo;
   // Taylor polynomial of degree 13: truncation error < 5e-18 for |r| <= 0.347.
-  double p = 1.0 / 6227020800.0;
+  T p = zero + 1.0 / 6227020800.0;
   p = p * r + 1.0 / 479001600.0;
   p = p * r + 1.0 / 39916800.0;
   p = p * r + 1.0 / 3628800.0;
@@ -38,9 +47,13 @@ inline double ExpNonPositive(double x) {
   p = p * r + 1.0;
   p = p * r + 1.0;
   // 2^k from the low bits of t (k in [-1022, 0]).
-  const uint64_t k_bits = std::bit_cast<uint64_t>(t) + 1023u;
-  const double scale = std::bit_cast<double>(k_bits << 52);
+  const U k_bits = std::bit_cast<U>(t) + 1023u;
+  const T scale = std::bit_cast<T>(k_bits << 52);
   return p * scale;
 }
+#pragma GCC diagnostic pop
+
+/// e^x for x <= 0 (x is clamped to [-708, 0]).
+inline double ExpNonPositive(double x) { return ExpNonPositiveT<double, uint64_t>(x); }
 
 }  // namespace vorloop::brain

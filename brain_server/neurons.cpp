@@ -10,6 +10,12 @@
 #include <sstream>
 #include <stdexcept>
 
+// The membrane kernels' helpers pass GCC vectors (VD below) by value. They are internal and always
+// inlined into the target_clones kernels, so no call with a vector argument crosses an ABI
+// boundary and g++'s note on the AVX calling convention (-Wpsabi, given at the end of the file
+// for the clones) does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
+
 namespace vorloop::brain {
 
 bool ParseNeuronModel(const std::string& name, NeuronModel* model) {
@@ -219,10 +225,8 @@ void Population::Reset() {
   for (auto& g : g_nS_) g.assign(IsLif(model_) ? n : 0, 0.0);
   for (auto& g : gamma_nS_per_ms_) g.assign(IsAlpha(model_) ? n : 0, 0.0);
   ref_steps_left_.assign(IsLif(model_) ? n : 0, 0);
-  active_.assign(IsLif(model_) ? n : 0, 0);
   active_flag_.assign(IsLif(model_) ? n : 0, 0);
   fired_flag_.assign(IsLif(model_) ? n : 0, 0);
-  for (auto& sc : scratch_) sc.assign(IsLif(model_) ? n : 0, 0.0);
   std::fill(input_.value.begin(), input_.value.end(), 0.0);
   UpdateActiveFlags();
 }
@@ -299,10 +303,18 @@ void Population::EvolveParrot(int64_t step, StepSpikes& out) {
 
 namespace {
 
-// Membrane integration of the active neurons of one step (docs/model.md §3.6, "In vorloop"): SoA
-// over neurons with the sub-step loop outside so that the neuron loop vectorises (no branches, no
-// libm call). target_clones lets the same source run with AVX-512 / AVX2 where available; the
-// project is built with -ffp-contract=off, so every clone computes the same IEEE operations.
+// Membrane integration of the active neurons of one step (docs/model.md §3.6, "In vorloop"), in
+// place, in blocks of eight neurons (one GCC vector of eight doubles per field: an AVX-512
+// register, two AVX2 or four SSE2 registers; blocks of four were 27 % slower in the 60 s drive, the
+// independent halves of a block overlap the long dependency chains of the scheme). A block is
+// skipped when none of its neurons is active; in
+// a block with quiet neurons those lanes are computed too and then given back their old values,
+// so every neuron is integrated or left alone exactly as the quiet-cell rule says. GrC activity is
+// clustered (neighbouring GrC share their mossy fibres): in the 60 s drive 518 of 2000 GrC are
+// active per step on average and their blocks hold 547 lanes, so the waste is small and the
+// gather into scratch arrays (and the scatter back) that this replaced is gone. Each lane runs the
+// same IEEE operations whatever its position or the instruction set (no branches inside a block,
+// no libm call; -ffp-contract=off for the whole project, so no clone contracts to FMA).
 //
 // The scheme, per (sub-)step of length delta with the conductances known in closed form: with
 // a(s) = total conductance / C_m and b(s) = (sum of conductance * reversal) / C_m, the exact
@@ -312,9 +324,13 @@ namespace {
 // moments int V_inf du = int b ds and int u V_inf du = int u b ds; the integral of e^{-u} times a
 // cubic is closed-form. Every moment is a sum over the conductance shapes of a coefficient (the
 // neuron's g or gamma at the start of the step) times a per-population constant (UscTables).
+constexpr int kLanes = 8;  // one uint64_t of active flags per block, see IntegrateBlocks
+typedef double VD __attribute__((vector_size(8 * kLanes)));
+typedef uint64_t VU __attribute__((vector_size(8 * kLanes)));
+
 template <int NB>
-[[gnu::always_inline]] inline double UscStep(const UscTables& t, const double (&x)[NB], double v) {
-  double A = 0.0, S = 0.0, a_h = 0.0, b_h = 0.0, da_h = 0.0, db_h = 0.0, M = 0.0;
+[[gnu::always_inline]] inline VD UscStep(const UscTables& t, const VD (&x)[NB], VD v) {
+  VD A{}, S{}, a_h{}, b_h{}, da_h{}, db_h{}, M{};
 #pragma GCC unroll 8
   for (int p = 0; p < NB; ++p) {
     A += x[p] * t.integral[p];
@@ -326,84 +342,151 @@ template <int NB>
   }
 #pragma GCC unroll 8
   for (int q = 0; q < NB; ++q) {
-    double row = 0.0;
+    VD row{};
 #pragma GCC unroll 8
     for (int p = 0; p < NB; ++p) row += x[p] * t.moment[q][p];
     M += x[q] * row;
   }
-  const double inv_a = 1.0 / a_h;
-  const double v_end = b_h * inv_a;                            // V_inf at the end of the step
-  const double slope = (v_end * da_h - db_h) * inv_a * inv_a;  // dV_inf/du there
-  const double inv_A = 1.0 / A;
-  const double A2 = A * A, A3 = A2 * A;
-  const double r0 = S - A * v_end - 0.5 * slope * A2;
-  const double r1 = M - 0.5 * v_end * A2 - slope * A3 * (1.0 / 3.0);
-  const double e = ExpNonPositive(-A);
-  const double i0 = 1.0 - e;
-  const double i1 = 1.0 - e * (1.0 + A);
+  const VD inv_a = 1.0 / a_h;
+  const VD v_end = b_h * inv_a;                            // V_inf at the end of the step
+  const VD slope = (v_end * da_h - db_h) * inv_a * inv_a;  // dV_inf/du there
+  const VD inv_A = 1.0 / A;
+  const VD A2 = A * A, A3 = A2 * A;
+  const VD r0 = S - A * v_end - 0.5 * slope * A2;
+  const VD r1 = M - 0.5 * v_end * A2 - slope * A3 * (1.0 / 3.0);
+  const VD e = ExpNonPositiveT<VD, VU>(-A);
+  const VD i0 = 1.0 - e;
+  const VD i1 = 1.0 - e * (1.0 + A);
   // j2 = int_0^A u^2 e^{-u} du / A^3, j3 = int_0^A u^3 e^{-u} du / A^4: closed form, or for small A
   // (where the closed form cancels) the series sum_n (-A)^n / (n! (n + 3)) and (n + 4).
-  const double inv_A3 = inv_A * inv_A * inv_A;
-  const double j2_closed = (2.0 - e * (2.0 + 2.0 * A + A2)) * inv_A3;
-  const double j3_closed = (6.0 - e * (6.0 + 6.0 * A + 3.0 * A2 + A3)) * inv_A3 * inv_A;
-  double j2_series = 0.0, j3_series = 0.0, term = 1.0;
+  const VD inv_A3 = inv_A * inv_A * inv_A;
+  const VD j2_closed = (2.0 - e * (2.0 + 2.0 * A + A2)) * inv_A3;
+  const VD j3_closed = (6.0 - e * (6.0 + 6.0 * A + 3.0 * A2 + A3)) * inv_A3 * inv_A;
+  VD j2_series{}, j3_series{}, term = VD{} + 1.0;
 #pragma GCC unroll 10
   for (int n = 0; n < 10; ++n) {
     j2_series += term * t.series2[n];
     j3_series += term * t.series3[n];
     term *= -A;
   }
-  const bool small = A < 0.05;
-  const double j2 = small ? j2_series : j2_closed;
-  const double j3 = small ? j3_series : j3_closed;
+  const auto small = A < 0.05;
+  const VD j2 = small ? j2_series : j2_closed;
+  const VD j3 = small ? j3_series : j3_closed;
   return e * v + v_end * i0 + slope * i1 + (48.0 * j2 - 60.0 * j3) * r0 +
          (80.0 * j3 - 60.0 * j2) * r1 * inv_A;
 }
 
-// Alpha model: shapes leak, e^{-s/tau_ex}, s e^{-s/tau_ex}, e^{-s/tau_in}, s e^{-s/tau_in}.
+// Fields of a block of kLanes neurons: loaded from the population's arrays, or for the last,
+// partial block from a padded copy.
+template <int NF>
+struct Block {
+  VD f[NF];
+};
+
+template <int NF>
+[[gnu::always_inline]] inline Block<NF> LoadBlock(double* const (&field)[NF], int i) {
+  Block<NF> b;
+  for (int k = 0; k < NF; ++k) std::memcpy(&b.f[k], field[k] + i, sizeof(VD));
+  return b;
+}
+
+template <int NF>
+[[gnu::always_inline]] inline void StoreBlock(const Block<NF>& b, double* const (&field)[NF],
+                                              int i) {
+  for (int k = 0; k < NF; ++k) std::memcpy(field[k] + i, &b.f[k], sizeof(VD));
+}
+
+// Alpha model, fields v, g_ex, gamma_ex, g_in, gamma_in: shapes leak, e^{-s/tau_ex},
+// s e^{-s/tau_ex}, e^{-s/tau_in}, s e^{-s/tau_in}.
+[[gnu::always_inline]] inline Block<5> StepAlpha(const UscTables& t, Block<5> b) {
+  VD& v = b.f[0];
+  VD& g0 = b.f[1];
+  VD& gam0 = b.f[2];
+  VD& g1 = b.f[3];
+  VD& gam1 = b.f[4];
+  const VD one = VD{} + 1.0;
+  const VD x[5] = {one, g0, gam0, g1, gam1};
+  v = UscStep<5>(t, x, v);
+  // g(t + delta) = (g + gamma delta) e^{-delta/tau}, gamma(t + delta) = gamma e^{-delta/tau}.
+  g0 = (g0 + gam0 * t.dt_ms) * t.decay[0];
+  g1 = (g1 + gam1 * t.dt_ms) * t.decay[1];
+  gam0 *= t.decay[0];
+  gam1 *= t.decay[1];
+  return b;
+}
+
+// Exponential models, fields v, g_ex, g_in, g_3 (NF = 4) or v, g_ex, g_in with g_3 = 0 (NF = 3:
+// the same operations for the other terms, since adding 0 * table and 0 to each sum is exact, so
+// both give identical results when g_3 is 0): shapes leak, e^{-s/tau_ex}, e^{-s/tau_in},
+// e^{-s/tau_3}.
+template <int NF>
+[[gnu::always_inline]] inline Block<NF> StepExp(const UscTables& t, Block<NF> b) {
+  VD x[NF];
+  x[0] = VD{} + 1.0;
+  for (int k = 1; k < NF; ++k) x[k] = b.f[k];
+  b.f[0] = UscStep<NF>(t, x, b.f[0]);
+  for (int k = 1; k < NF; ++k) b.f[k] *= t.decay[k - 1];
+  return b;
+}
+
+// The neurons i..i+kLanes-1 of `field` with their flags act[0..kLanes), one or more of them active.
+template <int NF, class Step>
+[[gnu::always_inline]] inline void IntegrateBlock(const UscTables& t, double* const (&field)[NF],
+                                                  int i, const uint8_t* act, Step step) {
+  const Block<NF> old = LoadBlock(field, i);
+  Block<NF> b = step(t, old);
+  VU lane;
+  for (int j = 0; j < kLanes; ++j) lane[j] = act[j];
+  for (int k = 0; k < NF; ++k) b.f[k] = lane != 0 ? b.f[k] : old.f[k];
+  StoreBlock(b, field, i);
+}
+
+// Integrates the active neurons of `field` (n neurons, active[i] != 0) in place over one sub-step
+// with `step`.
+template <int NF, class Step>
+[[gnu::always_inline]] inline void IntegrateBlocks(const UscTables& t, int n,
+                                                   double* const (&field)[NF],
+                                                   const uint8_t* __restrict active, Step step) {
+  static_assert(kLanes == sizeof(uint64_t), "one word of flags per block");
+  int i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    uint64_t word;
+    std::memcpy(&word, active + i, sizeof(word));
+    if (word != 0) IntegrateBlock<NF>(t, field, i, active + i, step);
+  }
+  if (i == n) return;
+  // The last n - i < kLanes neurons through a padded block (pad lanes: V = 0, no conductance,
+  // quiet).
+  double pad[NF][kLanes] = {};
+  double* padded[NF];
+  uint8_t pad_active[kLanes] = {};
+  for (int k = 0; k < NF; ++k) {
+    padded[k] = pad[k];
+    for (int j = i; j < n; ++j) pad[k][j - i] = field[k][j];
+  }
+  for (int j = i; j < n; ++j) pad_active[j - i] = active[j];
+  IntegrateBlock<NF>(t, padded, 0, pad_active, step);
+  for (int k = 0; k < NF; ++k) {
+    for (int j = i; j < n; ++j) field[k][j] = pad[k][j - i];
+  }
+}
+
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateAlpha(
-    const UscTables t, int n, double* __restrict v, double* __restrict g0, double* __restrict g1,
-    double* __restrict gam0, double* __restrict gam1) {
-  for (int s = 0; s < t.substeps; ++s) {
-    for (int j = 0; j < n; ++j) {
-      const double x[5] = {1.0, g0[j], gam0[j], g1[j], gam1[j]};
-      v[j] = UscStep<5>(t, x, v[j]);
-      // g(t + delta) = (g + gamma delta) e^{-delta/tau}, gamma(t + delta) = gamma e^{-delta/tau}.
-      g0[j] = (g0[j] + gam0[j] * t.dt_ms) * t.decay[0];
-      g1[j] = (g1[j] + gam1[j] * t.dt_ms) * t.decay[1];
-      gam0[j] *= t.decay[0];
-      gam1[j] *= t.decay[1];
-    }
-  }
+    const UscTables t, int n, double* const (&field)[5], const uint8_t* __restrict active) {
+  // The sub-step loop outside, so that the tables' broadcasts are hoisted out of the block loop.
+  for (int s = 0; s < t.substeps; ++s) IntegrateBlocks<5>(t, n, field, active, StepAlpha);
 }
 
-// Exponential models: shapes leak, e^{-s/tau_ex}, e^{-s/tau_in}, e^{-s/tau_3}.
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateExp(
-    const UscTables t, int n, double* __restrict v, double* __restrict g0, double* __restrict g1,
-    double* __restrict g2) {
-  for (int s = 0; s < t.substeps; ++s) {
-    for (int j = 0; j < n; ++j) {
-      const double x[4] = {1.0, g0[j], g1[j], g2[j]};
-      v[j] = UscStep<4>(t, x, v[j]);
-      g0[j] *= t.decay[0];
-      g1[j] *= t.decay[1];
-      g2[j] *= t.decay[2];
-    }
-  }
+    const UscTables t, int n, double* const (&field)[4], const uint8_t* __restrict active) {
+  // The sub-step loop outside, so that the tables' broadcasts are hoisted out of the block loop.
+  for (int s = 0; s < t.substeps; ++s) IntegrateBlocks<4>(t, n, field, active, StepExp<4>);
 }
 
-/// IntegrateExp with g_3 = 0 (the same operations for the other terms: adding 0 * table and 0 to
-/// each sum is exact, so both kernels give identical results when g_3 is 0).
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateExp2(
-    const UscTables t, int n, double* __restrict v, double* __restrict g0, double* __restrict g1) {
-  for (int s = 0; s < t.substeps; ++s) {
-    for (int j = 0; j < n; ++j) {
-      const double x[3] = {1.0, g0[j], g1[j]};
-      v[j] = UscStep<3>(t, x, v[j]);
-      g0[j] *= t.decay[0];
-      g1[j] *= t.decay[1];
-    }
-  }
+    const UscTables t, int n, double* const (&field)[3], const uint8_t* __restrict active) {
+  // The sub-step loop outside, so that the tables' broadcasts are hoisted out of the block loop.
+  for (int s = 0; s < t.substeps; ++s) IntegrateBlocks<3>(t, n, field, active, StepExp<3>);
 }
 
 // The quiet-cell rule of quiet_bound_ (docs/model.md §3.5 step 1): active[i] = 1 unless the
@@ -528,20 +611,6 @@ FinishExp(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict
 }
 
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
-               optimize("fp-contract=off"))) void
-Gather(int n, const int32_t* __restrict index, const double* __restrict from,
-       double* __restrict to) {
-  for (int j = 0; j < n; ++j) to[j] = from[index[j]];
-}
-
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
-               optimize("fp-contract=off"))) void
-Scatter(int n, const int32_t* __restrict index, const double* __restrict from,
-        double* __restrict to) {
-  for (int j = 0; j < n; ++j) to[index[j]] = from[j];
-}
-
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
                optimize("fp-contract=off"))) bool
 AnyNonZero(int n, const double* __restrict x) {
   bool any = false;
@@ -568,38 +637,21 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   uint8_t* const fired = fired_flag_.data();
 
   // 1. Integrate (k h, (k+1) h] with no input inside the step (docs/model.md §3.5, 3.6). The
-  // active neurons (flags from the end of the previous step, see FinishAlpha) are integrated with
-  // the scheme above, in place if all are active, else gathered into scratch arrays; the quiet
-  // ones (see quiet_bound_) take the exact leak propagator in the finishing pass.
+  // active neurons (flags from the end of the previous step, see FinishAlpha) are integrated in
+  // place with the scheme above; the quiet ones (see quiet_bound_) take the exact leak propagator
+  // in the finishing pass.
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
-  const int n_active = Compact(n, active, active_.data());
-  double* const field[5] = {v, g0, g1, alpha ? gam0 : g2, alpha ? gam1 : nullptr};
-  const int n_fields = alpha ? 5 : 4;
-  // Integrates `count` neurons whose fields start at f[0..n_fields).
-  auto integrate = [&](double* const* f, int count) {
-    if (alpha) {
-      IntegrateAlpha(usc_, count, f[0], f[1], f[2], f[3], f[4]);
-    } else if (AnyNonZero(count, f[3])) {
-      IntegrateExp(usc_, count, f[0], f[1], f[2], f[3]);
-    } else {
-      // The third channel carries no conductance in the default network (IO->PC and PC->VN
-      // teaching weights are 0): IntegrateExp2 is IntegrateExp with g_3 = 0 (bit-identical).
-      IntegrateExp2(usc_, count, f[0], f[1], f[2]);
-    }
-  };
-  if (n_active == n) {
-    integrate(field, n);
-  } else if (n_active > 0) {
-    // Gathered into contiguous scratch arrays. (Integrating clusters of active neurons in place
-    // was tried: the kernel's results depend in the last bits on a neuron's position in the
-    // array, vector body versus remainder, so it changed V although not the raster.)
-    double* work[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
-    for (int f = 0; f < n_fields; ++f) {
-      work[f] = scratch_[f].data();
-      Gather(n_active, active_.data(), field[f], work[f]);
-    }
-    integrate(work, n_active);
-    for (int f = 0; f < n_fields; ++f) Scatter(n_active, active_.data(), work[f], field[f]);
+  if (alpha) {
+    double* const field[5] = {v, g0, gam0, g1, gam1};
+    IntegrateAlpha(usc_, n, field, active);
+  } else if (AnyNonZero(n, g2)) {
+    double* const field[4] = {v, g0, g1, g2};
+    IntegrateExp(usc_, n, field, active);
+  } else {
+    // The third channel carries no conductance in the default network (IO->PC and PC->VN
+    // teaching weights are 0): IntegrateExp2 is IntegrateExp with g_3 = 0 (bit-identical).
+    double* const field[3] = {v, g0, g1};
+    IntegrateExp2(usc_, n, field, active);
   }
 
   // Quiet neurons' leak step; 2.-4. jumps, refractory clamp / threshold test, alpha jumps; the

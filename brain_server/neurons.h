@@ -199,14 +199,11 @@ class Population {
   std::vector<double> gamma_nS_per_ms_[2];  // alpha model only: d g / dt driving terms
   std::vector<int32_t> ref_steps_left_;
   InputRing input_;  // slots, size, channels: model; value: state
-  // Per-step scratch (no state between steps): indices and gathered state of active neurons,
-  // spike flags.
-  std::vector<int32_t> active_;
+  // Per-step scratch (no state between steps): spike flags.
   std::vector<uint8_t> fired_flag_;
   // Derived from the state (not saved; recomputed by UpdateActiveFlags): per neuron, 1 if it is
   // active in the next step by the quiet-cell rule, written at the end of each step.
   std::vector<uint8_t> active_flag_;
-  std::vector<double> scratch_[5];
 };
 
 }  // namespace vorloop::brain

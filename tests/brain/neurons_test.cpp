@@ -252,6 +252,69 @@ TEST(Neurons, AlphaInputAfterThresholdExpInputBefore) {
   }
 }
 
+// The membrane kernels integrate blocks of neighbouring neurons together (a block's quiet lanes
+// are computed and then discarded, the last partial block goes through a padded copy). A neuron's
+// trajectory must not depend on that: 13 neurons (one full block of 8 and a partial one of 5),
+// some driven, some silent, some driven only in bursts so that they switch between quiet and
+// active, each bit-identical to the same neuron alone in a population of one.
+TEST(Neurons, ANeuronDoesNotDependOnItsNeighboursOrItsPlaceInTheArray) {
+  constexpr int kSize = 13;
+  constexpr int64_t kSteps = 4000;
+  for (NeuronModel m :
+       {NeuronModel::kIafCondAlpha, NeuronModel::kIafCondExpCs, NeuronModel::kIafCondExpCos}) {
+    SCOPED_TRACE(NeuronModelName(m));
+    const LifParams p = DefaultLifParams(m);
+    const double w_ex =
+        m == NeuronModel::kIafCondAlpha ? 0.6 : (m == NeuronModel::kIafCondExpCs ? 0.005 : 0.001);
+    const double rate_khz = m == NeuronModel::kIafCondAlpha ? 0.3 : 3.0;
+    std::mt19937_64 rng(4242);
+    std::vector<std::vector<testing::GridEvent>> events(kSize);
+    for (int i = 0; i < kSize; ++i) {
+      if (i % 3 == 1) continue;  // never driven
+      const bool bursts = i % 3 == 2;
+      std::poisson_distribution<int> ex(rate_khz * 0.5);
+      for (int64_t k = 0; k < kSteps; ++k) {
+        if (bursts && (k / 400) % 2 == 1) continue;  // 200 ms on, 200 ms off
+        if (const int n = ex(rng)) events[static_cast<size_t>(i)].push_back({k, 0, n * w_ex});
+      }
+    }
+    Population together("all", m, kSize, p, 0.5, DefaultSubsteps(), 4);
+    std::vector<Population> alone;
+    for (int i = 0; i < kSize; ++i) alone.emplace_back("one", m, 1, p, 0.5, DefaultSubsteps(), 4);
+    StepSpikes out_all, out_one;
+    out_all.Reserve(kSize);
+    out_one.Reserve(1);
+    std::vector<size_t> next(kSize, 0);
+    int64_t spikes = 0;
+    for (int64_t k = 0; k < kSteps; ++k) {
+      for (int i = 0; i < kSize; ++i) {
+        const auto& ev = events[static_cast<size_t>(i)];
+        size_t& e = next[static_cast<size_t>(i)];
+        for (; e < ev.size() && ev[e].step == k; ++e) {
+          together.input().Slot(0, k)[i] += ev[e].w_nS;
+          alone[static_cast<size_t>(i)].input().Slot(0, k)[0] += ev[e].w_nS;
+        }
+      }
+      together.Evolve(k, out_all);
+      std::vector<int32_t> fired;
+      for (int i = 0; i < kSize; ++i) {
+        alone[static_cast<size_t>(i)].Evolve(k, out_one);
+        if (out_one.count > 0) fired.push_back(i);
+        ASSERT_EQ(together.v_mV()[static_cast<size_t>(i)], alone[static_cast<size_t>(i)].v_mV()[0])
+            << "neuron " << i << " step " << k;
+        ASSERT_EQ(together.g_nS(Channel::kEx)[static_cast<size_t>(i)],
+                  alone[static_cast<size_t>(i)].g_nS(Channel::kEx)[0])
+            << "neuron " << i << " step " << k;
+      }
+      ASSERT_EQ(std::vector<int32_t>(out_all.index.begin(), out_all.index.begin() + out_all.count),
+                fired)
+          << "step " << k;
+      spikes += out_all.count;
+    }
+    EXPECT_GT(spikes, 20);  // the drive makes the driven neurons fire
+  }
+}
+
 TEST(Neurons, InitialConditions) {  // docs/model.md §3.2-3.4, Q22
   EXPECT_EQ(DefaultLifParams(NeuronModel::kIafCondAlpha).V_init_mV, -65.0);
   EXPECT_EQ(DefaultLifParams(NeuronModel::kIafCondExpCs).V_init_mV, -70.0);
