@@ -429,6 +429,13 @@ template <int NF>
   return b;
 }
 
+// Values of the per-neuron active flag. Bit 0: active, integrated by the scheme above. The alpha
+// model also tells a quiet neuron whose conductances and gamma terms are all exactly 0
+// (kQuietZero) from one that still holds the small values that made it quiet (kQuiet, zeroed in
+// its next step): a block of quiet-zero neurons without input or refractory neuron only needs the
+// leak step (see AlphaBlock).
+constexpr uint8_t kQuietZero = 0, kActive = 1, kQuiet = 2;
+
 // The neurons i..i+kLanes-1 of `field` with their flags act[0..kLanes), one or more of them active.
 template <int NF, class Step>
 [[gnu::always_inline]] inline void IntegrateBlock(const UscTables& t, double* const (&field)[NF],
@@ -436,7 +443,7 @@ template <int NF, class Step>
   const Block<NF> old = LoadBlock(field, i);
   Block<NF> b = step(t, old);
   VU lane;
-  for (int j = 0; j < kLanes; ++j) lane[j] = act[j];
+  for (int j = 0; j < kLanes; ++j) lane[j] = act[j] & kActive;
   for (int k = 0; k < NF; ++k) b.f[k] = lane != 0 ? b.f[k] : old.f[k];
   StoreBlock(b, field, i);
 }
@@ -452,7 +459,7 @@ template <int NF, class Step>
   for (; i + kLanes <= n; i += kLanes) {
     uint64_t word;
     std::memcpy(&word, active + i, sizeof(word));
-    if (word != 0) IntegrateBlock<NF>(t, field, i, active + i, step);
+    if ((word & 0x0101010101010101u) != 0) IntegrateBlock<NF>(t, field, i, active + i, step);
   }
   if (i == n) return;
   // The last n - i < kLanes neurons through a padded block (pad lanes: V = 0, no conductance,
@@ -489,7 +496,7 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
   for (int s = 0; s < t.substeps; ++s) IntegrateBlocks<3>(t, n, field, active, StepExp<3>);
 }
 
-// The quiet-cell rule of quiet_bound_ (docs/model.md §3.5 step 1): active[i] = 1 unless the
+// The quiet-cell rule of quiet_bound_ (docs/model.md §3.5 step 1): active[i] = kActive unless the
 // synaptic drive of neuron i is below `bound`. The per-step passes below evaluate it for the next
 // step at their end; this pass only after Reset and CommitState. Identical in every clone.
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
@@ -497,8 +504,11 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
 ActiveAlpha(int n, double bound, double tau0, double tau1, const double* __restrict g0,
             const double* __restrict g1, const double* __restrict gam0,
             const double* __restrict gam1, uint8_t* __restrict active) {
-  for (int i = 0; i < n; ++i)
-    active[i] = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound ? 0 : 1;
+  for (int i = 0; i < n; ++i) {
+    const bool quiet = g0[i] + g1[i] + gam0[i] * tau0 + gam1[i] * tau1 < bound;
+    const bool zero = g0[i] + g1[i] + gam0[i] + gam1[i] == 0.0;
+    active[i] = quiet ? (zero ? kQuietZero : kQuiet) : kActive;
+  }
 }
 
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
@@ -549,14 +559,27 @@ struct FinishConsts {
   double bound, tau0, tau1, v_inf_leak, leak;
 };
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
-               optimize("fp-contract=off"))) void
-FinishAlpha(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict ref,
-            double* __restrict g0, double* __restrict g1, double* __restrict gam0,
-            double* __restrict gam1, double* __restrict in0, double* __restrict in1,
-            uint8_t* __restrict active, uint8_t* __restrict fired) {
-  for (int i = 0; i < n; ++i) {
-    const bool quiet = active[i] == 0;
+// True if any lane of the mask is set (a tree of ORs over halves).
+typedef int64_t VM __attribute__((vector_size(8 * kLanes)));  // lane masks of VD comparisons
+[[gnu::always_inline]] inline bool AnyLane(VM m) {
+  static_assert(kLanes == 8);
+  typedef int64_t M4 __attribute__((vector_size(32)));
+  typedef int64_t M2 __attribute__((vector_size(16)));
+  const M4 m4 =
+      __builtin_shufflevector(m, m, 0, 1, 2, 3) | __builtin_shufflevector(m, m, 4, 5, 6, 7);
+  const M2 m2 = __builtin_shufflevector(m4, m4, 0, 1) | __builtin_shufflevector(m4, m4, 2, 3);
+  return (m2[0] | m2[1]) != 0;
+}
+
+// Alpha model: FinishExp's pass (below) with the alpha jumps (gamma += e / tau * input) instead of
+// conductance jumps, over the neurons [begin, end).
+[[gnu::always_inline]] inline void FinishAlphaRange(
+    const FinishConsts& c, int begin, int end, double* __restrict v, int32_t* __restrict ref,
+    double* __restrict g0, double* __restrict g1, double* __restrict gam0, double* __restrict gam1,
+    double* __restrict in0, double* __restrict in1, uint8_t* __restrict active,
+    uint8_t* __restrict fired) {
+  for (int i = begin; i < end; ++i) {
+    const bool quiet = (active[i] & kActive) == 0;
     const double keep = quiet ? 0.0 : 1.0;
     const double v1 =
         (quiet ? c.v_inf_leak + (v[i] - c.v_inf_leak) * c.leak : 0.0) + (quiet ? 0.0 : v[i]);
@@ -576,8 +599,49 @@ FinishAlpha(const FinishConsts c, int n, double* __restrict v, int32_t* __restri
     gam1[i] = b1;
     in0[i] = 0.0;
     in1[i] = 0.0;
-    active[i] = a0 + a1 + b0 * c.tau0 + b1 * c.tau1 < c.bound ? 0 : 1;
+    const bool still_quiet = a0 + a1 + b0 * c.tau0 + b1 * c.tau1 < c.bound;
+    const bool all_zero = a0 + a1 + b0 + b1 == 0.0;  // all four are >= 0
+    active[i] = still_quiet ? (all_zero ? kQuietZero : kQuiet) : kActive;
   }
+}
+
+// The alpha model's finishing pass. A block of kLanes quiet-zero neurons with no input, no
+// refractory neuron and no spike (in the 60 s drive 73 % of the GrC and GoC blocks per step)
+// only takes the leak step: every other value of such a neuron is 0 and stays 0, so the full pass
+// would store what it loaded. The leak step is the full pass's, so the shortcut changes no bit.
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+               optimize("fp-contract=off"))) void
+FinishAlpha(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict ref,
+            double* __restrict g0, double* __restrict g1, double* __restrict gam0,
+            double* __restrict gam1, double* __restrict in0, double* __restrict in1,
+            uint8_t* __restrict active, uint8_t* __restrict fired) {
+  int begin = 0;  // first neuron of the blocks that still need the full pass
+  for (int i = 0; i + kLanes <= n; i += kLanes) {
+    // Raw bits: any flag, refractory counter or input of the block not 0.
+    uint64_t bits;
+    std::memcpy(&bits, active + i, sizeof bits);
+    for (int l = 0; l < kLanes; ++l) {
+      uint64_t x0, x1;
+      std::memcpy(&x0, in0 + i + l, sizeof x0);
+      std::memcpy(&x1, in1 + i + l, sizeof x1);
+      bits |= x0 | x1;
+    }
+    for (int l = 0; l < kLanes; l += 2) {
+      uint64_t r2;
+      std::memcpy(&r2, ref + i + l, sizeof r2);
+      bits |= r2;
+    }
+    if (bits != 0) continue;
+    VD v1;
+    std::memcpy(&v1, v + i, sizeof v1);
+    v1 = c.v_inf_leak + (v1 - c.v_inf_leak) * c.leak;
+    if (AnyLane(v1 >= c.v_th)) continue;
+    FinishAlphaRange(c, begin, i, v, ref, g0, g1, gam0, gam1, in0, in1, active, fired);
+    std::memcpy(v + i, &v1, sizeof v1);
+    std::memset(fired + i, 0, kLanes);
+    begin = i + kLanes;
+  }
+  FinishAlphaRange(c, begin, n, v, ref, g0, g1, gam0, gam1, in0, in1, active, fired);
 }
 
 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
@@ -610,12 +674,17 @@ FinishExp(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
-               optimize("fp-contract=off"))) bool
-AnyNonZero(int n, const double* __restrict x) {
-  bool any = false;
-  for (int j = 0; j < n; ++j) any |= x[j] != 0.0;
-  return any;
+// False if every x[j] is +0.0 (an OR of the raw bits, which vectorises; a -0.0 counts as non-zero,
+// which only selects the general kernel).
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) bool AnyNonZero(
+    int n, const double* __restrict x) {
+  uint64_t bits = 0;
+  for (int j = 0; j < n; ++j) {
+    uint64_t b;
+    std::memcpy(&b, x + j, sizeof b);
+    bits |= b;
+  }
+  return bits != 0;
 }
 
 }  // namespace
@@ -641,6 +710,10 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
   // place with the scheme above; the quiet ones (see quiet_bound_) take the exact leak propagator
   // in the finishing pass.
   const double v_inf_leak = p.E_L_mV + p.I_e_pA / p.g_L_nS;
+  const FinishConsts fc{p.V_th_mV,    p.V_reset_mV,    alpha_jump_[0], alpha_jump_[1],
+                        n_ref_steps_, quiet_bound_,    p.tau_ex_ms,    p.tau_in_ms,
+                        v_inf_leak,   leak_decay_step_};
+  int32_t* const ref = ref_steps_left_.data();
   if (alpha) {
     double* const field[5] = {v, g0, gam0, g1, gam1};
     IntegrateAlpha(usc_, n, field, active);
@@ -656,10 +729,6 @@ void Population::EvolveLif(int64_t step, StepSpikes& out) {
 
   // Quiet neurons' leak step; 2.-4. jumps, refractory clamp / threshold test, alpha jumps; the
   // input slots are cleared; the quiet test of the next step.
-  const FinishConsts fc{p.V_th_mV,    p.V_reset_mV,    alpha_jump_[0], alpha_jump_[1],
-                        n_ref_steps_, quiet_bound_,    p.tau_ex_ms,    p.tau_in_ms,
-                        v_inf_leak,   leak_decay_step_};
-  int32_t* const ref = ref_steps_left_.data();
   if (alpha) {
     FinishAlpha(fc, n, v, ref, g0, g1, gam0, gam1, in0, in1, active, fired);
   } else {

@@ -201,8 +201,9 @@ class Population {
   InputRing input_;  // slots, size, channels: model; value: state
   // Per-step scratch (no state between steps): spike flags.
   std::vector<uint8_t> fired_flag_;
-  // Derived from the state (not saved; recomputed by UpdateActiveFlags): per neuron, 1 if it is
-  // active in the next step by the quiet-cell rule, written at the end of each step.
+  // Derived from the state (not saved; recomputed by UpdateActiveFlags): per neuron, bit 0 set if
+  // it is active in the next step by the quiet-cell rule, written at the end of each step (values
+  // in neurons.cpp: kActive, kQuiet, kQuietZero).
   std::vector<uint8_t> active_flag_;
 };
 

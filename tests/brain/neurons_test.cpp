@@ -252,13 +252,14 @@ TEST(Neurons, AlphaInputAfterThresholdExpInputBefore) {
   }
 }
 
-// The membrane kernels integrate blocks of neighbouring neurons together (a block's quiet lanes
-// are computed and then discarded, the last partial block goes through a padded copy). A neuron's
-// trajectory must not depend on that: 13 neurons (one full block of 8 and a partial one of 5),
-// some driven, some silent, some driven only in bursts so that they switch between quiet and
-// active, each bit-identical to the same neuron alone in a population of one.
+// The membrane kernels work on blocks of 8 neighbouring neurons (a block's quiet lanes are
+// integrated and then discarded, the last partial block goes through a padded copy, a block of
+// neurons at rest takes only the leak step). A neuron's trajectory must not depend on that: 21
+// neurons (two full blocks and a partial one of 5); the first block is driven in bursts, all at
+// once, so that it rests between them; in the rest some are driven, some never, some in bursts.
+// Each is bit-identical to the same neuron alone in a population of one.
 TEST(Neurons, ANeuronDoesNotDependOnItsNeighboursOrItsPlaceInTheArray) {
-  constexpr int kSize = 13;
+  constexpr int kSize = 21;
   constexpr int64_t kSteps = 4000;
   for (NeuronModel m :
        {NeuronModel::kIafCondAlpha, NeuronModel::kIafCondExpCs, NeuronModel::kIafCondExpCos}) {
@@ -270,8 +271,8 @@ TEST(Neurons, ANeuronDoesNotDependOnItsNeighboursOrItsPlaceInTheArray) {
     std::mt19937_64 rng(4242);
     std::vector<std::vector<testing::GridEvent>> events(kSize);
     for (int i = 0; i < kSize; ++i) {
-      if (i % 3 == 1) continue;  // never driven
-      const bool bursts = i % 3 == 2;
+      if (i >= 8 && i % 3 == 1) continue;  // never driven
+      const bool bursts = i < 8 || i % 3 == 2;
       std::poisson_distribution<int> ex(rate_khz * 0.5);
       for (int64_t k = 0; k < kSteps; ++k) {
         if (bursts && (k / 400) % 2 == 1) continue;  // 200 ms on, 200 ms off
