@@ -111,7 +111,7 @@ if(VL_BUILD_BENCHMARKS)
   target_link_libraries(bench_delivery PRIVATE vorloop::transport vorloop::build_flags)
   add_test(NAME bench_delivery_smoke
            COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:bench_delivery>
-                   "-DARGS=--windows 200 --block 100" "-DEXPECT=\"best_effort_datasharing\":"
+                   "-DARGS=--windows 200 --block 100" "-DEXPECT=\"best_effort_datasharing_listener\":"
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke.cmake)
   set_tests_properties(bench_delivery_smoke PROPERTIES LABELS "bench" TIMEOUT 60)
 endif()

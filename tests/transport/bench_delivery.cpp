@@ -6,14 +6,18 @@
 //   reliable_datasharing RELIABLE, data-sharing delivery (the writer's pool mapped by the reader)
 //   best_effort_shm     BEST_EFFORT, shared-memory transport
 //   best_effort_datasharing BEST_EFFORT, data-sharing delivery
+//   best_effort_shm_listener, best_effort_datasharing_listener: the two best-effort ones with the
+//                       pong answering from its reader's listener, i.e. in Fast DDS's receive
+//                       thread, without the wake-up of a thread waiting in a WaitSet
 //
 //   bench_delivery [--windows N] [--block B] [--payload D]
 //
 // Each variant has its own topic pair; a pong process (this binary, --pong) answers every ping
 // on the variant's pong topic (WaitSet wake-up, take, write), as bench_barrier's bare ping-pong
-// does. All QoS other than reliability and data sharing come from the project's `vl_reliable`
-// profiles (configs/dds/vorloop_profiles.xml), the participant from its `shm` profile, with the
-// histories bounded (keep-last 16) so that data sharing can preallocate its pool. The message is
+// does, or for the _listener variants from on_data_available (take, write). All QoS other than
+// reliability and data sharing come from the project's `vl_reliable` profiles
+// (configs/dds/vorloop_profiles.xml), the participant from its `shm` profile, with the histories
+// bounded (keep-last 16) so that data sharing can preallocate its pool. The message is
 // bench_ping.idl's bounded BenchPing with D doubles (default 300). Prints one JSON object; exit
 // code 0 once measured, 2 if the bench itself failed. Nobody spins.
 #include <fastrtps/types/TypesBase.h>
@@ -24,6 +28,7 @@
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
@@ -60,11 +65,32 @@ struct Variant {
   const char* name;
   bool reliable;
   bool data_sharing;
+  bool listener;  // the pong answers from its reader's listener
 };
-constexpr std::array<Variant, 4> kVariants{{{"reliable_shm", true, false},
-                                            {"reliable_datasharing", true, true},
-                                            {"best_effort_shm", false, false},
-                                            {"best_effort_datasharing", false, true}}};
+constexpr std::array<Variant, 6> kVariants{
+    {{"reliable_shm", true, false, false},
+     {"reliable_datasharing", true, true, false},
+     {"best_effort_shm", false, false, false},
+     {"best_effort_datasharing", false, true, false},
+     {"best_effort_shm_listener", false, false, true},
+     {"best_effort_datasharing_listener", false, true, true}}};
+
+// The pong side of a _listener variant: takes every ping in Fast DDS's receive thread and writes
+// it back at once.
+class EchoListener : public fdds::DataReaderListener {
+ public:
+  void Bind(fdds::DataWriter* writer) { writer_ = writer; }
+  void on_data_available(fdds::DataReader* reader) override {
+    BenchPing m;
+    fdds::SampleInfo info;
+    while (reader->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
+      if (info.valid_data && m.window() != kStopWindow) writer_->write(&m);
+    }
+  }
+
+ private:
+  fdds::DataWriter* writer_{nullptr};
+};
 
 // One participant with a writer and a reader per variant: ping → pong on the bench side, the
 // reverse on the pong side. Everything is deleted in the destructor, in Fast DDS's order.
@@ -124,18 +150,29 @@ class Endpoints {
         rq.data_sharing().off();
       }
       writers_[i] = publisher_->create_datawriter(out, wq);
-      readers_[i] = subscriber_->create_datareader(in, rq);
+      const bool echo = pong && v.listener;
+      if (writers_[i] != nullptr) echo_[i].Bind(writers_[i]);
+      readers_[i] = echo ? subscriber_->create_datareader(in, rq, &echo_[i],
+                                                          fdds::StatusMask::data_available())
+                         : subscriber_->create_datareader(in, rq);
       if (writers_[i] == nullptr || readers_[i] == nullptr) {
         throw std::runtime_error(std::string("cannot create the endpoints of variant ") + v.name);
       }
+      if (echo) continue;
       readers_[i]->get_statuscondition().set_enabled_statuses(fdds::StatusMask::data_available());
       waitset_.attach_condition(readers_[i]->get_statuscondition());
+      attached_[i] = true;
     }
   }
   ~Endpoints() {
     if (participant_ == nullptr) return;
+    for (size_t i = 0; i < readers_.size(); ++i) {
+      if (readers_[i] != nullptr && attached_[i])
+        waitset_.detach_condition(readers_[i]->get_statuscondition());
+    }
+    // No listener call may run while the readers are deleted.
     for (fdds::DataReader* r : readers_) {
-      if (r != nullptr) waitset_.detach_condition(r->get_statuscondition());
+      if (r != nullptr) r->set_listener(nullptr);
     }
     participant_->delete_contained_entities();
     fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
@@ -185,6 +222,8 @@ class Endpoints {
   std::vector<fdds::Topic*> topics_;
   std::array<fdds::DataWriter*, kVariants.size()> writers_{};
   std::array<fdds::DataReader*, kVariants.size()> readers_{};
+  std::array<EchoListener, kVariants.size()> echo_;
+  std::array<bool, kVariants.size()> attached_{};
   fdds::WaitSet waitset_;
 };
 
