@@ -11,6 +11,8 @@
 // Time is the integer window index k; T_k = k · window_ns. The loop knows no experiment: what is
 // recorded comes from the observers of the experiment's kind (orchestrator/experiments/).
 #include "orchestrator/closed_loop.h"
+
+#include "common/transport/cpu_placement.h"
 #include "orchestrator/teardown_watchdog.h"
 
 #include <signal.h>
@@ -224,13 +226,17 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
                   [](const ParticipantSpec& p) { return p.link == "dds"; }))
     summary["participant_profile"] = config.dds_profile;
   nlohmann::json participants = nlohmann::json::array();
-  for (const ParticipantSpec& p : config.participants)
+  for (const ParticipantSpec& p : config.participants) {
     participants.push_back({{"name", p.name},
                             {"role", p.role},
                             {"launcher", p.launcher},
                             {"link", p.link},
                             {"config", p.config.string()}});
+    if (!p.cpus.empty()) participants.back()["cpus"] = transport::FormatCpuList(p.cpus);
+  }
   summary["participants"] = participants;
+  if (!config.orchestrator_cpus.empty())
+    summary["orchestrator_cpus"] = transport::FormatCpuList(config.orchestrator_cpus);
   if (resume) summary["resumed_from"] = options.resume_from;
 
   std::filesystem::create_directories(options.out_dir);

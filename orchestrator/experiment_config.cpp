@@ -3,6 +3,7 @@
 #include <set>
 
 #include "common/config.h"
+#include "common/transport/cpu_placement.h"
 
 namespace vorloop::orchestrator {
 
@@ -206,6 +207,28 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file, const fs::path& plug
     o.Read("spikes", &c.write_spikes);
     o.Read("figures", &c.draw_figures);
     o.RequireAllKeysUsed();
+  }
+  if (root.Has("placement")) {
+    const ConfigNode pl = root.Child("placement");
+    c.placement_where = pl.file() + ":" + std::to_string(pl.line());
+    for (const std::string& name : pl.Keys()) {
+      ParticipantSpec* who = nullptr;
+      if (name != "orchestrator") {
+        for (ParticipantSpec& p : c.participants)
+          if (p.name == name) who = &p;
+        if (who == nullptr)
+          pl.Fail(name, "names no participant (expected 'orchestrator' or a participant's name)");
+        if (who->launcher != "local")
+          pl.Fail(name, "participant '" + name + "' has launcher " + who->launcher +
+                            ": only the orchestrator and launcher-local participants are placed");
+      }
+      std::string text;
+      pl.Read(name, &text);
+      std::vector<int> cpus;
+      const std::string error = transport::ParseCpuList(text, &cpus);
+      if (!error.empty()) pl.Fail(name, error);
+      (who != nullptr ? who->cpus : c.orchestrator_cpus) = std::move(cpus);
+    }
   }
   root.RequireAllKeysUsed();
   return c;

@@ -51,7 +51,10 @@ struct ParticipantSpec {
   std::string link;  // "dds" or "in-process" (default: follows the launcher)
   /// attach: optional, the host name the server must report; ssh: the ssh destination (required).
   std::string host;
-  SshSpec ssh;        // launcher ssh only
+  SshSpec ssh;  // launcher ssh only
+  /// launcher local: the CPUs of its process (the `placement:` section; docs/transport.md "CPU
+  /// placement"); empty = the scheduler's choice.
+  std::vector<int> cpus;
   std::string where;  // "file:line" of the entry, for messages
 };
 
@@ -95,6 +98,12 @@ struct ExperimentConfig {
 
   bool write_spikes{true};  // spikes.bin of all populations
   bool draw_figures{true};  // run tools/plot_run.py at the end
+
+  /// CPU placement of the orchestrator process (the `placement:` section's "orchestrator";
+  /// common/transport/cpu_placement.h, docs/transport.md "CPU placement"); empty = the
+  /// scheduler's choice. A participant's is ParticipantSpec::cpus.
+  std::vector<int> orchestrator_cpus;
+  std::string placement_where;  // "file:line" of the placement section, for messages
 
   int64_t total_windows() const { return static_cast<int64_t>(trials) * windows_per_trial; }
   /// The participant called `name`, or nullptr.

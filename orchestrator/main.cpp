@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -21,6 +22,7 @@
 
 #include "common/checked_io.h"
 #include "common/config.h"
+#include "common/transport/cpu_placement.h"
 #include "common/transport/transport_config.h"
 #include "orchestrator/checkpoint.h"
 #include "orchestrator/closed_loop.h"
@@ -43,7 +45,7 @@ constexpr const char* kUsage =
     "usage: orchestrator run CONFIG [--out DIR] [--seed N] [--trials N] [--in-process]\n"
     "                           [--checkpoint-every N] [--secure DIR] [--domain N]\n"
     "                           [--no-figures] [--no-record] [--watch-plugins] [--no-control]\n"
-    "                           [--quiet] [--force]\n"
+    "                           [--cpus NAME=LIST]... [--quiet] [--force]\n"
     "       orchestrator resume DIR [--checkpoint trial-K] [--quiet]\n"
     "       orchestrator inspect REC [--json] | export REC --topic T [--csv] | recover REC [--out "
     "F]\n"
@@ -73,6 +75,9 @@ constexpr const char* kUsage =
     "          --watch-plugins     swap in a TF's .so when it is rebuilt (docs/control.md)\n"
     "          --no-control        do not announce the run nor take control requests\n"
     "          --force             DIR may hold an earlier run: its files are removed first\n"
+    "          --cpus NAME=LIST    pin the orchestrator (NAME orchestrator) or a launcher-local\n"
+    "                              participant to the CPUs LIST (e.g. brain=1, body=0-1);\n"
+    "                              overrides the config's placement: (docs/transport.md)\n"
     "          DIR is locked for the run (DIR/.lock); a DIR that is not empty is refused without\n"
     "          --force; without --out, a taken default gets a suffix (-2, -3, ...).\n"
     "  resume  Continues the run in DIR from its newest checkpoint (or --checkpoint trial-K) with\n"
@@ -138,6 +143,7 @@ struct Invocation {
   fs::path out_dir;
   fs::path secure_dir;     // DDS-Security material ("" = the config's transport.security)
   std::string checkpoint;  // resume only
+  std::map<std::string, std::string> cpus;  // --cpus NAME=LIST: overrides the config's placement
 };
 
 nlohmann::json ToJson(const Invocation& v) {
@@ -150,6 +156,7 @@ nlohmann::json ToJson(const Invocation& v) {
   if (v.trials) j["trials"] = *v.trials;
   if (!v.secure_dir.empty()) j["secure"] = v.secure_dir.string();
   if (v.domain) j["domain"] = *v.domain;
+  if (!v.cpus.empty()) j["cpus"] = v.cpus;
   return j;
 }
 
@@ -235,6 +242,47 @@ std::string ClaimRunDirectory(fs::path* dir, bool explicit_dir, bool force) {
   return base.string() + ": no free run directory among " + base.string() + "-2 ... -1000";
 }
 
+// The CPU placement of the run (docs/transport.md "CPU placement"): --cpus over the config's
+// placement section, checked against the CPUs this process may use; then the orchestrator's own
+// (this thread, before any other thread of the run exists, so that all inherit it). Returns an
+// error message or "".
+std::string ApplyPlacement(const Invocation& inv, vorloop::orchestrator::ExperimentConfig* config) {
+  namespace vt = vorloop::transport;
+  for (const auto& [name, text] : inv.cpus) {
+    std::vector<int> cpus;
+    if (const std::string e = vt::ParseCpuList(text, &cpus); !e.empty())
+      return "--cpus " + name + "=" + text + ": " + e;
+    if (name == "orchestrator") {
+      config->orchestrator_cpus = cpus;
+      continue;
+    }
+    auto it = std::find_if(config->participants.begin(), config->participants.end(),
+                           [&](const auto& p) { return p.name == name; });
+    if (it == config->participants.end())
+      return "--cpus " + name + "=" + text +
+             ": names no participant (expected orchestrator or a participant of " +
+             config->file.string() + ")";
+    it->cpus = cpus;
+  }
+  const std::vector<int> allowed = vt::AllowedCpus();
+  for (auto& p : config->participants) {
+    if (p.cpus.empty()) continue;
+    if (p.launcher != "local") {
+      // --in-process (or a --cpus for a remote participant): nothing of ours runs there.
+      std::cerr << "orchestrator: placement of '" << p.name << "' ignored: launcher " << p.launcher
+                << "\n";
+      p.cpus.clear();
+      continue;
+    }
+    if (const std::string e = vt::CheckCpusAllowed(p.cpus, allowed); !e.empty())
+      return p.where + ": placement of '" + p.name + "': " + e;
+  }
+  if (config->orchestrator_cpus.empty()) return "";
+  if (const std::string e = vt::CheckCpusAllowed(config->orchestrator_cpus, allowed); !e.empty())
+    return "placement of the orchestrator: " + e;
+  return vt::PinCallingThread(config->orchestrator_cpus);
+}
+
 int Run(const Invocation& inv, bool resume) {
   const fs::path exe = fs::canonical("/proc/self/exe");
   const fs::path bin_dir = exe.parent_path();
@@ -271,6 +319,10 @@ int Run(const Invocation& inv, bool resume) {
     }
   }
   if (any_dds && config.domain_id < 0) config.domain_id = vorloop::transport::DomainIdFromPid();
+  if (const std::string error = ApplyPlacement(inv, &config); !error.empty()) {
+    std::cerr << "error: " << error << "\n";
+    return 2;
+  }
   fs::path out_dir = inv.out_dir;
   const bool explicit_dir = !out_dir.empty();
   if (out_dir.empty())
@@ -315,7 +367,14 @@ int Run(const Invocation& inv, bool resume) {
   }
   std::cerr << "orchestrator: " << config.name << ", seed " << config.seed << ", " << config.trials
             << " trials, participants";
-  for (const auto& p : config.participants) std::cerr << " " << p.name << " (" << p.launcher << ")";
+  for (const auto& p : config.participants) {
+    std::cerr << " " << p.name << " (" << p.launcher;
+    if (!p.cpus.empty()) std::cerr << ", cpus " << vorloop::transport::FormatCpuList(p.cpus);
+    std::cerr << ")";
+  }
+  if (!config.orchestrator_cpus.empty())
+    std::cerr << ", orchestrator on cpus "
+              << vorloop::transport::FormatCpuList(config.orchestrator_cpus);
   if (any_dds)
     std::cerr << ", DDS domain " << config.domain_id << " profile " << config.dds_profile;
   std::cerr << ", output " << options.out_dir.string() << "\n";
@@ -508,6 +567,7 @@ int Resume(const std::vector<std::string>& args) {
     if (j.contains("trials")) inv.trials = j["trials"].get<int>();
     if (j.contains("secure")) inv.secure_dir = j["secure"].get<std::string>();
     if (j.contains("domain")) inv.domain = j["domain"].get<int>();
+    if (j.contains("cpus")) inv.cpus = j["cpus"].get<std::map<std::string, std::string>>();
     inv.in_process = j.at("in_process").get<bool>();
     inv.figures = j.at("figures").get<bool>();
     inv.checkpoint_every = j.at("checkpoint_every").get<int>();
@@ -624,6 +684,17 @@ int main(int argc, char** argv) {
       inv.control = false;
     } else if (a == "--force") {
       inv.force = true;
+    } else if (a == "--cpus") {
+      const std::string* v = value("NAME=LIST, e.g. brain=1");
+      if (!v) return 2;
+      const std::size_t eq = v->find('=');
+      if (eq == std::string::npos || eq == 0) {
+        std::cerr << "error: --cpus '" << *v
+                  << "': expected NAME=LIST (orchestrator or a participant's name, a CPU list "
+                     "such as 1, 0,2 or 0-3)\n";
+        return 2;
+      }
+      inv.cpus[v->substr(0, eq)] = v->substr(eq + 1);
     } else {
       std::cerr << "error: unknown argument '" << a << "'\n" << kUsage;
       return 2;

@@ -69,6 +69,7 @@ std::unique_ptr<transport::ChildProcess> LaunchLocal(const ParticipantSpec& spec
   // A terminal's Ctrl-C signals the whole foreground group; the orchestrator then stops its
   // servers itself, cleanly (their final files and log lines), so they must not get it too.
   child.own_process_group = true;
+  child.cpus = spec.cpus;
   return std::make_unique<transport::ChildProcess>(child);
 }
 

@@ -3,6 +3,7 @@
 add_library(vorloop_transport STATIC
   barrier.cpp
   child_process.cpp
+  cpu_placement.cpp
   dds.cpp
   security.cpp
   histogram.cpp

@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <linux/close_range.h>
 #include <poll.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/syscall.h>
@@ -80,6 +81,17 @@ ChildProcess::ChildProcess(const ChildSpec& spec) : name_(spec.executable.filena
   for (auto& e : env_s) envp.push_back(e.data());
   envp.push_back(nullptr);
 
+  cpu_set_t cpu_set;
+  CPU_ZERO(&cpu_set);
+  for (int c : spec.cpus) {
+    if (c < 0 || c >= CPU_SETSIZE) {
+      throw std::runtime_error("cannot start '" + spec.executable.string() + "': CPU " +
+                               std::to_string(c) + " is out of range 0.." +
+                               std::to_string(CPU_SETSIZE - 1));
+    }
+    CPU_SET(c, &cpu_set);
+  }
+
   const int out_fd = OpenOutput(spec.stdout_file, "stdout", spec.append_output);
   int err_fd = -1;
   try {
@@ -105,6 +117,8 @@ ChildProcess::ChildProcess(const ChildSpec& spec) : name_(spec.executable.filena
       if (::getppid() != parent) ChildFail(pipe_fds[1], ESRCH);  // parent already gone
     }
     if (spec.own_process_group && ::setpgid(0, 0) != 0) ChildFail(pipe_fds[1], errno);
+    if (!spec.cpus.empty() && ::sched_setaffinity(0, sizeof cpu_set, &cpu_set) != 0)
+      ChildFail(pipe_fds[1], errno);
     if (spec.stdin_fd >= 0 && ::dup2(spec.stdin_fd, STDIN_FILENO) < 0)
       ChildFail(pipe_fds[1], errno);
     if (out_fd >= 0 && ::dup2(out_fd, STDOUT_FILENO) < 0) ChildFail(pipe_fds[1], errno);

@@ -41,6 +41,9 @@ struct ChildSpec {
   /// The child leads a process group of its own (setpgid): a terminal's Ctrl-C, which signals
   /// the whole foreground group, then reaches only the parent, which stops the child cleanly.
   bool own_process_group{false};
+  /// Non-empty: the child runs on these CPUs only (sched_setaffinity before exec; its threads
+  /// inherit it). common/transport/cpu_placement.h.
+  std::vector<int> cpus;
 };
 
 class ChildProcess {

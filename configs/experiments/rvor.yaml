@@ -14,6 +14,8 @@ experiment:
 # Who takes part in a window. launcher: local (a child process on this machine, the default) or
 # in-process (inside the orchestrator, no DDS; --in-process sets it for all). The link follows:
 # DDS for a process, a direct call in-process. Results are bit-identical either way.
+# An optional placement: section pins the orchestrator and the local servers to CPUs (off by
+# default; docs/transport.md "CPU placement"); orchestrator run --cpus NAME=LIST does the same.
 participants:
   - {name: brain, role: brain, config: ../brain/cerebellum.yaml, launcher: local}
   - {name: body, role: body, config: ../body/icub_vor_head.yaml, launcher: local}

@@ -8,6 +8,7 @@
 
 #include <thread>
 
+#include "common/transport/cpu_placement.h"
 #include "tests/e2e/e2e_util.h"
 
 namespace vorloop::e2e {
@@ -57,6 +58,49 @@ TEST(ClosedLoop, ShortRunOverDdsIsBitIdenticalToInProcessAndRepeatable) {
   EXPECT_LT(mae1, 3.3);
   EXPECT_TRUE(fs::exists(dir / "dds1/spikes.bin"));
   EXPECT_TRUE(fs::exists(dir / "dds1/weights.json"));
+}
+
+// --cpus (the config's placement: section): the servers run on the CPUs given, the run is the same
+// to the last bit, and summary.json and run.json record the placement. An unavailable CPU is
+// refused before anything starts.
+TEST(ClosedLoop, CpuPlacementPinsTheServersAndChangesNoResult) {
+  const std::vector<int> allowed = transport::AllowedCpus();
+  ASSERT_FALSE(allowed.empty());
+  const std::string a = std::to_string(allowed.front()), b = std::to_string(allowed.back());
+  const fs::path dir = FreshDir("cpu_placement");
+  const fs::path cfg = WriteExperimentConfig(dir, "rvor.yaml", {{"trials", "20"}});
+  auto pinned = StartOrchestrator(cfg, dir / "pinned",
+                                  {"--seed", "5", "--quiet", "--cpus", "orchestrator=" + a,
+                                   "--cpus", "brain=" + b, "--cpus", "body=" + a});
+  std::string brain_cpus;
+  for (int i = 0; i < 400 && brain_cpus.empty(); ++i) {
+    for (pid_t pid : ChildrenNamed(pinned->pid(), "brain_server")) {
+      const std::string status = ReadFile("/proc/" + std::to_string(pid) + "/status");
+      const std::size_t at = status.find("Cpus_allowed_list:\t");
+      if (at != std::string::npos)
+        brain_cpus = status.substr(at + 19, status.find('\n', at) - at - 19);
+    }
+    if (brain_cpus.empty()) std::this_thread::sleep_for(5ms);
+  }
+  const auto st = pinned->WaitFor(120s);
+  ASSERT_TRUE(st && st->ok()) << ReadFile(dir / "pinned.log");
+  EXPECT_EQ(brain_cpus, b);
+  const OrchestratorRun free = RunOrchestrator(cfg, dir / "free", {"--seed", "5", "--quiet"});
+  ASSERT_TRUE(free.status.ok()) << free.log;
+  EXPECT_EQ(ReadFile(dir / "pinned/trials.csv"), ReadFile(dir / "free/trials.csv"));
+  EXPECT_EQ(ReadFile(dir / "pinned/cycles.csv"), ReadFile(dir / "free/cycles.csv"));
+  const auto s = ReadJson(dir / "pinned/summary.json");
+  EXPECT_EQ(s["orchestrator_cpus"], a);
+  EXPECT_EQ(s["participants"][0]["name"], "brain");
+  EXPECT_EQ(s["participants"][0]["cpus"], b);
+  EXPECT_FALSE(ReadJson(dir / "free/summary.json").contains("orchestrator_cpus"));
+  EXPECT_EQ(ReadJson(dir / "pinned/run.json")["cpus"]["brain"], b);
+  EXPECT_NE(ReadFile(dir / "pinned.log").find("brain (local, cpus " + b + ")"), std::string::npos);
+
+  const OrchestratorRun bad = RunOrchestrator(cfg, dir / "bad", {"--cpus", "brain=1023"}, 30s);
+  EXPECT_EQ(bad.status.code, 2) << bad.log;
+  EXPECT_NE(bad.log.find("CPU 1023 is not available"), std::string::npos) << bad.log;
+  EXPECT_FALSE(fs::exists(dir / "bad/summary.json"));
 }
 
 TEST(ClosedLoop, UdpLoopbackProfileGivesTheSameRun) {

@@ -7,7 +7,8 @@ set(vl_fuzz_targets brain_config body_config experiment_config urdf body_command
 set(vl_fuzz_libs_brain_config vorloop::brain)
 set(vl_fuzz_libs_body_config vorloop::body)
 set(vl_fuzz_libs_experiment_config vorloop::common)
-set(vl_fuzz_srcs_experiment_config ${PROJECT_SOURCE_DIR}/orchestrator/experiment_config.cpp)
+set(vl_fuzz_srcs_experiment_config ${PROJECT_SOURCE_DIR}/orchestrator/experiment_config.cpp
+                                   ${PROJECT_SOURCE_DIR}/common/transport/cpu_placement.cpp)
 set(vl_fuzz_libs_urdf vorloop::body)
 set(vl_fuzz_libs_body_commands_csv vorloop::body_offline)
 set(vl_fuzz_libs_brain_rates_csv vorloop::brain_offline)

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "common/config.h"
 #include "orchestrator/experiment_config.h"
@@ -248,6 +249,42 @@ TEST(ExperimentConfig, RefusesAPluginListedTwice) {
 )");
   EXPECT_HAS(m, "exp.yaml:");
   EXPECT_HAS(m, "plugin 'head_twist' is listed twice (first at ");
+}
+
+TEST(ExperimentConfig, ReadsThePlacementOfTheOrchestratorAndOfLocalParticipants) {
+  ConfigDir d;
+  const std::string participants = R"(participants:
+  - {name: brain, role: brain, config: brain.yaml}
+  - {name: body, role: body, config: body.yaml}
+)";
+  const ExperimentConfig none = d.Load(participants);
+  EXPECT_TRUE(none.orchestrator_cpus.empty());
+  EXPECT_TRUE(none.participants[0].cpus.empty());
+  const ExperimentConfig c = d.Load(participants, std::string(kPlugins) + R"(placement:
+  orchestrator: 0
+  brain: "1,3-4"
+)");
+  EXPECT_EQ(c.orchestrator_cpus, (std::vector<int>{0}));
+  EXPECT_EQ(c.participants[0].cpus, (std::vector<int>{1, 3, 4}));
+  EXPECT_TRUE(c.participants[1].cpus.empty());
+}
+
+TEST(ExperimentConfig, RefusesAPlacementOfAnUnknownOrRemoteParticipantOrABadCpuList) {
+  ConfigDir d;
+  const std::string participants = R"(participants:
+  - {name: brain, role: brain, config: brain.yaml}
+  - {name: body, role: body, config: body.yaml, launcher: in-process}
+)";
+  std::string m = d.Refusal(participants, std::string(kPlugins) + "placement: {cerebellum: 1}\n");
+  EXPECT_HAS(m, "exp.yaml:");
+  EXPECT_HAS(m, "cerebellum");
+  EXPECT_HAS(m, "names no participant");
+  m = d.Refusal(participants, std::string(kPlugins) + "placement: {body: 0}\n");
+  EXPECT_HAS(m, "launcher in-process");
+  m = d.Refusal(participants, std::string(kPlugins) + "placement: {brain: \"2-1\"}\n");
+  EXPECT_HAS(m, "'2-1' is not a CPU list");
+  m = d.Refusal(participants, std::string(kPlugins) + "placement: {brain: \"one\"}\n");
+  EXPECT_HAS(m, "placement.brain");
 }
 
 TEST(ExperimentConfig, TheRepositorysExperimentsLoad) {

@@ -6,10 +6,12 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <vector>
 
 #include <gtest/gtest.h>
 
 #include "common/transport/child_process.h"
+#include "common/transport/cpu_placement.h"
 
 namespace vt = vorloop::transport;
 namespace fs = std::filesystem;
@@ -47,6 +49,46 @@ TEST(ChildProcess, RedirectsOutputAndReportsExitCode) {
   EXPECT_EQ(ReadFile(dir / "out.txt"), "out-42\n");
   EXPECT_EQ(ReadFile(dir / "err.txt"), "err\n");
   fs::remove_all(dir);
+}
+
+// ChildSpec::cpus: the child runs on the given CPUs only (here the last CPU this test may use).
+TEST(ChildProcess, TheChildRunsOnTheCpusOfItsSpec) {
+  const std::vector<int> allowed = vt::AllowedCpus();
+  ASSERT_FALSE(allowed.empty());
+  const fs::path dir = TempDir();
+  vt::ChildSpec spec;
+  spec.executable = "/bin/grep";
+  spec.args = {"Cpus_allowed_list", "/proc/self/status"};
+  spec.stdout_file = dir / "out.txt";
+  spec.cpus = {allowed.back()};
+  vt::ChildProcess p(spec);
+  const auto st = p.WaitFor(10s);
+  ASSERT_TRUE(st && st->ok());
+  EXPECT_EQ(ReadFile(dir / "out.txt"),
+            "Cpus_allowed_list:\t" + std::to_string(allowed.back()) + "\n");
+  spec.cpus = {-1};
+  EXPECT_THROW(vt::ChildProcess{spec}, std::runtime_error);
+  fs::remove_all(dir);
+}
+
+TEST(CpuPlacement, ParsesAndFormatsCpuLists) {
+  std::vector<int> cpus;
+  EXPECT_EQ(vt::ParseCpuList("1", &cpus), "");
+  EXPECT_EQ(cpus, (std::vector<int>{1}));
+  EXPECT_EQ(vt::ParseCpuList("4,0-2,1", &cpus), "");
+  EXPECT_EQ(cpus, (std::vector<int>{0, 1, 2, 4}));
+  EXPECT_EQ(vt::FormatCpuList(cpus), "0-2,4");
+  EXPECT_EQ(vt::FormatCpuList({3}), "3");
+  for (const char* bad : {"", "a", "1,", "-1", "3-1", "0-", "1 2", "99999"}) {
+    cpus = {7};
+    const std::string e = vt::ParseCpuList(bad, &cpus);
+    EXPECT_NE(e.find("is not a CPU list"), std::string::npos) << bad << ": " << e;
+    EXPECT_EQ(cpus, (std::vector<int>{7})) << bad;  // unchanged on error
+  }
+  EXPECT_EQ(vt::CheckCpusAllowed({0, 2}, {0, 1, 2}), "");
+  const std::string e = vt::CheckCpusAllowed({0, 5}, {0, 1, 2});
+  EXPECT_NE(e.find("CPU 5 is not available"), std::string::npos) << e;
+  EXPECT_NE(e.find("allowed: 0-2"), std::string::npos) << e;
 }
 
 // A descriptor of the parent without O_CLOEXEC (as Fast DDS opens its shared-memory lock files,
