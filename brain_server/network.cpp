@@ -18,7 +18,7 @@ namespace {
 int DelaySteps(double d_ms, double h_ms) { return static_cast<int>(std::floor(d_ms / h_ms + 0.5)); }
 
 // to[e] += m * w[e]; element-wise, so every clone gives identical results.
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"),
                optimize("fp-contract=off"))) void
 AddScaled(int n, double m, const double* __restrict w, double* __restrict to) {
   for (int e = 0; e < n; ++e) to[e] += m * w[e];

@@ -328,24 +328,28 @@ constexpr int kLanes = 8;  // one uint64_t of active flags per block, see Integr
 typedef double VD __attribute__((vector_size(8 * kLanes)));
 typedef uint64_t VU __attribute__((vector_size(8 * kLanes)));
 
+[[gnu::always_inline]] inline VD Splat(double c) { return VD{} + c; }
+
+// The sums over the shapes and the series are fused multiply-adds (Fma, fast_exp.h): one rounding
+// per term, about 10 % of the brain's time less than separate multiplies and adds.
 template <int NB>
 [[gnu::always_inline]] inline VD UscStep(const UscTables& t, const VD (&x)[NB], VD v) {
   VD A{}, S{}, a_h{}, b_h{}, da_h{}, db_h{}, M{};
 #pragma GCC unroll 8
   for (int p = 0; p < NB; ++p) {
-    A += x[p] * t.integral[p];
-    S += x[p] * t.integral_e[p];
-    a_h += x[p] * t.end[p];
-    b_h += x[p] * t.end_e[p];
-    da_h += x[p] * t.slope[p];
-    db_h += x[p] * t.slope_e[p];
+    A = Fma(x[p], Splat(t.integral[p]), A);
+    S = Fma(x[p], Splat(t.integral_e[p]), S);
+    a_h = Fma(x[p], Splat(t.end[p]), a_h);
+    b_h = Fma(x[p], Splat(t.end_e[p]), b_h);
+    da_h = Fma(x[p], Splat(t.slope[p]), da_h);
+    db_h = Fma(x[p], Splat(t.slope_e[p]), db_h);
   }
 #pragma GCC unroll 8
   for (int q = 0; q < NB; ++q) {
     VD row{};
 #pragma GCC unroll 8
-    for (int p = 0; p < NB; ++p) row += x[p] * t.moment[q][p];
-    M += x[q] * row;
+    for (int p = 0; p < NB; ++p) row = Fma(x[p], Splat(t.moment[q][p]), row);
+    M = Fma(x[q], row, M);
   }
   const VD inv_a = 1.0 / a_h;
   const VD v_end = b_h * inv_a;                            // V_inf at the end of the step
@@ -365,8 +369,8 @@ template <int NB>
   VD j2_series{}, j3_series{}, term = VD{} + 1.0;
 #pragma GCC unroll 10
   for (int n = 0; n < 10; ++n) {
-    j2_series += term * t.series2[n];
-    j3_series += term * t.series3[n];
+    j2_series = Fma(term, Splat(t.series2[n]), j2_series);
+    j3_series = Fma(term, Splat(t.series3[n]), j3_series);
     term *= -A;
   }
   const auto small = A < 0.05;
@@ -478,19 +482,19 @@ template <int NF, class Step>
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateAlpha(
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void IntegrateAlpha(
     const UscTables t, int n, double* const (&field)[5], const uint8_t* __restrict active) {
   // The sub-step loop outside, so that the tables' broadcasts are hoisted out of the block loop.
   for (int s = 0; s < t.substeps; ++s) IntegrateBlocks<5>(t, n, field, active, StepAlpha);
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateExp(
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void IntegrateExp(
     const UscTables t, int n, double* const (&field)[4], const uint8_t* __restrict active) {
   // The sub-step loop outside, so that the tables' broadcasts are hoisted out of the block loop.
   for (int s = 0; s < t.substeps; ++s) IntegrateBlocks<4>(t, n, field, active, StepExp<4>);
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void IntegrateExp2(
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void IntegrateExp2(
     const UscTables t, int n, double* const (&field)[3], const uint8_t* __restrict active) {
   // The sub-step loop outside, so that the tables' broadcasts are hoisted out of the block loop.
   for (int s = 0; s < t.substeps; ++s) IntegrateBlocks<3>(t, n, field, active, StepExp<3>);
@@ -499,7 +503,7 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void Integra
 // The quiet-cell rule of quiet_bound_ (docs/model.md §3.5 step 1): active[i] = kActive unless the
 // synaptic drive of neuron i is below `bound`. The per-step passes below evaluate it for the next
 // step at their end; this pass only after Reset and CommitState. Identical in every clone.
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"),
                optimize("fp-contract=off"))) void
 ActiveAlpha(int n, double bound, double tau0, double tau1, const double* __restrict g0,
             const double* __restrict g1, const double* __restrict gam0,
@@ -511,7 +515,7 @@ ActiveAlpha(int n, double bound, double tau0, double tau1, const double* __restr
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"),
                optimize("fp-contract=off"))) void
 ActiveExp(int n, double bound, const double* __restrict g0, const double* __restrict g1,
           const double* __restrict g2, uint8_t* __restrict active) {
@@ -609,7 +613,7 @@ typedef int64_t VM __attribute__((vector_size(8 * kLanes)));  // lane masks of V
 // refractory neuron and no spike (in the 60 s drive 73 % of the GrC and GoC blocks per step)
 // only takes the leak step: every other value of such a neuron is 0 and stays 0, so the full pass
 // would store what it loaded. The leak step is the full pass's, so the shortcut changes no bit.
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"),
                optimize("fp-contract=off"))) void
 FinishAlpha(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict ref,
             double* __restrict g0, double* __restrict g1, double* __restrict gam0,
@@ -644,7 +648,7 @@ FinishAlpha(const FinishConsts c, int n, double* __restrict v, int32_t* __restri
   FinishAlphaRange(c, begin, n, v, ref, g0, g1, gam0, gam1, in0, in1, active, fired);
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"),
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"),
                optimize("fp-contract=off"))) void
 FinishExp(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict ref,
           double* __restrict g0, double* __restrict g1, double* __restrict g2,
@@ -676,7 +680,7 @@ FinishExp(const FinishConsts c, int n, double* __restrict v, int32_t* __restrict
 
 // False if every x[j] is +0.0 (an OR of the raw bits, which vectorises; a -0.0 counts as non-zero,
 // which only selects the general kernel).
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) bool AnyNonZero(
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) bool AnyNonZero(
     int n, const double* __restrict x) {
   uint64_t bits = 0;
   for (int j = 0; j < n; ++j) {

@@ -9,8 +9,14 @@
 #include <utility>
 #include <vector>
 
+#include "brain_server/fast_exp.h"
 #include "brain_server/plasticity/plasticity.h"
 #include "brain_server/plasticity/rule_scaffold.h"
+
+// KernelActivities passes GCC vectors to the always-inlined Fma (fast_exp.h): no call with a
+// vector argument crosses an ABI boundary, so g++'s note on the AVX calling convention (-Wpsabi)
+// does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
 
 namespace vorloop::brain {
 
@@ -20,7 +26,7 @@ namespace {
 
 // w[j] = Clip(w[j] + a) for a row of weights: an LTP quantum. Add, max and min only (no FMA), so
 // every clone gives the same bits.
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void AddClipped(
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void AddClipped(
     int n, double a, double lo, double hi, double* __restrict w) {
   for (int j = 0; j < n; ++j) w[j] = std::min(std::max(w[j] + a, lo), hi);
 }
@@ -225,8 +231,8 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
 }
 
 // Blocks of 16 lags are accumulated in registers over all coefficients (one pass over the output
-// instead of dim); per lag the sum is still x_0 T_0 + x_1 T_1 + ... in this order, with separate
-// multiply and add (fp-contract=off: no FMA in any clone, so every clone gives the same bits). The
+// instead of dim); per lag the sum is still x_0 T_0 + x_1 T_1 + ... in this order, in fused
+// multiply-adds written out (Fma, fast_exp.h: the same bits in every clone). The
 // block is four GCC vectors of 4 doubles: one AVX2 register each. (Vectors of 8 doubles, wider
 // than an AVX2 register, made g++ 12 move every broadcast and partial sum through the stack with
 // failed store forwarding: 35 % of the whole run went into that loop, measured with perf.)
@@ -240,8 +246,9 @@ typedef double V4 __attribute__((vector_size(32)));
 #if defined(__clang__)
 #define VL_PFPC_KERNEL_DISPATCH
 #else
-#define VL_PFPC_KERNEL_DISPATCH \
-  __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"), optimize("fp-contract=off")))
+#define VL_PFPC_KERNEL_DISPATCH                                                \
+  __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"), \
+                 optimize("fp-contract=off")))
 #endif
 VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, int64_t first_lag,
                                                               int64_t last_lag) {
@@ -270,10 +277,10 @@ VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, i
       std::memcpy(&t2, t + 8, sizeof t2);
       std::memcpy(&t3, t + 12, sizeof t3);
       const V4 xc = {x[c], x[c], x[c], x[c]};
-      acc0 += xc * t0;
-      acc1 += xc * t1;
-      acc2 += xc * t2;
-      acc3 += xc * t3;
+      acc0 = Fma(xc, t0, acc0);
+      acc1 = Fma(xc, t1, acc1);
+      acc2 = Fma(xc, t2, acc2);
+      acc3 = Fma(xc, t3, acc3);
     }
     std::memcpy(out + L, &acc0, sizeof acc0);
     std::memcpy(out + L + 4, &acc1, sizeof acc1);
@@ -282,7 +289,7 @@ VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, i
   }
   for (; L <= last_lag; ++L) {
     double acc = x[0] * col0[L];
-    for (int c = 1; c < dim; ++c) acc += x[c] * col0[static_cast<size_t>(c) * rows + L];
+    for (int c = 1; c < dim; ++c) acc = Fma(x[c], col0[static_cast<size_t>(c) * rows + L], acc);
     out[L] = acc;
   }
 }
