@@ -29,8 +29,9 @@
 // filters and values, the step counter, the spike and event counters, the last window's spikes
 // and the pending injections. SaveState writes it; a Network built from the same spec continues
 // bit-identically after LoadState, whatever either's thread count (threads are an execution
-// choice, not state). Not state: per-step scratch (step_spikes_, the populations' active lists;
-// each is written before it is read within one step), the thread split and the pool's timings
+// choice, not state). Not state: per-step scratch (step_spikes_, the populations' spike flags;
+// each is written before it is read within one step; their active flags are derived from the
+// state and recomputed after LoadState), the thread split and the pool's timings
 // (they choose the faster path, never the result).
 #pragma once
 
