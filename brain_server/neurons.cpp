@@ -565,7 +565,7 @@ struct FinishConsts {
 
 // True if any lane of the mask is set (a tree of ORs over halves).
 typedef int64_t VM __attribute__((vector_size(8 * kLanes)));  // lane masks of VD comparisons
-[[gnu::always_inline]] inline bool AnyLane(VM m) {
+[[gnu::always_inline]] inline bool AnyLane(const VM& m) {
   static_assert(kLanes == 8);
   typedef int64_t M4 __attribute__((vector_size(32)));
   typedef int64_t M2 __attribute__((vector_size(16)));

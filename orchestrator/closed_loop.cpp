@@ -318,6 +318,10 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       WriteCheckpoint(checkpoints, out);
       checkpoint_hist.Record(Clock::now() - c0);
       checkpoint_collect_hist.Record(c1 - c0);
+      // Per checkpoint, in summary.json only: the recording depends on the config and seed alone.
+      const auto ms = [](auto d) { return std::chrono::duration<double, std::milli>(d).count(); };
+      summary["checkpoints_ms"].push_back(
+          {{"trial", trial}, {"collect", ms(c1 - c0)}, {"total", ms(Clock::now() - c0)}});
       if (recorder)
         recorder->Event(next, nlohmann::json{{"event", "checkpoint"},
                                              {"window", next},
