@@ -305,16 +305,16 @@ namespace {
 
 // Membrane integration of the active neurons of one step (docs/model.md §3.6, "In vorloop"), in
 // place, in blocks of eight neurons (one GCC vector of eight doubles per field: an AVX-512
-// register, two AVX2 or four SSE2 registers; blocks of four were 27 % slower in the 60 s drive, the
-// independent halves of a block overlap the long dependency chains of the scheme). A block is
-// skipped when none of its neurons is active; in
-// a block with quiet neurons those lanes are computed too and then given back their old values,
-// so every neuron is integrated or left alone exactly as the quiet-cell rule says. GrC activity is
-// clustered (neighbouring GrC share their mossy fibres): in the 60 s drive 518 of 2000 GrC are
-// active per step on average and their blocks hold 547 lanes, so the waste is small and the
-// gather into scratch arrays (and the scatter back) that this replaced is gone. Each lane runs the
-// same IEEE operations whatever its position or the instruction set (no branches inside a block,
-// no libm call; -ffp-contract=off for the whole project, so no clone contracts to FMA).
+// register, two AVX2 or four SSE2 registers; blocks of four were about 20 % slower in the 60 s
+// drive: the independent halves of a block overlap the scheme's long dependency chains). A block
+// is skipped when none of its neurons is active; in a block with quiet neurons those lanes are
+// computed too and then given back their old values, so every neuron is integrated or left alone
+// exactly as the quiet-cell rule says. GrC activity is clustered (neighbouring GrC share their
+// mossy fibres): in the 60 s drive 518 of 2000 GrC are active per step on average and their
+// blocks hold 547 lanes, so the waste is small and the gather into scratch arrays (and the
+// scatter back) that this replaced is gone. Each lane runs the same IEEE operations whatever its
+// position or the instruction set: no branches inside a block, and the fused multiply-adds are
+// written out (Fma, fast_exp.h) while the compiler contracts nothing (-ffp-contract=off).
 //
 // The scheme, per (sub-)step of length delta with the conductances known in closed form: with
 // a(s) = total conductance / C_m and b(s) = (sum of conductance * reversal) / C_m, the exact
@@ -437,7 +437,7 @@ template <int NF>
 // model also tells a quiet neuron whose conductances and gamma terms are all exactly 0
 // (kQuietZero) from one that still holds the small values that made it quiet (kQuiet, zeroed in
 // its next step): a block of quiet-zero neurons without input or refractory neuron only needs the
-// leak step (see AlphaBlock).
+// leak step (see FinishAlpha).
 constexpr uint8_t kQuietZero = 0, kActive = 1, kQuiet = 2;
 
 // The neurons i..i+kLanes-1 of `field` with their flags act[0..kLanes), one or more of them active.
@@ -452,8 +452,8 @@ template <int NF, class Step>
   StoreBlock(b, field, i);
 }
 
-// Integrates the active neurons of `field` (n neurons, active[i] != 0) in place over one sub-step
-// with `step`.
+// Integrates the active neurons of `field` (n neurons, active[i] & kActive) in place over one
+// sub-step with `step`.
 template <int NF, class Step>
 [[gnu::always_inline]] inline void IntegrateBlocks(const UscTables& t, int n,
                                                    double* const (&field)[NF],
