@@ -194,17 +194,19 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
   const int64_t first_lag = st_.log.tick[slot] - lo_tick;
   const int64_t last_lag = std::min(hi_tick, st_.log.latest_tick()) - lo_tick;
   if (first_lag > last_lag) return;
-  // a(lo + L) for every lag of the window at once: Σ_c x_c·T_c[L] over contiguous lags (vectorises;
-  // the per-lag summation order is fixed, so the result does not depend on the vector width).
+  // The LTD quantum A_minus·a(lo + L) for every lag of the window at once, a = Σ_c x_c·T_c[L] over
+  // contiguous lags (vectorises; the per-lag summation order is fixed, so the result does not
+  // depend on the vector width; the product with A_minus is the walk's former multiply, now
+  // vectorised, so the bits are the same).
   KernelActivities(x, first_lag, last_lag);
   // The walk reads the log through local pointers: the compiler cannot see that the weight stores
   // leave the vectors' members unchanged, and reloading them per entry doubled the walk's cost.
-  const double* const a = activity_.data();  // a[tau - lo_tick]
+  const double* const d_ltd = activity_.data();  // A_minus * a(tau), at tau - lo_tick
   const int64_t* const log_tick = st_.log.tick.data();
   const int32_t* const log_post = st_.log.post.data();
   const int32_t* const log_count = st_.log.count.data();
   double* const w_nS = st_.w_nS.data();
-  const double a_minus = p_.a_minus, w_min = p_.w_min_nS, w_max = p_.w_max_nS;
+  const double w_min = p_.w_min_nS, w_max = p_.w_max_nS;
   const int64_t capacity = st_.log.capacity();
   // All-to-all rows (synapse of PC p = row start + p) skip the pair map: one dependent load less.
   const bool full_row = full_rows_;
@@ -220,7 +222,7 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
       if (tau > hi_tick) return;
       const int32_t j = full_row ? row0 + log_post[s] : pair[log_post[s]];
       if (j < 0) continue;
-      const double d = a_minus * a[tau - lo_tick];
+      const double d = d_ltd[tau - lo_tick];
       double w = Clip(w_nS[j] - d, w_min, w_max);
       for (int32_t c = 1, n = log_count[s]; c < n; ++c) w = Clip(w - d, w_min, w_max);
       w_nS[j] = w;
@@ -256,6 +258,7 @@ VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, i
   double* out = activity_.data();
   const double* col0 = readout_by_coeff_.data();
   const int dim = tables_.dim;
+  const double a_minus = p_.a_minus;
   int64_t L = first_lag;
   // Each memcpy below is one unaligned 32-byte load or store into or from a register. (Copying
   // the block of four V4 through an array made g++ 12's x86-64-v4 clone move it with two 64-byte
@@ -282,6 +285,10 @@ VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, i
       acc2 = Fma(xc, t2, acc2);
       acc3 = Fma(xc, t3, acc3);
     }
+    acc0 *= a_minus;
+    acc1 *= a_minus;
+    acc2 *= a_minus;
+    acc3 *= a_minus;
     std::memcpy(out + L, &acc0, sizeof acc0);
     std::memcpy(out + L + 4, &acc1, sizeof acc1);
     std::memcpy(out + L + 8, &acc2, sizeof acc2);
@@ -290,7 +297,7 @@ VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, i
   for (; L <= last_lag; ++L) {
     double acc = x[0] * col0[L];
     for (int c = 1; c < dim; ++c) acc = Fma(x[c], col0[static_cast<size_t>(c) * rows + L], acc);
-    out[L] = acc;
+    out[L] = a_minus * acc;
   }
 }
 

@@ -246,7 +246,7 @@ class PfPcPlasticity {
   int ring_capacity_;
   // State.
   State st_;
-  // Scratch (nothing carried between calls): a(t_last + lag) of the window being applied.
+  // Scratch (nothing carried between calls): A_minus·a(t_last + lag) of the window being applied.
   std::vector<double> activity_;
 };
 
