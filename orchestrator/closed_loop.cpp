@@ -367,6 +367,7 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       co.topic = options.control_topic;
       co.transport = DefaultControlTransport(config.dds_profiles_xml, config.dds_profile);
       co.watch_plugins = options.watch_plugins;
+      co.start_paused = options.start_paused;
       co.run_id = run_id;
       co.run_name = options.out_dir.filename().string();
       co.run_dir = std::filesystem::absolute(options.out_dir).lexically_normal();

@@ -51,6 +51,9 @@ struct RunOptions {
   // Control (docs/control.md): announce the run and take requests on the control topics;
   // swap in a loaded TF's .so when it is rebuilt.
   bool control_topic{false};
+  /// The loop holds before its first window as if paused (`run --paused`), until a resume or step
+  /// arrives on the control topic (needs control_topic).
+  bool start_paused{false};
   bool watch_plugins{false};
   // Replay of the recorded hot swaps (orchestrator/replay.cpp): called once the TF chain exists;
   // the LoopControl it returns is asked before and after every window. Only used when neither

@@ -331,6 +331,13 @@ struct RunController::Impl {
 
 RunController::RunController(TfChain& tfs, ControlOptions options, std::ostream& log)
     : impl_(std::make_unique<Impl>(this, tfs, std::move(options), log)) {
+  if (impl_->o.start_paused && impl_->requests) {
+    impl_->paused = true;
+    impl_->status = "paused";
+    log << "control: paused before the first window (--paused); resume or step it with "
+           "`orchestrator control RUN resume|step N`\n"
+        << std::flush;
+  }
   impl_->Announce(true);
 }
 

@@ -64,6 +64,7 @@ struct ControlOptions {
   bool topic{true};  ///< announce and take requests on the control topics
   ControlTransport transport;
   bool watch_plugins{false};  ///< swap in a loaded TF's .so when it is rebuilt
+  bool start_paused{false};   ///< hold before the first window until a resume or step arrives
   std::chrono::milliseconds watch_period{std::chrono::milliseconds(200)};
   std::chrono::milliseconds announce_period{std::chrono::milliseconds(250)};
   uint64_t run_id{0};

@@ -45,7 +45,7 @@ constexpr const char* kUsage =
     "usage: orchestrator run CONFIG [--out DIR] [--seed N] [--trials N] [--in-process]\n"
     "                           [--checkpoint-every N] [--secure DIR] [--domain N]\n"
     "                           [--no-figures] [--no-record] [--watch-plugins] [--no-control]\n"
-    "                           [--cpus NAME=LIST]... [--quiet] [--force]\n"
+    "                           [--cpus NAME=LIST]... [--paused] [--quiet] [--force]\n"
     "       orchestrator resume DIR [--checkpoint trial-K] [--quiet]\n"
     "       orchestrator inspect REC [--json] | export REC --topic T [--csv] | recover REC [--out "
     "F]\n"
@@ -74,6 +74,8 @@ constexpr const char* kUsage =
     "          --no-record         no DIR/recording.mcap (docs/recording.md)\n"
     "          --watch-plugins     swap in a TF's .so when it is rebuilt (docs/control.md)\n"
     "          --no-control        do not announce the run nor take control requests\n"
+    "          --paused            hold before the first window until `control RUN resume` or\n"
+    "                              `step N` (e.g. to attach tools first)\n"
     "          --force             DIR may hold an earlier run: its files are removed first\n"
     "          --cpus NAME=LIST    pin the orchestrator (NAME orchestrator) or a launcher-local\n"
     "                              participant to the CPUs LIST (e.g. brain=1, body=0-1);\n"
@@ -139,6 +141,7 @@ struct Invocation {
   std::optional<int> domain;
   bool in_process{false}, figures{true}, quiet{false}, record{true}, force{false};
   bool watch_plugins{false}, control{true};  // docs/control.md
+  bool paused{false};                        // run --paused (not repeated by resume)
   int checkpoint_every{0};
   fs::path out_dir;
   fs::path secure_dir;     // DDS-Security material ("" = the config's transport.security)
@@ -346,6 +349,7 @@ int Run(const Invocation& inv, bool resume) {
   options.command_line = g_command_line;
   options.git_revision = vorloop::orchestrator::recording::GitRevision(VL_SOURCE_DIR);
   options.control_topic = inv.control;
+  options.start_paused = inv.paused;
   options.watch_plugins = inv.watch_plugins;
   if (resume) {
     options.resume_from =
@@ -682,6 +686,8 @@ int main(int argc, char** argv) {
       inv.watch_plugins = true;
     } else if (a == "--no-control") {
       inv.control = false;
+    } else if (a == "--paused") {
+      inv.paused = true;
     } else if (a == "--force") {
       inv.force = true;
     } else if (a == "--cpus") {
@@ -699,6 +705,11 @@ int main(int argc, char** argv) {
       std::cerr << "error: unknown argument '" << a << "'\n" << kUsage;
       return 2;
     }
+  }
+  if (inv.paused && !inv.control) {
+    std::cerr << "error: --paused needs the control topic (nothing could resume the run with "
+                 "--no-control)\n";
+    return 2;
   }
   return Run(inv, false);
 }

@@ -105,11 +105,15 @@ TEST_F(ReplaySwaps, ARunWithTwoSwapsReplaysWithThemAndAMissingPluginIsRefused) {
   const fs::path variant = dir / "variant" / "libvl_tf_eye_twist_variant.so";
   fs::copy_file(VL_EYE_VARIANT_PLUGIN, variant);
 
-  auto run = StartOrchestrator(SourceDir() / "configs/experiments/rvor.yaml", out,
-                               {"--trials", "3", "--quiet"});
   const std::string run_arg = out.string();
-  const Cli pause = RunCli("control " + run_arg + " pause --timeout 20000");
-  ASSERT_EQ(pause.code, 0) << pause.out;
+  // Started paused (--paused) and stepped to window 50: the swaps below land where the test
+  // wants them however fast the run is (a pause sent after the start once arrived at window 275
+  // of the 300, and the run ended during the second swap).
+  auto run = StartOrchestrator(SourceDir() / "configs/experiments/rvor.yaml", out,
+                               {"--trials", "3", "--quiet", "--paused"});
+  const Cli first = RunCli("control " + run_arg + " step 50 --timeout 20000");
+  ASSERT_EQ(first.code, 0) << first.out;
+  ASSERT_NE(first.out.find("step done at window 0 "), std::string::npos) << first.out;
   // A swap sent to a paused run is answered at once and takes effect at the paused window
   // (docs/control.md); the run is also stepped one window at a time while the requester waits,
   // so that the test does not depend on that (the reply names the window either way).
@@ -134,6 +138,7 @@ TEST_F(ReplaySwaps, ARunWithTwoSwapsReplaysWithThemAndAMissingPluginIsRefused) {
       variant.string(), "'{agonist_readout: r_ag, antagonist_readout: r_an, bias_rad_s: 0.05}'");
   ASSERT_EQ(to_variant.code, 0) << to_variant.out;
   const int64_t s = ReplyWindow(to_variant);
+  ASSERT_LT(s + 100, 300) << "the run was paused too late for the steps below: " << to_variant.out;
   EXPECT_EQ(RunCli("control " + run_arg + " step 30").code, 0);
   const Cli back = swap_while_stepping(lib + "/libvl_tf_eye_twist.so",
                                        "'{agonist_readout: r_ag, antagonist_readout: r_an}'");
