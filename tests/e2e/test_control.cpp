@@ -90,9 +90,12 @@ TEST_F(Control, SwapsHeadTwistMidRunAtTheRepliedWindowRefusesBrokenPluginsAndSwa
   const fs::path dir = FreshDir("control_swap");
   const fs::path out = dir / "run";
   const std::string lib = (BinDir().parent_path() / "lib").string();
+  // Started paused and stepped 50 windows, so that the pause below lands early in the run
+  // however fast it is (a pause sent right after the start can arrive hundreds of windows later).
   auto run = StartOrchestrator(SourceDir() / "configs/experiments/rvor.yaml", out,
-                               {"--trials", "5", "--quiet"});
+                               {"--trials", "5", "--quiet", "--paused"});
   const std::string run_arg = out.string();
+  ASSERT_EQ(RunCli("control " + run_arg + " step 50 --timeout 20000").code, 0);
 
   const Cli pause = RunCli("control " + run_arg + " pause --timeout 20000");
   ASSERT_EQ(pause.code, 0) << pause.out;
@@ -194,8 +197,10 @@ TEST_F(Control, PauseAndStepsLeaveTheResultIdenticalAndStopEndsTheRunCleanly) {
   const OrchestratorRun ref = RunOrchestrator(config, dir / "ref", {"--trials", "3", "--quiet"});
   ASSERT_TRUE(ref.status.ok()) << ref.log;
 
-  auto run = StartOrchestrator(config, dir / "paused", {"--trials", "3", "--quiet"});
+  // Started paused and stepped 50 windows (see above), then paused again mid-run.
+  auto run = StartOrchestrator(config, dir / "paused", {"--trials", "3", "--quiet", "--paused"});
   const std::string run_arg = (dir / "paused").string();
+  ASSERT_EQ(RunCli("control " + run_arg + " step 50 --timeout 20000").code, 0);
   const Cli pause = RunCli("control " + run_arg + " pause --timeout 20000");
   ASSERT_EQ(pause.code, 0) << pause.out;
   std::this_thread::sleep_for(2s);  // longer than nothing, shorter than the servers' idle backstop
