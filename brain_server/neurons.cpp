@@ -366,7 +366,7 @@ template <int NB>
   const VD inv_A3 = inv_A * inv_A * inv_A;
   const VD j2_closed = (2.0 - e * (2.0 + 2.0 * A + A2)) * inv_A3;
   const VD j3_closed = (6.0 - e * (6.0 + 6.0 * A + 3.0 * A2 + A3)) * inv_A3 * inv_A;
-  VD j2_series{}, j3_series{}, term = VD{} + 1.0;
+  VD j2_series{}, j3_series{}, term = Splat(1.0);
 #pragma GCC unroll 10
   for (int n = 0; n < 10; ++n) {
     j2_series = Fma(term, Splat(t.series2[n]), j2_series);
@@ -408,8 +408,7 @@ template <int NF>
   VD& gam0 = b.f[2];
   VD& g1 = b.f[3];
   VD& gam1 = b.f[4];
-  const VD one = VD{} + 1.0;
-  const VD x[5] = {one, g0, gam0, g1, gam1};
+  const VD x[5] = {Splat(1.0), g0, gam0, g1, gam1};
   v = UscStep<5>(t, x, v);
   // g(t + delta) = (g + gamma delta) e^{-delta/tau}, gamma(t + delta) = gamma e^{-delta/tau}.
   g0 = (g0 + gam0 * t.dt_ms) * t.decay[0];
@@ -426,7 +425,7 @@ template <int NF>
 template <int NF>
 [[gnu::always_inline]] inline Block<NF> StepExp(const UscTables& t, Block<NF> b) {
   VD x[NF];
-  x[0] = VD{} + 1.0;
+  x[0] = Splat(1.0);
   for (int k = 1; k < NF; ++k) x[k] = b.f[k];
   b.f[0] = UscStep<NF>(t, x, b.f[0]);
   for (int k = 1; k < NF; ++k) b.f[k] *= t.decay[k - 1];

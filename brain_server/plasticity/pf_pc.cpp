@@ -48,7 +48,7 @@ PfPcPlasticity::PfPcPlasticity(const PfPcParams& p, CsrTopology topo, int n_post
       for (size_t c = 0; c < dim; ++c)
         readout_by_coeff_[c * rows + lag] = tables_.readout[lag * dim + c];
     }
-    activity_.assign(rows, 0.0);
+    ltd_quantum_.assign(rows, 0.0);
   }
   dense_ = BuildPairMap(topo_, n_pre_, n_post, &pair_syn_);
   full_rows_ = true;
@@ -201,7 +201,7 @@ void PfPcPlasticity::ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick) 
   KernelActivities(x, first_lag, last_lag);
   // The walk reads the log through local pointers: the compiler cannot see that the weight stores
   // leave the vectors' members unchanged, and reloading them per entry doubled the walk's cost.
-  const double* const d_ltd = activity_.data();  // A_minus * a(tau), at tau - lo_tick
+  const double* const d_ltd = ltd_quantum_.data();  // A_minus * a(tau), at tau - lo_tick
   const int64_t* const log_tick = st_.log.tick.data();
   const int32_t* const log_post = st_.log.post.data();
   const int32_t* const log_count = st_.log.count.data();
@@ -255,7 +255,7 @@ typedef double V4 __attribute__((vector_size(32)));
 VL_PFPC_KERNEL_DISPATCH void PfPcPlasticity::KernelActivities(const double* x, int64_t first_lag,
                                                               int64_t last_lag) {
   const size_t rows = static_cast<size_t>(tables_.cutoff_ticks) + 1;
-  double* out = activity_.data();
+  double* out = ltd_quantum_.data();
   const double* col0 = readout_by_coeff_.data();
   const int dim = tables_.dim;
   const double a_minus = p_.a_minus;

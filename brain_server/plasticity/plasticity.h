@@ -227,6 +227,8 @@ class PfPcPlasticity {
   double ApplyWindowLtd(int32_t post, int64_t lo_tick, int64_t hi_tick, const double* x,
                         double w) const;
   void ApplyLogLtd(int32_t pre, int64_t lo_tick, int64_t hi_tick);
+  /// ltd_quantum_[L] = A_minus * a(t_last + L) for L in [first_lag, last_lag], a the kernel
+  /// activity of the presynaptic trace x.
   void KernelActivities(const double* x, int64_t first_lag, int64_t last_lag);
   void LtdOfWindow(int32_t pre, int64_t lo_tick, int64_t hi_tick);
   void CloseWindowsBefore(int64_t tick);
@@ -247,7 +249,7 @@ class PfPcPlasticity {
   // State.
   State st_;
   // Scratch (nothing carried between calls): A_minus·a(t_last + lag) of the window being applied.
-  std::vector<double> activity_;
+  std::vector<double> ltd_quantum_;
 };
 
 /// MF→VN plasticity (stdp_cos_synapse and the VN teaching trace).
