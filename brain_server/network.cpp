@@ -121,11 +121,28 @@ Network::Network(const NetworkSpec& spec) : spec_(spec) {
   }
   readout_values_.assign(readouts_.size(), 0.0);
 
-  step_spikes_.resize(2 * static_cast<size_t>(n_pop));
+  // Steps per batch of the pool (RunWindowPart): the smallest synaptic delay, so that nothing
+  // delivered at the end of a batch is read within it. A Poisson target that also has incoming
+  // projections would see its Poisson adds and the deliveries into one ring slot in another order
+  // within a batch, so such a network runs batches of one step (none does today: Poisson devices
+  // target parrot relays without inputs).
+  batch_steps_ = spec_.steps_per_window;
+  for (const Projection& pr : projections_) {
+    for (int16_t d : pr.delay_steps) batch_steps_ = std::min<int>(batch_steps_, d);
+  }
+  for (const PoissonDevice& dev : poisson_) {
+    for (const Projection& pr : projections_) {
+      if (pr.spec.post == dev.spec.target && !pr.post.empty()) batch_steps_ = 1;
+    }
+  }
+  batch_steps_ = std::max(batch_steps_, 1);
+  // The spikes of the batch being delivered and of the one being integrated.
+  const int slots = static_cast<int>(std::bit_ceil(static_cast<unsigned>(2 * batch_steps_)));
+  spike_slot_mask_ = slots - 1;
+  step_spikes_.resize(static_cast<size_t>(slots) * static_cast<size_t>(n_pop));
   for (int p = 0; p < n_pop; ++p) {
-    StepSpikes* sp = &step_spikes_[static_cast<size_t>(p)];
-    sp[0].Reserve(populations_[p]->size());
-    sp[n_pop].Reserve(populations_[p]->size());
+    for (int b = 0; b < slots; ++b)
+      step_spikes_[static_cast<size_t>(b * n_pop + p)].Reserve(populations_[p]->size());
   }
   owner_.assign(static_cast<size_t>(n_pop), 0);
   thread_events_.assign(1, {});
@@ -858,11 +875,12 @@ void Network::AdvanceWindow(StepObserver* observer) {
   } else {
     // One thread (or an observer, which sees each step complete): the order of docs/model.md §1.2,
     // step by step.
+    const int n_pop = num_populations();
+    int64_t* const events = &thread_events_[0].n;
     for (int s = 0; s < spec_.steps_per_window; ++s) {
-      const int n_threads = static_cast<int>(thread_events_.size());
-      for (int t = 0; t < n_threads; ++t) EvolvePart(t, step_);
+      for (int p = 0; p < n_pop; ++p) EvolvePopulation(p, step_);
       RecordStep(step_);
-      for (int t = 0; t < n_threads; ++t) DeliverPart(t, step_);
+      for (int p = 0; p < n_pop; ++p) DeliverInto(p, step_, events);
       ++step_;
       if (observer) observer->OnStep(step_ - 1);
     }
@@ -983,7 +1001,7 @@ int64_t Network::DeliverSpike(const Projection& proj, int32_t pre, uint16_t m, i
 }
 
 const StepSpikes& Network::Spikes(int pop, int64_t k) const {
-  return step_spikes_[static_cast<size_t>((k & 1) * num_populations() + pop)];
+  return step_spikes_[static_cast<size_t>((k & spike_slot_mask_) * num_populations() + pop)];
 }
 
 void Network::EvolvePopulation(int p, int64_t k) {
@@ -1006,14 +1024,7 @@ void Network::EvolvePopulation(int p, int64_t k) {
   }
   // b. The population's neurons.
   populations_[static_cast<size_t>(p)]->Evolve(
-      k, step_spikes_[static_cast<size_t>((k & 1) * num_populations() + p)]);
-}
-
-void Network::EvolvePart(int thread, int64_t k) {
-  const int n_pop = num_populations();
-  for (int p = 0; p < n_pop; ++p) {
-    if (owner_[static_cast<size_t>(p)] == thread) EvolvePopulation(p, k);
-  }
+      k, step_spikes_[static_cast<size_t>((k & spike_slot_mask_) * num_populations() + p)]);
 }
 
 void Network::DeliverInto(int post, int64_t k, int64_t* events) {
@@ -1053,13 +1064,6 @@ void Network::DeliverInto(int post, int64_t k, int64_t* events) {
   }
 }
 
-void Network::DeliverPart(int thread, int64_t k) {
-  int64_t* events = &thread_events_[static_cast<size_t>(thread)].n;
-  for (int p = 0; p < num_populations(); ++p) {
-    if (owner_[static_cast<size_t>(p)] == thread) DeliverInto(p, k, events);
-  }
-}
-
 void Network::RecordStep(int64_t k) {
   const auto tick = static_cast<uint32_t>(k + 1);
   for (int p = 0; p < num_populations(); ++p) {
@@ -1090,46 +1094,50 @@ void Network::RecordStep(int64_t k) {
   }
 }
 
-// The window run by thread `thread` of the pool (thread 0 is the caller of AdvanceWindow). Step k
-// of thread t: deliver the spikes of step k-1 into its populations, then integrate them over step
-// k; one barrier per step makes the spikes of step k visible to all. Delivering step k-1 at the
-// start of step k changes no result: delays are >= 1 step, so nothing delivered then is read
-// before step k+1, and each ring / rule still sees its operations in the serial order.
+// The window run by thread `thread` of the pool (thread 0 is the caller of AdvanceWindow), in
+// batches of B = batch_steps_ steps (the smallest synaptic delay). Batch [k, k + B) of thread t:
+// deliver the spikes of the previous batch into its populations, then integrate them over the B
+// steps; one barrier per batch makes the batch's spikes visible to all. Delivering a step's
+// spikes up to B steps late changes no result: a spike of step j with delay d >= B lands in the
+// ring slot of step j + d, which is integrated in a later batch than j's, after the delivery; and
+// each ring and each rule still sees its operations in the serial order (a population's
+// deliveries in step order, then its integration, and every ring slot's adds before its read).
+// A barrier per batch instead of per step: on the default network (B = 2) the pool's window fell
+// from about 290 us, no faster than serial, to 215-240 us (docs/brain.md "Batches of steps").
 //
 // In a timed window each population's deliveries and integration run back to back under one clock
-// reading (TimedPart); the order of independent populations does not matter, so the results are
-// the same.
+// reading; the order of independent populations does not matter, so the results are the same.
 void Network::RunWindowPart(int thread) {
   const int64_t first = step_;
   const int64_t end = step_ + spec_.steps_per_window;
   const bool timed = pool_->timed;
-  for (int64_t k = first; k < end; ++k) {
-    if (timed) {
-      TimedPart(thread, k, k > first, true);
-    } else {
-      if (k > first) DeliverPart(thread, k - 1);
-      EvolvePart(thread, k);
-    }
+  int64_t delivered = first;  // the spikes of steps [delivered, k) are still to be delivered
+  for (int64_t k = first; k < end; k += batch_steps_) {
+    const int64_t batch_end = std::min<int64_t>(k + batch_steps_, end);
+    BatchPart(thread, delivered, k, k, batch_end, timed);
+    delivered = k;
     pool_->barrier.Wait();
-    if (thread == 0) RecordStep(k);
+    if (thread == 0) {
+      for (int64_t j = k; j < batch_end; ++j) RecordStep(j);
+    }
   }
-  if (timed) {
-    TimedPart(thread, end, true, false);
-  } else {
-    DeliverPart(thread, end - 1);
-  }
+  BatchPart(thread, delivered, end, end, end, timed);
   pool_->barrier.Wait();
 }
 
-void Network::TimedPart(int thread, int64_t k, bool deliver, bool evolve) {
+void Network::BatchPart(int thread, int64_t deliver_from, int64_t deliver_to, int64_t evolve_from,
+                        int64_t evolve_to, bool timed) {
   int64_t* events = &thread_events_[static_cast<size_t>(thread)].n;
   for (int p = 0; p < num_populations(); ++p) {
     if (owner_[static_cast<size_t>(p)] != thread) continue;
-    const auto t0 = std::chrono::steady_clock::now();
-    if (deliver) DeliverInto(p, k - 1, events);
-    if (evolve) EvolvePopulation(p, k);
-    pool_->window_ns[static_cast<size_t>(p)].ns +=
-        std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count();
+    const auto t0 =
+        timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+    for (int64_t j = deliver_from; j < deliver_to; ++j) DeliverInto(p, j, events);
+    for (int64_t j = evolve_from; j < evolve_to; ++j) EvolvePopulation(p, j);
+    if (timed) {
+      pool_->window_ns[static_cast<size_t>(p)].ns +=
+          std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count();
+    }
   }
 }
 

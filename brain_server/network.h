@@ -166,11 +166,14 @@ class Network {
   /// Runs the step loop on `threads` threads (1 = the caller only, the default; at most 16).
   /// Each population, with its input ring, its Poisson devices and the plasticity rules and
   /// deliveries of its incoming projections, is owned by one thread (a deterministic greedy split
-  /// by estimated cost); the threads meet at one barrier per step, spinning briefly before they
-  /// sleep. Starts or stops the worker threads, so it allocates: call it between windows, not
+  /// by estimated cost); the threads meet at one barrier per batch of batch_steps() steps,
+  /// spinning briefly before they sleep. Starts or stops the worker threads, so it allocates: call it between windows, not
   /// from a step observer. Throws std::invalid_argument for a count outside [1, 16].
   void SetThreads(int threads);
   int threads() const { return static_cast<int>(thread_events_.size()); }
+  /// Steps the pool runs between two barriers: the smallest synaptic delay in steps, or 1 if a
+  /// Poisson target also has incoming projections (execution, not state).
+  int batch_steps() const { return batch_steps_; }
   /// Per population: the thread that runs it (the current split; execution, not state).
   std::span<const int> thread_of_population() const { return owner_; }
   /// Per population: the measured cost (moving average of ns per window, integration plus the
@@ -237,8 +240,6 @@ class Network {
   };
   /// Poisson input, injections and integration of step k for population `p`.
   void EvolvePopulation(int p, int64_t k);
-  /// EvolvePopulation of step k for the populations of `thread`.
-  void EvolvePart(int thread, int64_t k);
   /// One window serially on the calling thread, timing each population (integration plus the
   /// deliveries into it) into the pool's per-population cost averages.
   void RunMeasuredWindow();
@@ -256,13 +257,14 @@ class Network {
                             std::span<double> load);
   /// Teaching stamps, plastic updates and delivery of the spikes of step k into population `post`.
   void DeliverInto(int post, int64_t k, int64_t* events);
-  void DeliverPart(int thread, int64_t k);
   /// Appends the spikes of step k to the window record and advances the read-outs (thread 0).
   void RecordStep(int64_t k);
   void RunWindowPart(int thread);
-  /// A timed window's step k of `thread`: per owned population, the deliveries of step k - 1 (if
-  /// `deliver`) and the integration of step k (if `evolve`), timed into the pool's window_ns.
-  void TimedPart(int thread, int64_t k, bool deliver, bool evolve);
+  /// Per population of `thread`: the deliveries of the spikes of steps [deliver_from, deliver_to),
+  /// then the integration of steps [evolve_from, evolve_to); with `timed`, each population's time
+  /// is added to the pool's window_ns.
+  void BatchPart(int thread, int64_t deliver_from, int64_t deliver_to, int64_t evolve_from,
+                 int64_t evolve_to, bool timed);
   const StepSpikes& Spikes(int pop, int64_t k) const;
   /// Adds m * w_e to the post ring at step k + D_e for every synapse e of row `pre`; returns the
   /// number of synapses.
@@ -288,10 +290,14 @@ class Network {
   std::vector<std::vector<int>> incoming_;  ///< per post population: port-3, then other projections
 
   // Execution (not state): per-step scratch, thread split, worker pool.
-  /// Spikes of steps k (index (k & 1) * n_pop + pop): the last two steps, so that one thread can
-  /// deliver step k - 1 while another writes step k. Every step's spikes are delivered within the
-  /// window, so nothing here outlives a window.
+  /// Spikes of step k (index (k & spike_slot_mask_) * n_pop + pop): the last two batches, so that
+  /// one thread can deliver a batch while another writes the next. Every step's spikes are
+  /// delivered within the window, so nothing here outlives a window.
   std::vector<StepSpikes> step_spikes_;
+  int spike_slot_mask_{1};
+  /// Steps per batch of the pool: the smallest synaptic delay in steps (1 if a Poisson target has
+  /// inputs; see the constructor).
+  int batch_steps_{1};
   std::vector<int> owner_;                   ///< per population: its thread
   std::vector<EventCounter> thread_events_;  ///< per thread: events of the running window (0
                                              ///< between windows)

@@ -31,6 +31,8 @@
 namespace vorloop::brain {
 namespace {
 
+double SplitBound(const Network& net, std::span<const int> owner);
+
 void BM_OpenLoopVor(benchmark::State& state) {
   const NetworkSpec spec =
       LoadNetworkSpec(std::string(VL_SOURCE_DIR) + "/configs/brain/cerebellum.yaml");
@@ -43,6 +45,8 @@ void BM_OpenLoopVor(benchmark::State& state) {
   // And of the membrane potentials and conductances of all LIF neurons at every window end.
   uint64_t state_hash = 1469598103934665603ULL;
   std::array<int64_t, 6> pop_spikes{};
+  std::vector<double> cost_copy;  // with threads: per population, measured ns per window
+  double split_bound = 0;
   for (auto _ : state) {
     state.PauseTiming();
     Network net(spec);
@@ -87,6 +91,9 @@ void BM_OpenLoopVor(benchmark::State& state) {
       }
     }
     steps = net.current_step();
+    const std::span<const double> cost = net.measured_population_ns();
+    cost_copy.assign(cost.begin(), cost.end());
+    split_bound = SplitBound(net, net.thread_of_population());
     spikes = 0;
     for (int p = 0; p < net.num_populations() && p < 6; ++p) {
       pop_spikes[p] = net.spike_count(p);
@@ -107,6 +114,13 @@ void BM_OpenLoopVor(benchmark::State& state) {
   const char* names[6] = {"MF_Hz", "GoC_Hz", "GrC_Hz", "PC_Hz", "VN_Hz", "IO_Hz"};
   const double sizes[6] = {100, 100, 2000, 200, 200, 200};
   for (int p = 0; p < 6; ++p) state.counters[names[p]] = pop_spikes[p] / (sizes[p] * sim_s);
+  // With threads: what the split can gain at best, and each population's share of a window.
+  if (!cost_copy.empty()) {
+    state.counters["split_bound"] = split_bound;
+    const char* pops[6] = {"MF", "GoC", "GrC", "PC", "VN", "IO"};
+    for (size_t p = 0; p < 6 && p < cost_copy.size(); ++p)
+      state.counters[std::string(pops[p]) + "_us_per_window"] = cost_copy[p] * 1e-3;
+  }
 }
 // Peak resident set size of this process so far (bytes).
 double PeakRssBytes() {

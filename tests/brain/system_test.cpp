@@ -148,6 +148,40 @@ TEST(Determinism, ThreadCountDoesNotChangeResults) {
   EXPECT_THROW(mixed.SetThreads(17), std::invalid_argument);
 }
 
+// The pool runs batches of as many steps as the smallest delay (Network::batch_steps): with every
+// delay raised by 0.5 ms (at least 3 steps) a 20-step window ends in a shorter batch, and a
+// Poisson target with an incoming projection forces batches of one step. Both give the serial
+// results on 2 threads.
+TEST(Determinism, BatchesOfStepsGiveTheSerialResults) {
+  NetworkSpec longer = CerebellumSpec();
+  for (ProjectionSpec& pr : longer.projections) {
+    pr.delay_lo_ms += 0.5;
+    pr.delay_hi_ms += 0.5;
+  }
+  NetworkSpec fed_relay = CerebellumSpec();
+  ProjectionSpec goc_mf;
+  goc_mf.name = "goc_mf";
+  goc_mf.pre = fed_relay.FindPopulation("GoC");
+  goc_mf.post = fed_relay.FindPopulation("MF");
+  goc_mf.rule = ConnectRule::kOneToOne;
+  goc_mf.channel = Channel::kEx;
+  goc_mf.weight_lo_nS = goc_mf.weight_hi_nS = 1.0;
+  goc_mf.delay_lo_ms = goc_mf.delay_hi_ms = 2.0;
+  fed_relay.projections.push_back(goc_mf);
+  for (const auto& [spec, batch] : {std::pair{longer, 3}, std::pair{fed_relay, 1}}) {
+    Network serial(spec);
+    Network pooled(spec);
+    pooled.SetThreads(2);
+    EXPECT_EQ(pooled.batch_steps(), batch);
+    EXPECT_EQ(RasterHash(serial, 40, true), RasterHash(pooled, 40, true)) << batch;
+    EXPECT_EQ(serial.synaptic_events(), pooled.synaptic_events()) << batch;
+    for (int j = 0; j < serial.num_projections(); ++j) {
+      const auto a = serial.weights(j), b = pooled.weights(j);
+      EXPECT_TRUE(std::equal(a.begin(), a.end(), b.begin(), b.end())) << batch;
+    }
+  }
+}
+
 TEST(StepLoop, AdvanceWindowDoesNotAllocate) {
   for (int threads : {1, 2}) {
     Network net(CerebellumSpec());
