@@ -8,9 +8,11 @@
 
 #include "body_server/offline.h"
 #include "body_server/serve.h"
+#include "common/heap.h"
 #include "vorloop/version.h"
 
 int main(int argc, char** argv) {
+  vorloop::KeepFreedMemory();
   if (argc == 2 && std::string(argv[1]) == "--version") {
     std::cout << VL_SOFTWARE_VERSION << "\n";
     return 0;

@@ -8,10 +8,12 @@
 #include "brain_server/huge_pages.h"
 #include "brain_server/offline.h"
 #include "brain_server/serve.h"
+#include "common/heap.h"
 #include "vorloop/version.h"
 
 int main(int argc, char** argv) {
   vorloop::brain::ReexecWithHugePageHeap(argv);
+  vorloop::KeepFreedMemory();
   if (argc == 2 && std::string(argv[1]) == "--version") {
     std::cout << VL_SOFTWARE_VERSION << "\n";
     return 0;

@@ -22,6 +22,7 @@
 
 #include "common/checked_io.h"
 #include "common/config.h"
+#include "common/heap.h"
 #include "common/transport/cpu_placement.h"
 #include "common/transport/transport_config.h"
 #include "orchestrator/checkpoint.h"
@@ -586,6 +587,7 @@ int Resume(const std::vector<std::string>& args) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  vorloop::KeepFreedMemory();
   const std::vector<std::string> args(argv + 1, argv + argc);
   for (int i = 0; i < argc; ++i) {
     if (i > 0) g_command_line.push_back(' ');
