@@ -6,8 +6,9 @@
 // the process exits. Destructors delete the contained entities.
 //
 // Threads: a Participant and the readers/writers made from it belong to one thread (the thread that
-// runs the server loop or the barrier). Fast DDS's own threads never call into this code: there are
-// no listeners; readers are waited on with WaitSets in the owning thread.
+// runs the server loop or the barrier). Readers are waited on with WaitSets in the owning thread.
+// The one listener is the step server's (step_server.h, "Threads"): it answers step requests in
+// Fast DDS's receive thread, under the server's own mutex.
 #pragma once
 
 #include <chrono>

@@ -77,9 +77,11 @@ StepServerBase::StepServerBase(Participant& participant, StepServerOptions opts)
   holds_->WakeOn(true, false);
   waitset_.attach_condition(holds_->condition());
   waitset_.attach_condition(stop_);
+  waitset_.attach_condition(handoff_);
 }
 
 StepServerBase::~StepServerBase() {
+  waitset_.detach_condition(handoff_);
   waitset_.detach_condition(stop_);
   waitset_.detach_condition(holds_->condition());
   waitset_.detach_condition(state_requests_->condition());
@@ -346,145 +348,201 @@ void StepServerBase::HandleLoadChunk(uint64_t* expected) {
   PublishHello(msg::SERVER_READY, *expected);  // the latched announcement stays true
 }
 
-ServeResult StepServerBase::Serve() {
-  ServeResult result;
-  uint64_t expected = opts_.first_window;
-  PublishHello(msg::SERVER_READY, expected);
+// The step path, shared by the receive thread's listener and the Serve thread (under mu_): takes
+// and answers every step sample there is. Sets end_ (and returns) on a transport error.
+void StepServerBase::ServeSteps() {
+  const auto transport_error = [this](const std::string& what) {
+    ServeResult r;
+    r.end = ServeEnd::kTransportError;
+    r.detail = "server '" + opts_.server + "': " + what;
+    end_ = std::move(r);
+  };
+  while (!end_ && TakeStep()) {
+    last_request_ = Clock::now();
+    // A request proves a matched orchestrator writer. The matched count alone is not enough:
+    // an orchestrator that leaves right after our reply can be unmatched before we read it.
+    seen_matched_ = true;
+    const msg::StepRequest& r = request();
+    bool published = true;
+    if (r.run_id() != opts_.run_id || r.server() != opts_.server) {
+      published = Answer(msg::STEP_REFUSED_WRONG_RUN,
+                         "request for run " + std::to_string(r.run_id()) + " server '" +
+                             r.server() + "' refused by server '" + opts_.server + "' of run " +
+                             std::to_string(opts_.run_id),
+                         0, expected_, false);
+    } else if (r.window() == topics::kJoinProbeWindow) {
+      // The orchestrator's proof that both directions reach the other side (topics.h).
+      published =
+          Answer(msg::STEP_OK,
+                 "join probe of run " + std::to_string(opts_.run_id) + " answered by server '" +
+                     opts_.server + "' (pid " + std::to_string(::getpid()) + ")",
+                 0, expected_, false);
+    } else if (r.window() == repeat_window_ && r.window() + 1 == expected_) {
+      // A re-sent request of the window just computed: its result was lost on the way (a
+      // best-effort reader) or is still on its way. The same result again, not a second run
+      // of the handler (which would be window expected's state, not this one's).
+      published = PublishResult(&repeat_reply_, true);
+    } else if (r.window() == opts_.test_drop_request_of) {
+      opts_.test_drop_request_of = UINT64_MAX;
+    } else if (r.window() != expected_) {
+      published =
+          Answer(msg::STEP_REFUSED_OUT_OF_ORDER,
+                 "request for window " + std::to_string(r.window()) + " refused by server '" +
+                     opts_.server + "': expected window " + std::to_string(expected_),
+                 0, expected_, false);
+    } else {
+      if (!WaitResultMatched()) {
+        transport_error("no orchestrator reader matched its result writer within " +
+                        std::to_string(opts_.match_timeout.count() / 1'000'000) + " ms");
+        return;
+      }
+      std::string detail;
+      const auto t0 = Clock::now();
+      const msg::StepStatus status = RunHandler(&detail);
+      const auto compute_ns = static_cast<uint64_t>(
+          std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - t0).count());
+      const bool ok = status == msg::STEP_OK;
+      if (ok) {
+        ++expected_;
+        ++windows_done_;
+      }
+      if (ok && r.window() == opts_.test_drop_result_of) {
+        opts_.test_drop_result_of = UINT64_MAX;
+        FillReply(status, std::move(detail), compute_ns, expected_);  // computed, not published
+      } else {
+        published = Answer(status, std::move(detail), compute_ns, expected_, ok);
+      }
+      if (ok) {
+        repeat_reply_ = reply_;  // copy-assignment: the strings reuse their capacity
+        repeat_window_ = r.window();
+      } else {
+        repeat_window_ = UINT64_MAX;
+      }
+      last_request_ = Clock::now();
+    }
+    if (!published) {
+      transport_error("could not publish the result of window " +
+                      std::to_string(request().window()) + " on " + topics::Output(opts_.server) +
+                      " (DDS write failed)");
+    }
+  }
+}
 
-  Clock::time_point last_request = Clock::now();
-  bool seen_matched = false;  // the orchestrator's step writer has been matched
-  bool seen_alive = false;    // ... and asserted liveliness
-  const auto transport_error = [&](const std::string& what) {
-    result.end = ServeEnd::kTransportError;
-    result.detail = "server '" + opts_.server + "': " + what;
+void StepServerBase::OnStepData() {
+  // Never waits: if the Serve thread holds mu_ (a state request, the checks between windows), it
+  // is asked to take the steps itself once it is done.
+  std::unique_lock<std::mutex> lock(mu_, std::try_to_lock);
+  if (!lock.owns_lock()) {
+    handoff_.set_trigger_value(true);
+    return;
+  }
+  if (closing_) return;
+  // Before the first result the writer may still have to wait for its reader (WaitResultMatched):
+  // never in Fast DDS's receive thread.
+  if (!result_matched_ || end_) {
+    handoff_.set_trigger_value(true);
+    return;
+  }
+  ServeSteps();
+  if (end_) handoff_.set_trigger_value(true);
+}
+
+void StepServerBase::CloseListener(dds::DataReader* steps) {
+  {
+    // Waits for a window being answered in the receive thread; later callbacks see closing_.
+    std::lock_guard<std::mutex> lock(mu_);
+    closing_ = true;
+  }
+  steps->set_listener(nullptr);
+}
+
+ServeResult StepServerBase::Serve() {
+  std::unique_lock<std::mutex> lock(mu_);
+  // Once Serve() returns nobody answers any more, in either thread (destroyed before the lock is
+  // released).
+  struct StopAnswering {
+    bool& closing;
+    ~StopAnswering() { closing = true; }
+  } stop_answering{closing_};
+  closing_ = false;
+  expected_ = opts_.first_window;
+  windows_done_ = 0;
+  PublishHello(msg::SERVER_READY, expected_);
+
+  last_request_ = Clock::now();
+  bool seen_alive = false;  // the orchestrator's step writer has asserted liveliness
+  const auto finish = [this](ServeEnd end, std::string detail) {
+    ServeResult result;
+    result.end = end;
+    result.detail = std::move(detail);
+    result.windows_done = windows_done_;
     return result;
   };
 
   for (;;) {
+    handoff_.set_trigger_value(false);
     if (stop_.get_trigger_value()) {
-      PublishHello(msg::SERVER_STOPPED, expected);
-      result.end = ServeEnd::kStopRequested;
-      result.detail = "server '" + opts_.server + "': stopped by a signal while expecting window " +
-                      std::to_string(expected);
-      return result;
+      PublishHello(msg::SERVER_STOPPED, expected_);
+      return finish(ServeEnd::kStopRequested, "server '" + opts_.server +
+                                                  "': stopped by a signal while expecting window " +
+                                                  std::to_string(expected_));
     }
     msg::Shutdown sd;
     while (shutdown_->Take(&sd)) {
       if (sd.run_id() != opts_.run_id) continue;
       if (!sd.server().empty() && sd.server() != opts_.server) continue;
-      PublishHello(msg::SERVER_STOPPED, expected);
+      PublishHello(msg::SERVER_STOPPED, expected_);
       hello_->WaitAcknowledged(std::chrono::milliseconds(500));
-      result.end = ServeEnd::kShutdown;
-      result.detail = "Shutdown after window " + std::to_string(sd.window()) + ": " + sd.reason();
-      return result;
+      return finish(ServeEnd::kShutdown,
+                    "Shutdown after window " + std::to_string(sd.window()) + ": " + sd.reason());
     }
 
-    while (TakeStep()) {
-      last_request = Clock::now();
-      // A request proves a matched orchestrator writer. The matched count alone is not enough:
-      // an orchestrator that leaves right after our reply can be unmatched before we read it.
-      seen_matched = true;
-      const msg::StepRequest& r = request();
-      bool published = true;
-      if (r.run_id() != opts_.run_id || r.server() != opts_.server) {
-        published = Answer(msg::STEP_REFUSED_WRONG_RUN,
-                           "request for run " + std::to_string(r.run_id()) + " server '" +
-                               r.server() + "' refused by server '" + opts_.server + "' of run " +
-                               std::to_string(opts_.run_id),
-                           0, expected, false);
-      } else if (r.window() == topics::kJoinProbeWindow) {
-        // The orchestrator's proof that both directions reach the other side (topics.h).
-        published =
-            Answer(msg::STEP_OK,
-                   "join probe of run " + std::to_string(opts_.run_id) + " answered by server '" +
-                       opts_.server + "' (pid " + std::to_string(::getpid()) + ")",
-                   0, expected, false);
-      } else if (r.window() == repeat_window_ && r.window() + 1 == expected) {
-        // A re-sent request of the window just computed: its result was lost on the way (a
-        // best-effort reader) or is still on its way. The same result again, not a second run
-        // of the handler (which would be window expected's state, not this one's).
-        published = PublishResult(&repeat_reply_, true);
-      } else if (r.window() == opts_.test_drop_request_of) {
-        opts_.test_drop_request_of = UINT64_MAX;
-      } else if (r.window() != expected) {
-        published =
-            Answer(msg::STEP_REFUSED_OUT_OF_ORDER,
-                   "request for window " + std::to_string(r.window()) + " refused by server '" +
-                       opts_.server + "': expected window " + std::to_string(expected),
-                   0, expected, false);
-      } else {
-        if (!WaitResultMatched()) {
-          return transport_error("no orchestrator reader matched its result writer within " +
-                                 std::to_string(opts_.match_timeout.count() / 1'000'000) + " ms");
-        }
-        std::string detail;
-        const auto t0 = Clock::now();
-        const msg::StepStatus status = RunHandler(&detail);
-        const auto compute_ns = static_cast<uint64_t>(
-            std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - t0).count());
-        const bool ok = status == msg::STEP_OK;
-        if (ok) {
-          ++expected;
-          ++result.windows_done;
-        }
-        if (ok && r.window() == opts_.test_drop_result_of) {
-          opts_.test_drop_result_of = UINT64_MAX;
-          FillReply(status, std::move(detail), compute_ns, expected);  // computed, not published
-        } else {
-          published = Answer(status, std::move(detail), compute_ns, expected, ok);
-        }
-        if (ok) {
-          repeat_reply_ = reply_;  // copy-assignment: the strings reuse their capacity
-          repeat_window_ = r.window();
-        } else {
-          repeat_window_ = UINT64_MAX;
-        }
-        last_request = Clock::now();
-      }
-      if (!published) {
-        return transport_error("could not publish the result of window " +
-                               std::to_string(request().window()) + " on " +
-                               topics::Output(opts_.server) + " (DDS write failed)");
-      }
+    // The steps the listener left to this thread (or all of them without a listener).
+    ServeSteps();
+    if (end_) {
+      ServeResult r = *end_;
+      r.windows_done = windows_done_;
+      return r;
     }
 
     while (state_requests_->Take(&state_request_)) {
-      last_request = Clock::now();
+      last_request_ = Clock::now();
       // A loaded state makes the cached result another history's: no repeats across state
       // requests (the barrier re-sends only within a window, never across a save or load).
       repeat_window_ = UINT64_MAX;
-      HandleStateRequest(&expected);
-      last_request = Clock::now();
+      HandleStateRequest(&expected_);
+      last_request_ = Clock::now();
     }
 
     // A paused run: the orchestrator's loop runs and holds before our expected window.
     while (holds_->Take(hold_.get()))
-      if (hold_->run_id() == opts_.run_id && hold_->window() == expected)
-        last_request = Clock::now();
+      if (hold_->run_id() == opts_.run_id && hold_->window() == expected_)
+        last_request_ = Clock::now();
 
     // The orchestrator is gone when its step writer was matched (alive) and no longer is:
     // a clean exit unmatches at once, a crash after the liveliness lease (1 s in our profiles)
     // or the participant lease (3 s). Reading the statuses also re-arms the WaitSet.
     const int matched = step_matched_writers();
     const int alive = step_alive_writers();
-    seen_matched = seen_matched || matched > 0;
+    seen_matched_ = seen_matched_ || matched > 0;
     seen_alive = seen_alive || alive > 0;
-    if ((seen_matched && matched == 0) || (seen_alive && alive == 0)) {
-      result.end = ServeEnd::kOrchestratorLost;
-      result.detail = "server '" + opts_.server + "': the orchestrator's step writer " +
-                      (matched == 0 ? "was unmatched" : "lost liveliness") +
-                      " while expecting window " + std::to_string(expected);
-      return result;
+    if ((seen_matched_ && matched == 0) || (seen_alive && alive == 0)) {
+      return finish(ServeEnd::kOrchestratorLost,
+                    "server '" + opts_.server + "': the orchestrator's step writer " +
+                        (matched == 0 ? "was unmatched" : "lost liveliness") +
+                        " while expecting window " + std::to_string(expected_));
     }
-    const auto idle_deadline = last_request + opts_.idle_timeout;
+    const auto idle_deadline = last_request_ + opts_.idle_timeout;
     if (Clock::now() >= idle_deadline) {
-      result.end = ServeEnd::kIdleTimeout;
-      result.detail = "server '" + opts_.server + "': no step request for " +
-                      std::to_string(opts_.idle_timeout.count() / 1'000'000) + " ms";
-      return result;
+      return finish(ServeEnd::kIdleTimeout,
+                    "server '" + opts_.server + "': no step request for " +
+                        std::to_string(opts_.idle_timeout.count() / 1'000'000) + " ms");
     }
+    // The listener answers the steps meanwhile (mu_ is free while this thread waits).
+    lock.unlock();
     dds::ConditionSeq active;
     waitset_.wait(active, ToDdsDuration(idle_deadline - Clock::now()));
+    lock.lock();
   }
 }
 

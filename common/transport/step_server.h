@@ -28,19 +28,28 @@
 //   complete `detail`; after a refusal the server serves on as before. A state request counts as
 //   activity for the idle timeout.
 //
-// Threads: Serve() runs in the caller's thread and calls the handler, save_state and load_state
-// in that thread, never concurrently with each other.
+// Threads: Serve() runs in the caller's thread. With answer_in_receive_thread (the default) the
+// step requests are answered in Fast DDS's receive thread, from the step reader's listener: the
+// handler runs there, one thread hop per window less than waking the Serve thread
+// (docs/transport.md "Answering in the receive thread"). save_state and load_state run in the Serve
+// thread. A mutex keeps the two threads' work apart, so the handler, save_state and load_state
+// never run concurrently; the listener never waits for it: when the Serve thread holds it, or
+// before the first result (whose writer may have to wait for its reader), the listener leaves the
+// request to the Serve thread.
 #pragma once
 
 #include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
 #include <fastdds/dds/core/condition/GuardCondition.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
 
 #include "common/transport/dds.h"
 #include "common/transport/topics.h"
@@ -74,6 +83,9 @@ struct StepServerOptions {
   /// result of window `test_drop_result_of` is computed but not published. UINT64_MAX = none.
   uint64_t test_drop_request_of{UINT64_MAX};
   uint64_t test_drop_result_of{UINT64_MAX};
+  /// Answer step requests in Fast DDS's receive thread (a listener) rather than by waking the
+  /// Serve thread (see "Threads" above). Same protocol and results either way.
+  bool answer_in_receive_thread{true};
 };
 
 enum class ServeEnd { kShutdown, kOrchestratorLost, kIdleTimeout, kTransportError, kStopRequested };
@@ -100,6 +112,13 @@ class StepServerBase {
   StepServerBase(Participant& participant, StepServerOptions opts);
   /// Attaches the typed step reader's condition (called by the derived constructor).
   void AttachSteps(dds::StatusCondition& c);
+  /// The step reader's listener (answer_in_receive_thread): installed by the derived class on its
+  /// reader, which it must remove with CloseListener before the reader or anything the handler
+  /// uses is destroyed. It lives in the base class, so it outlives the derived class's reader.
+  dds::DataReaderListener* step_listener() { return &listener_; }
+  /// [destructor of the derived class] Waits for a window being answered in the receive thread,
+  /// makes later callbacks return at once, and removes the listener from `steps`.
+  void CloseListener(dds::DataReader* steps);
 
   // Typed hooks. Hot path: no allocation once capacities have grown, no throw.
   /// Takes the next step sample (false if there is none); request() is then its request.
@@ -125,6 +144,19 @@ class StepServerBase {
   bool Answer(msg::StepStatus status, std::string detail, uint64_t compute_ns, uint64_t expected,
               bool with_output);
   bool WaitResultMatched();
+  /// [mu_ held] Takes and answers every step sample there is; sets end_ on a transport error.
+  void ServeSteps();
+  /// The listener's entry (Fast DDS's receive thread).
+  void OnStepData();
+
+  class StepListener final : public dds::DataReaderListener {
+   public:
+    explicit StepListener(StepServerBase* server) : server_(server) {}
+    void on_data_available(dds::DataReader*) override { server_->OnStepData(); }
+
+   private:
+    StepServerBase* server_;
+  };
 
   // State requests (see the file comment). HandleStateRequest works on state_request_ and may
   // change *expected (a successful LOAD).
@@ -150,6 +182,16 @@ class StepServerBase {
 
   Participant& participant_;
   StepServerOptions opts_;
+  // Everything below is used under mu_ (the Serve thread between its waits, or the listener).
+  std::mutex mu_;
+  bool closing_{false};  // CloseListener was called or Serve() returned: the listener returns
+  StepListener listener_{this};
+  dds::GuardCondition handoff_;     // the listener left step samples to the Serve thread
+  std::optional<ServeResult> end_;  // a transport error of the step path ends Serve()
+  uint64_t expected_{0};            // the window to simulate next
+  uint64_t windows_done_{0};
+  std::chrono::steady_clock::time_point last_request_;  // for the idle timeout
+  bool seen_matched_{false};  // the orchestrator's step writer has been matched
   std::unique_ptr<Writer<msg::ServerHello>> hello_;
   std::unique_ptr<Reader<msg::Shutdown>> shutdown_;
   dds::WaitSet waitset_;
@@ -198,8 +240,12 @@ class StepServer final : public StepServerBase {
         results_(participant.MakeWriter<ResultOf<Out>>(topics::Output(opts.server), {},
                                                        RunPartition(opts.run_id))) {
     AttachSteps(steps_->condition());
+    if (opts.answer_in_receive_thread) {
+      steps_->WakeOn(false, true);  // data goes to the listener; the Serve thread sees discovery
+      steps_->raw()->set_listener(step_listener(), dds::StatusMask::data_available());
+    }
   }
-  ~StepServer() override = default;
+  ~StepServer() override { CloseListener(steps_->raw()); }
 
  private:
   bool TakeStep() override { return steps_->Take(&step_); }

@@ -3,11 +3,13 @@
 #pragma once
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <optional>
 
 #include <sys/types.h>
+#include <sys/wait.h>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -190,6 +192,25 @@ inline fs::path WriteConfigWithAnotherCfRate(const fs::path& dir, const std::str
 /// Fixture for tests that use `orchestrator control`/`swap`: a control domain of this test
 /// process's own, so that runs of other tests (or of a developer) on the default control domain
 /// are never addressed.
+struct Cli {
+  int code{-1};
+  std::string out;
+};
+
+/// Runs `orchestrator args` (bounded by timeout(1)) and returns its exit code and output.
+inline Cli RunCli(const std::string& args, int timeout_s = 30) {
+  const std::string cmd = "timeout " + std::to_string(timeout_s) + " " +
+                          (BinDir() / "orchestrator").string() + " " + args + " 2>&1";
+  Cli r;
+  FILE* p = ::popen(cmd.c_str(), "r");
+  if (p == nullptr) return r;
+  char buf[4096];
+  while (std::fgets(buf, sizeof buf, p) != nullptr) r.out += buf;
+  const int st = ::pclose(p);
+  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
 class OwnControlDomain : public ::testing::Test {
  protected:
   void SetUp() override {

@@ -172,10 +172,18 @@ TEST(Attach, ASecondOrchestratorFindsTheServersBusyAndTheFirstRunIsUnchanged) {
   const OrchestratorRun ref = RunOrchestrator(local, dir / "local", {"--seed", "4"});
   ASSERT_TRUE(ref.status.ok()) << ref.log;
 
-  auto first = StartOrchestrator(attach, dir / "first", {"--seed", "4"});
-  ASSERT_TRUE(WaitForRows(dir / "first/cycles.csv", 1)) << ReadFile(dir / "first.log");
+  // The first run starts paused and steps one window: its servers are then provably busy with
+  // it, and it holds until resumed, however fast it would run (30 trials take about 1.5 s, less
+  // than the second orchestrator needs to give up).
+  ::setenv("VORLOOP_CONTROL_DOMAIN", std::to_string(200 + ::getpid() % 30).c_str(), 1);
+  auto first = StartOrchestrator(attach, dir / "first", {"--seed", "4", "--paused"});
+  const std::string first_dir = (dir / "first").string();
+  const Cli step = RunCli("control " + first_dir + " step 1 --timeout 20000");
+  ASSERT_EQ(step.code, 0) << step.out << ReadFile(dir / "first.log");
   const OrchestratorRun r = RunOrchestrator(second, dir / "second", {}, 60s);
   const bool first_still_running = !first->WaitFor(0ms).has_value();
+  const Cli resume = RunCli("control " + first_dir + " resume --timeout 20000");
+  EXPECT_EQ(resume.code, 0) << resume.out;
   EXPECT_FALSE(r.status.ok()) << r.log;
   EXPECT_NE(r.log.find("no attached server"), std::string::npos) << r.log;
   EXPECT_NE(r.log.find("busy with run"), std::string::npos) << r.log;

@@ -32,25 +32,6 @@ namespace {
 
 using namespace std::chrono_literals;
 
-struct Cli {
-  int code{-1};
-  std::string out;
-};
-
-/// Runs `orchestrator args` (bounded by timeout(1)) and returns its exit code and output.
-Cli RunCli(const std::string& args, int timeout_s = 30) {
-  const std::string cmd = "timeout " + std::to_string(timeout_s) + " " +
-                          (BinDir() / "orchestrator").string() + " " + args + " 2>&1";
-  Cli r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  while (std::fgets(buf, sizeof buf, p) != nullptr) r.out += buf;
-  const int st = ::pclose(p);
-  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
-
 /// The window of "... done at window N" in a CLI reply, or -1.
 int64_t ReplyWindow(const Cli& c) {
   std::smatch m;

@@ -91,6 +91,10 @@ class LockstepTest : public ::testing::TestWithParam<std::string> {
     return child;
   }
 
+  /// A lost step and a lost result are re-sent and answered once each (the test below);
+  /// `extra`: more flags of the serving peer.
+  void ExpectResendsAnsweredOnce(const std::vector<std::string>& extra);
+
   vt::TransportConfig cfg_;
   uint64_t run_id_{0};
   fs::path run_dir_;
@@ -577,9 +581,10 @@ TEST_P(LockstepTest, KilledServerIsReportedWithNameAndWindow) {
 // window 4 without publishing its first result; the barrier re-sends both steps, the server
 // answers the repeated window 4 with the same result without computing it again, and every
 // window gets the output of its own input. The server computed 8 windows for 8 steps.
-TEST_P(LockstepTest, ALostStepOrResultIsReSentAndEachWindowIsComputedOnce) {
-  auto proc =
-      StartPeer("serve", "brain", "brain", {"--drop-request-of", "2", "--drop-result-of", "4"});
+void LockstepTest::ExpectResendsAnsweredOnce(const std::vector<std::string>& extra) {
+  std::vector<std::string> args = {"--drop-request-of", "2", "--drop-result-of", "4"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  auto proc = StartPeer("serve", "brain", "brain", args);
   vt::Participant& p = Orchestrator();
   vt::ServerClient<msg::BrainInput, msg::BrainOutput> brain(p, "brain", run_id_);
   brain.WatchProcess(proc.get());
@@ -612,6 +617,16 @@ TEST_P(LockstepTest, ALostStepOrResultIsReSentAndEachWindowIsComputedOnce) {
   EXPECT_TRUE(b->ok()) << b->Describe();
   EXPECT_NE(ReadFile(run_dir_ / "brain_serve.out").find("after 8 windows"), std::string::npos)
       << ReadFile(run_dir_ / "brain_serve.out");
+}
+
+TEST_P(LockstepTest, ALostStepOrResultIsReSentAndEachWindowIsComputedOnce) {
+  ExpectResendsAnsweredOnce({});
+}
+
+// The same with the steps answered by the Serve thread (StepServerOptions::
+// answer_in_receive_thread off) instead of the receive thread's listener.
+TEST_P(LockstepTest, TheServeThreadAnswersAsTheReceiveThreadDoes) {
+  ExpectResendsAnsweredOnce({"--answer-in-receive-thread", "0"});
 }
 
 TEST_P(LockstepTest, LateServerIsReportedAfterTheReplyTimeout) {

@@ -3,6 +3,7 @@
 //   transport_test_peer --mode serve --role brain|body --name NAME --domain D --profile P
 //                       --run-id R [--idle-timeout-ms T] [--work-us U] [--fail-at-window W]
 //                       [--state-bytes N] [--drop-request-of W] [--drop-result-of W]
+//                       [--answer-in-receive-thread 0|1]
 //   transport_test_peer --mode client --name NAME --domain D --profile P --run-id R --windows N
 //                       [--body NAME] [--keep-stepping 1] [--reply-timeout-ms T]
 //   Both modes: [--profiles XML] (default: configs/dds/vorloop_profiles.xml).
@@ -19,6 +20,8 @@
 //   --drop-request-of W / --drop-result-of W: the first request of window W is ignored / its
 //          first result is computed but not published, as if a best-effort sample were lost
 //          (StepServerOptions::test_drop_*; the re-send tests).
+//   --answer-in-receive-thread 0: the Serve thread answers the steps instead of the step
+//          reader's listener (StepServerOptions::answer_in_receive_thread, default 1).
 //   --state-bytes N: the server can save and load its state, an opaque blob of N bytes
 //          (initially byte i = i % 251) that load_state replaces with whatever it is given
 //          (for the state transfer timings). Without it the server has no save_state/load_state.
@@ -127,6 +130,7 @@ vt::StepServerOptions ServerOptions(const Args& a, const std::string& role) {
   const int64_t drop_result = a.GetInt("drop-result-of", -1, INT64_MAX, "-1");
   if (drop_request >= 0) o.test_drop_request_of = static_cast<uint64_t>(drop_request);
   if (drop_result >= 0) o.test_drop_result_of = static_cast<uint64_t>(drop_result);
+  o.answer_in_receive_thread = a.GetInt("answer-in-receive-thread", 0, 1, "1") == 1;
   const int64_t state_bytes = a.GetInt("state-bytes", -1, int64_t{1} << 30, "-1");
   if (state_bytes >= 0) {
     // Shared by both functions; Serve() calls them in its own thread, one at a time.
