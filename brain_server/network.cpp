@@ -1102,8 +1102,9 @@ void Network::RecordStep(int64_t k) {
 // ring slot of step j + d, which is integrated in a later batch than j's, after the delivery; and
 // each ring and each rule still sees its operations in the serial order (a population's
 // deliveries in step order, then its integration, and every ring slot's adds before its read).
-// A barrier per batch instead of per step: on the default network (B = 2) the pool's window fell
-// from about 290 us, no faster than serial, to 215-240 us (docs/brain.md "Batches of steps").
+// A barrier per batch instead of per step: on the default network (B = 2) the 60 s drive on 2
+// threads fell from 1.62-1.70 s, no faster than serial, to 1.45-1.57 s (docs/brain.md "Batches
+// of steps").
 //
 // In a timed window each population's deliveries and integration run back to back under one clock
 // reading; the order of independent populations does not matter, so the results are the same.
