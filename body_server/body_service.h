@@ -17,7 +17,9 @@
 // LoadState write and read between two windows (checkpoints, body_server/body_state_io.h). There
 // is no sensor-lag buffer to save: the lagged sample is taken inside the window it belongs to.
 //
-// Threads: one thread. Step() does not throw and, after the first window, does not allocate on
+// Threads: one thread at a time. Served over DDS, Step() runs in Fast DDS's receive thread and
+// SaveState/LoadState in the Serve thread, never at once (common/transport/step_server.h,
+// "Threads"). Step() does not throw and, after the first window, does not allocate on
 // success (failures build a message, which allocates). SaveState and LoadState allocate.
 #pragma once
 

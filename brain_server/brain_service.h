@@ -18,7 +18,9 @@
 // bit-identically. The device rates live in the network, so a resumed run keeps the saved rates
 // for devices a BrainInput does not list.
 //
-// Threads: one thread. Step() does not throw and, once the output's sequences have grown to
+// Threads: one thread at a time. Served over DDS, Step() runs in Fast DDS's receive thread and
+// SaveState/LoadState in the Serve thread, never at once (common/transport/step_server.h,
+// "Threads"). Step() does not throw and, once the output's sequences have grown to
 // their largest size, does not allocate (failures build a message, which allocates).
 #pragma once
 

@@ -443,7 +443,15 @@ void StepServerBase::OnStepData() {
     handoff_.set_trigger_value(true);
     return;
   }
-  ServeSteps();
+  // An exception must not unwind into Fast DDS's thread: it ends Serve() as it would have there.
+  try {
+    ServeSteps();
+  } catch (const std::exception& e) {
+    ServeResult r;
+    r.end = ServeEnd::kTransportError;
+    r.detail = "server '" + opts_.server + "': answering in the receive thread failed: " + e.what();
+    end_ = std::move(r);
+  }
   if (end_) handoff_.set_trigger_value(true);
 }
 
