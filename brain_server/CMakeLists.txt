@@ -6,6 +6,7 @@ add_library(vorloop_brain STATIC
   network_spec.cpp
   plasticity_config.cpp
   network.cpp
+  poisson_streams.cpp
   huge_pages.cpp)
 add_library(vorloop::brain ALIAS vorloop_brain)
 target_include_directories(vorloop_brain PUBLIC ${PROJECT_SOURCE_DIR})

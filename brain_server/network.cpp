@@ -64,7 +64,7 @@ Network::Network(const NetworkSpec& spec) : spec_(spec) {
     dev.rate_Hz.assign(n, 0.0);
     dev.mu.assign(n, 0.0);
     dev.p0.assign(n, 1.0);
-    dev.stream.resize(n);
+    dev.streams.Resize(n);
   }
 
   for (int p = 0; p < n_pop; ++p) {
@@ -501,8 +501,8 @@ void Network::Reset() {
     std::fill(dev.rate_Hz.begin(), dev.rate_Hz.end(), 0.0);
     std::fill(dev.mu.begin(), dev.mu.end(), 0.0);
     std::fill(dev.p0.begin(), dev.p0.end(), 1.0);
-    for (size_t i = 0; i < dev.stream.size(); ++i) {
-      dev.stream[i].Seed(StreamSeed(spec_.seed, StreamPurpose::kPoisson, (d << 32) | i));
+    for (size_t i = 0; i < dev.streams.size(); ++i) {
+      dev.streams.Seed(i, StreamSeed(spec_.seed, StreamPurpose::kPoisson, (d << 32) | i));
     }
   }
   for (Readout& ro : readouts_) {
@@ -661,9 +661,8 @@ void Network::SaveState(state::StateWriter& w) const {
   for (const PoissonDevice& dev : poisson_) {
     const std::string f = "poisson." + dev.spec.name + ".";
     w.PutVec(f + "rate_Hz", dev.rate_Hz);
-    std::vector<uint64_t> words(dev.stream.size() * kWords);
-    for (size_t i = 0; i < dev.stream.size(); ++i)
-      std::copy_n(dev.stream[i].state(), kWords, &words[i * kWords]);
+    std::vector<uint64_t> words(dev.streams.size() * kWords);
+    for (size_t i = 0; i < dev.streams.size(); ++i) dev.streams.State(i, &words[i * kWords]);
     w.PutVec(f + "stream", words);
   }
   for (const Readout& ro : readouts_) {
@@ -736,9 +735,9 @@ NetworkState Network::ReadState(state::StateReader& r) const {
       if (!(d.rate_Hz[i] >= 0.0 && d.rate_Hz[i] <= 1e6))
         r.Fail(f + "rate_Hz", "rates in [0, 1e6] Hz", "source " + std::to_string(i));
     }
-    d.stream.resize(dev.stream.size() * kWords);
+    d.stream.resize(dev.streams.size() * kWords);
     r.GetVec(f + "stream", &d.stream);
-    for (size_t i = 0; i < dev.stream.size(); ++i) {
+    for (size_t i = 0; i < dev.streams.size(); ++i) {
       const uint64_t* x = &d.stream[i * kWords];
       if (std::all_of(x, x + kWords, [](uint64_t v) { return v == 0; }))
         r.Fail(f + "stream", "xoshiro256++ states (not all zero)", "source " + std::to_string(i));
@@ -791,7 +790,7 @@ void Network::CommitState(NetworkState&& s) {
       s.window_spikes.size() <= window_spikes_.size() && s.injections.size() <= injections_.size();
   for (size_t d = 0; fits && d < poisson_.size(); ++d) {
     fits = s.poisson[d].rate_Hz.size() == poisson_[d].rate_Hz.size() &&
-           s.poisson[d].stream.size() == poisson_[d].stream.size() * Xoshiro256pp::kStateWords;
+           s.poisson[d].stream.size() == poisson_[d].streams.size() * Xoshiro256pp::kStateWords;
   }
   for (size_t q = 0; fits && q < readouts_.size(); ++q)
     fits = s.readouts[q].ring_pA.size() == readouts_[q].ring_pA.size();
@@ -809,8 +808,8 @@ void Network::CommitState(NetworkState&& s) {
     PoissonDevice& dev = poisson_[d];
     for (size_t i = 0; i < dev.rate_Hz.size(); ++i) {
       SetRate(dev, i, s.poisson[d].rate_Hz[i]);
-      dev.stream[i].SetState(
-          std::span<const uint64_t, kWords>(&s.poisson[d].stream[i * kWords], kWords));
+      dev.streams.SetState(
+          i, std::span<const uint64_t, kWords>(&s.poisson[d].stream[i * kWords], kWords));
     }
   }
   for (size_t q = 0; q < readouts_.size(); ++q) {
@@ -1009,12 +1008,7 @@ void Network::EvolvePopulation(int p, int64_t k) {
   for (PoissonDevice& dev : poisson_) {
     if (dev.spec.target != p) continue;
     double* slot = populations_[static_cast<size_t>(p)]->input().Slot(0, k + dev.total_delay_steps);
-    const size_t n = dev.mu.size();
-    for (size_t i = 0; i < n; ++i) {
-      if (dev.mu[i] <= 0.0) continue;
-      const int count = PoissonCount(dev.mu[i], dev.p0[i], dev.stream[i].Uniform());
-      slot[i] += count;
-    }
+    dev.streams.Draw(dev.mu.data(), dev.p0.data(), slot);
   }
   // Injected parrot spikes of tick k+1 are parrot input of step k.
   for (int q = 0; q < n_injections_; ++q) {

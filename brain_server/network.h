@@ -44,6 +44,7 @@
 #include "brain_server/network_spec.h"
 #include "brain_server/neurons.h"
 #include "brain_server/plasticity/plasticity.h"
+#include "brain_server/poisson_streams.h"
 #include "brain_server/random.h"
 
 namespace vorloop::brain {
@@ -79,10 +80,10 @@ struct PoissonDevice {
   PoissonSpec spec;
   int total_delay_steps{3};  ///< relay + target delay
   // State: the rates and the streams (mu and p0 follow from the rates).
-  std::vector<double> rate_Hz;       ///< per source, held for the window
-  std::vector<double> mu;            ///< rate * h
-  std::vector<double> p0;            ///< exp(-mu)
-  std::vector<Xoshiro256pp> stream;  ///< one independent stream per source
+  std::vector<double> rate_Hz;  ///< per source, held for the window
+  std::vector<double> mu;       ///< rate * h
+  std::vector<double> p0;       ///< exp(-mu)
+  PoissonStreams streams;       ///< one independent stream per source
 };
 
 struct Readout {
@@ -167,8 +168,9 @@ class Network {
   /// Each population, with its input ring, its Poisson devices and the plasticity rules and
   /// deliveries of its incoming projections, is owned by one thread (a deterministic greedy split
   /// by estimated cost); the threads meet at one barrier per batch of batch_steps() steps,
-  /// spinning briefly before they sleep. Starts or stops the worker threads, so it allocates: call it between windows, not
-  /// from a step observer. Throws std::invalid_argument for a count outside [1, 16].
+  /// spinning briefly before they sleep. Starts or stops the worker threads, so it allocates: call
+  /// it between windows, not from a step observer. Throws std::invalid_argument for a count outside
+  /// [1, 16].
   void SetThreads(int threads);
   int threads() const { return static_cast<int>(thread_events_.size()); }
   /// Steps the pool runs between two barriers: the smallest synaptic delay in steps, or 1 if a

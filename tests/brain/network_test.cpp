@@ -266,6 +266,53 @@ TEST(Poisson, CountsArePoissonAndStreamsIndependent) {  // docs/model.md §6.5
   }
 }
 
+// PoissonStreams (8 sources per vector operation) draws exactly what an array of Xoshiro256pp
+// with the scalar inversion draws: 21 sources (two full blocks and a tail of 5), some silent (no
+// draw, the stream stays), some at the model's largest rates, over 5000 steps; the counts and the
+// final stream states are compared bit for bit.
+TEST(Poisson, VectorStreamsDrawWhatScalarStreamsDraw) {
+  constexpr size_t kSources = 21;
+  PoissonStreams vec;
+  vec.Resize(kSources);
+  std::vector<Xoshiro256pp> scalar(kSources);
+  std::vector<double> mu(kSources), p0(kSources);
+  for (size_t i = 0; i < kSources; ++i) {
+    vec.Seed(i, 1000 + i);
+    scalar[i].Seed(1000 + i);
+  }
+  std::vector<double> slot_vec(kSources), slot_scalar(kSources);
+  int64_t nonzero = 0;
+  for (int step = 0; step < 5000; ++step) {
+    for (size_t i = 0; i < kSources; ++i) {
+      // Rates change every 77 steps (an odd count, so that no wrong update of a silent stream
+      // cancels itself out); sources 3, 8 and 17 are silent in odd phases.
+      const int phase = step / 77;
+      const bool silent = (i == 3 || i == 8 || i == 17) && phase % 2 == 1;
+      mu[i] = silent ? 0.0
+                     : 0.3 * static_cast<double>((i * 7 + static_cast<size_t>(phase)) % 11) / 10.0;
+      p0[i] = std::exp(-mu[i]);
+    }
+    std::fill(slot_vec.begin(), slot_vec.end(), 0.0);
+    std::fill(slot_scalar.begin(), slot_scalar.end(), 0.0);
+    vec.Draw(mu.data(), p0.data(), slot_vec.data());
+    for (size_t i = 0; i < kSources; ++i) {
+      if (mu[i] <= 0.0) continue;
+      slot_scalar[i] += PoissonCount(mu[i], p0[i], scalar[i].Uniform());
+    }
+    for (size_t i = 0; i < kSources; ++i) {
+      ASSERT_EQ(slot_vec[i], slot_scalar[i]) << "step " << step << " source " << i;
+      nonzero += slot_scalar[i] != 0.0;
+    }
+  }
+  EXPECT_GT(nonzero, 1000);  // the inversion ran, not only the zero-count shortcut
+  for (size_t i = 0; i < kSources; ++i) {
+    uint64_t words[PoissonStreams::kWords];
+    vec.State(i, words);
+    for (int w = 0; w < PoissonStreams::kWords; ++w)
+      EXPECT_EQ(words[w], scalar[i].state()[w]) << "source " << i << " word " << w;
+  }
+}
+
 TEST(Poisson, RelayChainDelayIsOnePointFiveMs) {  // docs/model.md §4.1 E1
   Network net(PoissonOnly());
   net.SetPoissonRates(0, std::vector<double>{1e6, 0, 0, 0});  // mu = 500: an event every step
