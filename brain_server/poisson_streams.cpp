@@ -2,9 +2,8 @@
 
 #include <cstring>
 
-// The vector helpers take GCC vectors by value; they are internal and always inlined, so no call
-// with a vector argument crosses an ABI boundary (-Wpsabi does not apply).
-#pragma GCC diagnostic ignored "-Wpsabi"
+// The vectors are loaded and stored with memcpy and never passed to a function: clang, which
+// builds the fuzz targets, refuses 512-bit vector arguments in the clones without AVX-512.
 
 namespace vorloop::brain {
 
@@ -12,22 +11,7 @@ namespace {
 
 constexpr int kLanes = 8;
 typedef uint64_t VU __attribute__((vector_size(8 * kLanes)));
-typedef int64_t VI __attribute__((vector_size(8 * kLanes)));
 typedef double VD __attribute__((vector_size(8 * kLanes)));
-
-[[gnu::always_inline]] inline VU Rotl(VU x, int k) { return (x << k) | (x >> (64 - k)); }
-
-template <class V, class T>
-[[gnu::always_inline]] inline V Load(const T* p) {
-  V v;
-  std::memcpy(&v, p, sizeof v);
-  return v;
-}
-
-template <class V, class T>
-[[gnu::always_inline]] inline void Store(T* p, V v) {
-  std::memcpy(p, &v, sizeof v);
-}
 
 }  // namespace
 
@@ -60,25 +44,34 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) vo
     uint64_t* __restrict s3, const double* mu, const double* p0, double* slot) {
   size_t i = 0;
   for (; i + kLanes <= n; i += kLanes) {
-    const VD m = Load<VD>(mu + i);
+    VD m, q;
+    std::memcpy(&m, mu + i, sizeof m);
     const VU active = reinterpret_cast<VU>(m > 0.0);  // all ones where mu > 0
     if (!(active[0] | active[1] | active[2] | active[3] | active[4] | active[5] | active[6] |
           active[7])) {
       continue;
     }
-    VU a = Load<VU>(s0 + i), b = Load<VU>(s1 + i), c = Load<VU>(s2 + i), d = Load<VU>(s3 + i);
-    const VU result = Rotl(a + d, 23) + a;
-    const VU t = b << 17;
+    VU a, b, c, d;
+    std::memcpy(&a, s0 + i, sizeof a);
+    std::memcpy(&b, s1 + i, sizeof b);
+    std::memcpy(&c, s2 + i, sizeof c);
+    std::memcpy(&d, s3 + i, sizeof d);
+    const VU sum = a + d;
+    const VU result = ((sum << 23) | (sum >> 41)) + a;
     VU c2 = c ^ a, d2 = d ^ b;
     const VU b2 = b ^ c2, a2 = a ^ d2;
-    c2 ^= t;
-    d2 = Rotl(d2, 45);
-    Store(s0 + i, (a2 & active) | (a & ~active));
-    Store(s1 + i, (b2 & active) | (b & ~active));
-    Store(s2 + i, (c2 & active) | (c & ~active));
-    Store(s3 + i, (d2 & active) | (d & ~active));
+    c2 ^= b << 17;
+    d2 = (d2 << 45) | (d2 >> 19);
+    a = (a2 & active) | (a & ~active);
+    b = (b2 & active) | (b & ~active);
+    c = (c2 & active) | (c & ~active);
+    d = (d2 & active) | (d & ~active);
+    std::memcpy(s0 + i, &a, sizeof a);
+    std::memcpy(s1 + i, &b, sizeof b);
+    std::memcpy(s2 + i, &c, sizeof c);
+    std::memcpy(s3 + i, &d, sizeof d);
     const VD u = __builtin_convertvector(result >> 11, VD) * 0x1.0p-53;
-    const VD q = Load<VD>(p0 + i);
+    std::memcpy(&q, p0 + i, sizeof q);
     const VU some = reinterpret_cast<VU>(u >= q) & active;
     if (!(some[0] | some[1] | some[2] | some[3] | some[4] | some[5] | some[6] | some[7])) continue;
     for (int l = 0; l < kLanes; ++l) {
