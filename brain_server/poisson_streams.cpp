@@ -2,7 +2,7 @@
 
 #include <cstring>
 
-// The vectors are loaded and stored with memcpy and never passed to a function: clang, which
+// The vectors are loaded and stored with memcpy and passed to no function by value: clang, which
 // builds the fuzz targets, refuses 512-bit vector arguments in the clones without AVX-512.
 
 namespace vorloop::brain {
@@ -56,12 +56,8 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) vo
     std::memcpy(&b, s1 + i, sizeof b);
     std::memcpy(&c, s2 + i, sizeof c);
     std::memcpy(&d, s3 + i, sizeof d);
-    const VU sum = a + d;
-    const VU result = ((sum << 23) | (sum >> 41)) + a;
-    VU c2 = c ^ a, d2 = d ^ b;
-    const VU b2 = b ^ c2, a2 = a ^ d2;
-    c2 ^= b << 17;
-    d2 = (d2 << 45) | (d2 >> 19);
+    VU a2 = a, b2 = b, c2 = c, d2 = d, result;
+    XoshiroStep(a2, b2, c2, d2, result);
     a = (a2 & active) | (a & ~active);
     b = (b2 & active) | (b & ~active);
     c = (c2 & active) | (c & ~active);
@@ -78,17 +74,12 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) vo
       if (some[l] != 0) slot[i + static_cast<size_t>(l)] += PoissonCount(m[l], q[l], u[l]);
     }
   }
-  // The last n % 8 sources: the same steps on scalars (Xoshiro256pp::Next, Uniform).
+  // The last n % 8 sources: the same step on scalars.
   for (; i < n; ++i) {
     if (mu[i] <= 0.0) continue;
-    const uint64_t a = s0[i], b = s1[i], c = s2[i], d = s3[i];
-    const uint64_t result = ((a + d) << 23 | (a + d) >> 41) + a;
-    const uint64_t c2 = c ^ a, d2 = d ^ b;
-    s0[i] = a ^ d2;
-    s1[i] = b ^ c2;
-    s2[i] = c2 ^ (b << 17);
-    s3[i] = d2 << 45 | d2 >> 19;
-    const double u = static_cast<double>(result >> 11) * 0x1.0p-53;
+    uint64_t result;
+    XoshiroStep(s0[i], s1[i], s2[i], s3[i], result);
+    const double u = Xoshiro256pp::UniformOf(result);
     if (u >= p0[i]) slot[i] += PoissonCount(mu[i], p0[i], u);
   }
 }

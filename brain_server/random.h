@@ -39,6 +39,23 @@ inline uint64_t StreamSeed(uint64_t master_seed, StreamPurpose purpose, uint64_t
 }
 
 /// xoshiro256++ (Blackman, Vigna 2019): 256-bit state, period 2^256 - 1.
+/// One xoshiro256++ step on the state words s0..s3, which advance; *result is the output word.
+/// U is uint64_t, or a GCC vector of uint64_t holding independent streams lane by lane
+/// (PoissonStreams): the same operations, so each lane is exactly the scalar stream. Everything
+/// by reference: clang refuses 512-bit vectors as arguments or results in clones without AVX-512.
+template <class U>
+[[gnu::always_inline]] inline void XoshiroStep(U& s0, U& s1, U& s2, U& s3, U& result) {
+  const U sum = s0 + s3;
+  result = ((sum << 23) | (sum >> 41)) + s0;
+  const U t = s1 << 17;
+  s2 ^= s0;
+  s3 ^= s1;
+  s1 ^= s2;
+  s0 ^= s3;
+  s2 ^= t;
+  s3 = (s3 << 45) | (s3 >> 19);
+}
+
 class Xoshiro256pp {
  public:
   explicit Xoshiro256pp(uint64_t seed = 0) { Seed(seed); }
@@ -47,18 +64,14 @@ class Xoshiro256pp {
     for (uint64_t& w : s_) w = SplitMix64(&sm);
   }
   uint64_t Next() {
-    const uint64_t result = Rotl(s_[0] + s_[3], 23) + s_[0];
-    const uint64_t t = s_[1] << 17;
-    s_[2] ^= s_[0];
-    s_[3] ^= s_[1];
-    s_[1] ^= s_[2];
-    s_[0] ^= s_[3];
-    s_[2] ^= t;
-    s_[3] = Rotl(s_[3], 45);
+    uint64_t result;
+    XoshiroStep(s_[0], s_[1], s_[2], s_[3], result);
     return result;
   }
   /// Uniform on [0, 1) with 53 random bits.
-  double Uniform() { return static_cast<double>(Next() >> 11) * 0x1.0p-53; }
+  double Uniform() { return UniformOf(Next()); }
+  /// The uniform on [0, 1) that Uniform() makes of the output word x: its top 53 bits, exactly.
+  static double UniformOf(uint64_t x) { return static_cast<double>(x >> 11) * 0x1.0p-53; }
   /// Uniform on [lo, hi).
   double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
   /// Uniform integer in [0, n), n >= 1, exactly uniform (Lemire 2019: multiply-shift with
@@ -83,7 +96,6 @@ class Xoshiro256pp {
   }
 
  private:
-  static uint64_t Rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
   uint64_t s_[4];
 };
 

@@ -349,15 +349,12 @@ void StepServerBase::HandleLoadChunk(uint64_t* expected) {
 }
 
 // The step path, shared by the receive thread's listener and the Serve thread (under mu_): takes
-// and answers every step sample there is. Sets end_ (and returns) on a transport error.
+// and answers every step sample there is. Sets transport_error_ (and returns) on a transport error.
 void StepServerBase::ServeSteps() {
   const auto transport_error = [this](const std::string& what) {
-    ServeResult r;
-    r.end = ServeEnd::kTransportError;
-    r.detail = "server '" + opts_.server + "': " + what;
-    end_ = std::move(r);
+    transport_error_ = "server '" + opts_.server + "': " + what;
   };
-  while (!end_ && TakeStep()) {
+  while (!transport_error_ && TakeStep()) {
     last_request_ = Clock::now();
     // A request proves a matched orchestrator writer. The matched count alone is not enough:
     // an orchestrator that leaves right after our reply can be unmatched before we read it.
@@ -439,7 +436,7 @@ void StepServerBase::OnStepData() {
   if (closing_) return;
   // Before the first result the writer may still have to wait for its reader (WaitResultMatched):
   // never in Fast DDS's receive thread.
-  if (!result_matched_ || end_) {
+  if (!result_matched_ || transport_error_) {
     handoff_.set_trigger_value(true);
     return;
   }
@@ -447,12 +444,10 @@ void StepServerBase::OnStepData() {
   try {
     ServeSteps();
   } catch (const std::exception& e) {
-    ServeResult r;
-    r.end = ServeEnd::kTransportError;
-    r.detail = "server '" + opts_.server + "': answering in the receive thread failed: " + e.what();
-    end_ = std::move(r);
+    transport_error_ =
+        "server '" + opts_.server + "': answering in the receive thread failed: " + e.what();
   }
-  if (end_) handoff_.set_trigger_value(true);
+  if (transport_error_) handoff_.set_trigger_value(true);
 }
 
 void StepServerBase::CloseListener(dds::DataReader* steps) {
@@ -507,11 +502,7 @@ ServeResult StepServerBase::Serve() {
 
     // The steps the listener left to this thread (or all of them without a listener).
     ServeSteps();
-    if (end_) {
-      ServeResult r = *end_;
-      r.windows_done = windows_done_;
-      return r;
-    }
+    if (transport_error_) return finish(ServeEnd::kTransportError, *transport_error_);
 
     while (state_requests_->Take(&state_request_)) {
       last_request_ = Clock::now();

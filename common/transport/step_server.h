@@ -144,7 +144,8 @@ class StepServerBase {
   bool Answer(msg::StepStatus status, std::string detail, uint64_t compute_ns, uint64_t expected,
               bool with_output);
   bool WaitResultMatched();
-  /// [mu_ held] Takes and answers every step sample there is; sets end_ on a transport error.
+  /// [mu_ held] Takes and answers every step sample there is; sets transport_error_ on a
+  /// transport error.
   void ServeSteps();
   /// The listener's entry (Fast DDS's receive thread).
   void OnStepData();
@@ -186,9 +187,9 @@ class StepServerBase {
   std::mutex mu_;
   bool closing_{false};  // CloseListener was called or Serve() returned: the listener returns
   StepListener listener_{this};
-  dds::GuardCondition handoff_;     // the listener left step samples to the Serve thread
-  std::optional<ServeResult> end_;  // a transport error of the step path ends Serve()
-  uint64_t expected_{0};            // the window to simulate next
+  dds::GuardCondition handoff_;  // the listener left step samples to the Serve thread
+  std::optional<std::string> transport_error_;  // the step path failed: ends Serve() with it
+  uint64_t expected_{0};                        // the window to simulate next
   uint64_t windows_done_{0};
   std::chrono::steady_clock::time_point last_request_;  // for the idle timeout
   bool seen_matched_{false};  // the orchestrator's step writer has been matched
