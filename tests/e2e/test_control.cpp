@@ -205,7 +205,10 @@ TEST_F(Control, PauseAndStepsLeaveTheResultIdenticalAndStopEndsTheRunCleanly) {
   for (const char* f : {"cycles.csv", "trials.csv"})
     EXPECT_EQ(ReadFile(dir / "paused" / f), ReadFile(dir / "ref" / f)) << f;
 
-  auto longer = StartOrchestrator(config, dir / "stopped", {"--trials", "20", "--quiet"});
+  // Paused and stepped first, so that the stop cannot come after the run's end.
+  auto longer =
+      StartOrchestrator(config, dir / "stopped", {"--trials", "20", "--quiet", "--paused"});
+  ASSERT_EQ(RunCli("control " + (dir / "stopped").string() + " step 50 --timeout 20000").code, 0);
   const Cli stop = RunCli("control " + (dir / "stopped").string() + " stop --timeout 20000");
   ASSERT_EQ(stop.code, 0) << stop.out;
   const auto st2 = longer->WaitFor(60s);
@@ -246,8 +249,11 @@ TEST_F(Control, APauseLongerThanTheBarrierTimeoutAndTheServersIdleBackstopChange
   const OrchestratorRun ref = RunOrchestrator(config, dir / "ref", {"--quiet"});
   ASSERT_TRUE(ref.status.ok()) << ref.log;
 
-  auto run = StartOrchestrator(config, dir / "paused", {"--quiet"});
+  // Started paused and stepped 50 windows, so that the pause lands mid-run however fast the run
+  // is (its 300 windows take about 0.15 s: a pause sent after a free start can come too late).
+  auto run = StartOrchestrator(config, dir / "paused", {"--quiet", "--paused"});
   const std::string run_arg = (dir / "paused").string();
+  ASSERT_EQ(RunCli("control " + run_arg + " step 50 --timeout 20000").code, 0);
   const Cli pause = RunCli("control " + run_arg + " pause --timeout 20000");
   ASSERT_EQ(pause.code, 0) << pause.out;
   std::this_thread::sleep_for(6s);
@@ -270,7 +276,9 @@ TEST_F(Control, APauseLongerThanTheBarrierTimeoutAndTheServersIdleBackstopChange
 TEST_F(Control, ServersOfAPausedRunWhoseOrchestratorStoppedRunningEndByThemselves) {
   const fs::path dir = FreshDir("control_frozen_pause");
   const fs::path config = ShortTimeoutConfig(dir);
-  auto run = StartOrchestrator(config, dir / "frozen", {"--quiet"});
+  // Started paused and stepped, as above, so that the pause cannot come after the run's end.
+  auto run = StartOrchestrator(config, dir / "frozen", {"--quiet", "--paused"});
+  ASSERT_EQ(RunCli("control " + (dir / "frozen").string() + " step 50 --timeout 20000").code, 0);
   const Cli pause = RunCli("control " + (dir / "frozen").string() + " pause --timeout 20000");
   ASSERT_EQ(pause.code, 0) << pause.out;
   std::vector<pid_t> servers = ChildrenNamed(run->pid(), "brain_server");
