@@ -16,6 +16,7 @@
 #include "orchestrator/teardown_watchdog.h"
 
 #include <signal.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -463,6 +464,19 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
                                             : "run aborted: " + outcome.error);
       if (!stop_report.empty()) summary["shutdown"] = stop_report;
       summary["stage_us"] = nlohmann::json::parse(links->TimingsJson());
+      // CPU per process: on a machine with few cores the participants compete for them, so the
+      // loop can take longer than the slowest server's compute plus the barrier.
+      if (links->domain_id() >= 0) {
+        rusage self{};
+        getrusage(RUSAGE_SELF, &self);
+        const auto seconds = [](const timeval& t) {
+          return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
+        };
+        summary["cpu_s"]["orchestrator"] = {{"user", seconds(self.ru_utime)},
+                                            {"sys", seconds(self.ru_stime)}};
+        for (const LinkSet::ProcessCpu& c : links->process_cpu())
+          summary["cpu_s"][c.name] = {{"user", c.user_s}, {"sys", c.sys_s}};
+      }
     } catch (const std::exception& e) {
       summary["shutdown"] = std::string("stopping the participants failed: ") + e.what();
     }

@@ -113,6 +113,12 @@ class LinkSet {
   std::string Stop(const std::string& reason);
   /// Per-stage barrier timings as a JSON object ("{}" without DDS links).
   std::string TimingsJson() const;
+  /// CPU time of each local participant's process (s), known once Stop() has reaped it.
+  struct ProcessCpu {
+    std::string name;
+    double user_s{0}, sys_s{0};
+  };
+  const std::vector<ProcessCpu>& process_cpu() const { return process_cpu_; }
   /// The DDS domain of the run, -1 without DDS links.
   int domain_id() const { return domain_id_; }
 
@@ -149,8 +155,9 @@ class LinkSet {
   uint64_t window_ns_{10'000'000};
   uint64_t next_window_{0};
   bool stopped_{false};
-  int domain_id_{-1};          // of the DDS participants, -1 without DDS links
-  bool server_killed_{false};  // a server process ended by a signal (see ~LinkSet)
+  std::vector<ProcessCpu> process_cpu_;  // filled by Stop()
+  int domain_id_{-1};                    // of the DDS participants, -1 without DDS links
+  bool server_killed_{false};            // a server process ended by a signal (see ~LinkSet)
   // The Fast DDS files that this process and its servers owned once all were ready (~LinkSet).
   std::vector<transport::ShmFile> shm_owned_;
 };

@@ -10,6 +10,8 @@
 #   tfs       sum of the transfer functions' time
 #   rec       the recorder's busy time (summary.json recording_seconds)
 #   shutdown  last window -> the summary written (Shutdown, final weights, files)
+#   cpu_*     CPU time (user + system) of the brain, body and orchestrator processes over the whole
+#             run (summary.json cpu_s): on 2 cores, what the three compete for
 #   floor     futex ping-pong between two processes right before the run (bench_floor, median
 #             us): the physical floor under the barrier at this moment's load
 # Usage: scripts/bench_rvor.sh [BUILD_DIR] [RUNS] [extra orchestrator args, e.g. --trials 20]
@@ -20,8 +22,9 @@ runs=${2:-3}
 shift $(( $# > 2 ? 2 : $# )) || true
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-printf "%-3s %-7s %-6s %-9s %-8s %-8s %-6s %-7s %-6s %-6s %-7s %-6s %-6s %-5s %-8s\n" run wall_s \
-  rtf status bar_med bar_p99 floor startup brain body barrier tfs rec shut load
+printf "%-3s %-7s %-6s %-9s %-8s %-8s %-6s %-7s %-6s %-6s %-7s %-6s %-6s %-5s %-9s %-8s %-8s %-8s\n" \
+  run wall_s rtf status bar_med bar_p99 floor startup brain body barrier tfs rec shut cpu_brain \
+  cpu_body cpu_orch load
 for i in $(seq 1 "$runs"); do
   floor=0
   if [[ -x "$build/bin/bench_floor" ]]; then
@@ -50,10 +53,13 @@ windows = s.get("windows", 0)
 barrier = b.get("mean", 0) * windows / 1e6
 ph = s.get("phases_s", {})
 load = os.getloadavg()[0]
+cpu = {k: v.get("user", 0) + v.get("sys", 0) for k, v in s.get("cpu_s", {}).items()}
 print(f"{run:<3} {float(t1) - float(t0):<7.3f} {s['real_time_factor']:<6.1f} {s['status']:<9} "
       f"{b.get('median', 0):<8.1f} {b.get('p99', 0):<8.1f} {float(floor):<6.1f} "
       f"{ph.get('startup', 0):<7.3f} "
       f"{brain:<6.3f} {body:<6.3f} {barrier:<7.3f} {tfs:<6.3f} "
-      f"{s.get('recording_seconds', 0):<6.3f} {ph.get('shutdown', 0):<5.3f} {load:<8.1f}")
+      f"{s.get('recording_seconds', 0):<6.3f} {ph.get('shutdown', 0):<5.3f} "
+      f"{cpu.get('brain', 0):<9.3f} {cpu.get('body', 0):<8.3f} {cpu.get('orchestrator', 0):<8.3f} "
+      f"{load:<8.1f}")
 PY
 done

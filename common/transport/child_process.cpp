@@ -6,6 +6,7 @@
 #include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -31,6 +32,10 @@ int OpenOutput(const std::filesystem::path& file, const std::string& what, bool 
                              "' for the child: " + ErrnoText(errno));
   }
   return fd;
+}
+
+double CpuSeconds(const timeval& t) {
+  return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
 }
 
 ExitStatus FromWaitStatus(int wstatus) {
@@ -176,8 +181,13 @@ ChildProcess::~ChildProcess() {
 std::optional<ExitStatus> ChildProcess::Poll() {
   if (status_) return status_;
   int ws = 0;
-  const pid_t r = ::waitpid(pid_, &ws, WNOHANG);
-  if (r == pid_) status_ = FromWaitStatus(ws);
+  rusage ru{};
+  const pid_t r = ::wait4(pid_, &ws, WNOHANG, &ru);
+  if (r == pid_) {
+    status_ = FromWaitStatus(ws);
+    status_->user_cpu_s = CpuSeconds(ru.ru_utime);
+    status_->sys_cpu_s = CpuSeconds(ru.ru_stime);
+  }
   return status_;
 }
 

@@ -22,6 +22,10 @@ struct ExitStatus {
   bool signaled{false};
   int code{0};    // exit code if !signaled
   int signal{0};  // terminating signal if signaled
+  // CPU time the child used (user and system, s; wait4's rusage: the child and the descendants it
+  // reaped), for the run's summary. 0 for a child not reaped by Poll (e.g. an exec failure).
+  double user_cpu_s{0};
+  double sys_cpu_s{0};
   bool ok() const { return !signaled && code == 0; }
   /// "exited with code 3" / "killed by signal 9 (Killed)"
   std::string Describe() const;

@@ -58,6 +58,16 @@ TEST(ClosedLoop, ShortRunOverDdsIsBitIdenticalToInProcessAndRepeatable) {
   EXPECT_LT(mae1, 3.3);
   EXPECT_TRUE(fs::exists(dir / "dds1/spikes.bin"));
   EXPECT_TRUE(fs::exists(dir / "dds1/weights.json"));
+  // CPU per process: the orchestrator's and each local server's (reaped with its rusage). The
+  // brain simulates 3 s of a 2800-neuron network: it used CPU time, more than the body did.
+  ASSERT_TRUE(s1.contains("cpu_s")) << s1.dump(2);
+  for (const char* p : {"orchestrator", "brain", "body"}) {
+    ASSERT_TRUE(s1["cpu_s"].contains(p)) << p << ": " << s1["cpu_s"].dump();
+    EXPECT_GE(s1["cpu_s"][p]["sys"].get<double>(), 0.0) << p;
+  }
+  EXPECT_GT(s1["cpu_s"]["brain"]["user"].get<double>(), 0.02);
+  EXPECT_GT(s1["cpu_s"]["brain"]["user"].get<double>(), s1["cpu_s"]["body"]["user"].get<double>());
+  EXPECT_FALSE(s3.contains("cpu_s")) << "in-process participants have no process of their own";
 }
 
 // --cpus (the config's placement: section): the servers run on the CPUs given, the run is the same
