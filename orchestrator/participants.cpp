@@ -388,9 +388,10 @@ LinkStepResult LinkSet::StepAll(uint64_t window, const std::function<void()>& me
     const transport::BarrierResult sent = barrier_->Send(window);
     if (!sent.ok) return {false, sent.server, WithHost(sent.server, sent.detail), {}, {}};
   }
-  if (meanwhile) {  // 2. the caller's work while the servers compute
+  if (meanwhile || !taps_.empty()) {  // 2. the taps' and the caller's work while servers compute
     try {
-      meanwhile();
+      for (StepTap* t : taps_) t->Meanwhile();
+      if (meanwhile) meanwhile();
     } catch (...) {
       *meanwhile_error = std::current_exception();
     }

@@ -69,6 +69,11 @@ class StepTap {
  public:
   virtual ~StepTap() = default;
   virtual void AfterStep(uint64_t window, const std::vector<Link*>& links) = 0;
+  /// Called in the next LinkSet::Step while the servers compute (after its Send, before any
+  /// in-process engine steps): the links' outputs are still those of the window AfterStep saw,
+  /// their inputs already the next window's. A tap may do its heavy work here, off the loop's
+  /// critical path (the recorder does). Throwing ends the run like a throw from AfterStep.
+  virtual void Meanwhile() {}
 };
 
 class LinkSet {

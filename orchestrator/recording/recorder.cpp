@@ -85,8 +85,12 @@ Recorder::Recorder(const std::filesystem::path& file, const std::vector<Link*>& 
                    int64_t window_ns)
     : path_(file),
       window_ns_(window_ns),
-      writer_(file, mcap::WriterOptions{"", "vorloop-mcap (" VL_SOFTWARE_VERSION ")",
-                                        4 * 1024 * 1024, "zstd", 0}),
+      // Chunks of 64 KiB: one is compressed every few windows, in Meanwhile while the servers
+      // compute, instead of a trial's worth (4 MiB chunks, each trial end flushing ~0.5 MB) at
+      // the trial end, between two windows (docs/recording.md "The recorder off the critical
+      // path": 0.2 s less per 60-trial run, files 5 % larger).
+      writer_(file, mcap::WriterOptions{"", "vorloop-mcap (" VL_SOFTWARE_VERSION ")", 64 * 1024,
+                                        "zstd", 0}),
       ros_(std::make_unique<RosScratch>()) {
   for (Link* l : links) {
     Port p;
@@ -131,17 +135,39 @@ void Recorder::AfterStep(uint64_t window, const std::vector<Link*>& links) {
   if (closed_) throw std::logic_error(path_.string() + ": recording already closed");
   if (links.size() != ports_.size())
     throw std::logic_error(path_.string() + ": the recording was made for another set of links");
+  WritePending();  // normally done in Meanwhile already
+  pending_inputs_.resize(links.size());
   for (std::size_t i = 0; i < links.size(); ++i) {
     Link* l = links[i];
     std::string why;
     // clear(): the encoder's resize then zero-fills, so CDR padding bytes are 0 rather than what
     // the buffer held before (Fast CDR skips padding): the bytes depend only on the message.
-    cdr_.clear();
-    if (!l->EncodeInput(&cdr_, &why))
+    std::vector<uint8_t>& in = pending_inputs_[i];
+    in.clear();
+    if (!l->EncodeInput(&in, &why))
       throw std::runtime_error(path_.string() + ": cannot encode the input of '" + l->name() +
                                "' in window " + std::to_string(window) + ": " + why);
-    ZeroRunId(&cdr_);
-    WriteMessage(ports_[i].input_channel, window, cdr_);
+    ZeroRunId(&in);
+  }
+  pending_ = true;
+  pending_window_ = window;
+  pending_links_ = &links;
+}
+
+void Recorder::Meanwhile() {
+  const BusyTimer timer(&busy_);
+  WritePending();
+}
+
+void Recorder::WritePending() {
+  if (!pending_) return;
+  pending_ = false;
+  const uint64_t window = pending_window_;
+  const std::vector<Link*>& links = *pending_links_;
+  for (std::size_t i = 0; i < links.size(); ++i) {
+    Link* l = links[i];
+    std::string why;
+    WriteMessage(ports_[i].input_channel, window, pending_inputs_[i]);
     cdr_.clear();
     if (!l->EncodeOutput(&cdr_, &why))
       throw std::runtime_error(path_.string() + ": cannot encode the output of '" + l->name() +
@@ -177,6 +203,8 @@ void Recorder::AfterStep(uint64_t window, const std::vector<Link*>& links) {
 }
 
 void Recorder::Event(uint64_t window, std::string_view json) {
+  const BusyTimer timer(&busy_);
+  WritePending();
   WriteMessage(
       events_channel_, window,
       std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(json.data()), json.size()));
@@ -203,12 +231,14 @@ void Recorder::AddProvenance(const Provenance& p) {
 
 void Recorder::Flush() {
   const BusyTimer timer(&busy_);
+  WritePending();
   writer_.Flush(false);
 }
 
 void Recorder::Close() {
   const BusyTimer timer(&busy_);
   closed_ = true;
+  WritePending();
   writer_.Close();
 }
 

@@ -1,5 +1,5 @@
-// The run's recording: DIR/recording.mcap (docs/recording.md). Every window, right after the
-// participants stepped it, the Recorder writes each link's input (the step request and input that
+// The run's recording: DIR/recording.mcap (docs/recording.md). Every window the participants
+// stepped, the Recorder writes each link's input (the step request and input that
 // went to the participant) and output (its reply) as CDR, plus the ROS 2 JointState view of the
 // body's output; checkpoints become events. Provenance (configs, URDF, seeds, plugin hashes,
 // versions, command line) goes into metadata records and attachments at the start.
@@ -68,13 +68,21 @@ class Recorder final : public StepTap {
   ~Recorder() override;
 
   void AddProvenance(const Provenance& p);
-  /// StepTap: records window `window`'s inputs and outputs (plus /icub/joints).
+  /// StepTap: records window `window`'s inputs and outputs (plus /icub/joints). Only the inputs
+  /// are encoded here, on the loop's critical path (the transfer functions overwrite them next);
+  /// the outputs are encoded and everything is written in Meanwhile(), while the servers compute
+  /// the next window, or by the next Event, Flush or Close, whichever comes first. The file's
+  /// records are the same, in the same order.
   void AfterStep(uint64_t window, const std::vector<Link*>& links) override;
-  /// An event on /vorloop/events at window `window` (JSON object text).
+  /// StepTap: writes the window that AfterStep saw.
+  void Meanwhile() override;
+  /// An event on /vorloop/events at window `window` (JSON object text), after the messages of
+  /// every window recorded so far.
   void Event(uint64_t window, std::string_view json);
   /// Writes the open chunk to the file (no fsync): called at every trial end.
   void Flush();
-  /// Finishes the file (summary, footer). Further calls are errors.
+  /// Finishes the file (summary, footer), with the last window AfterStep saw. Further calls are
+  /// errors.
   void Close();
 
   const std::filesystem::path& path() const { return path_; }
@@ -89,6 +97,9 @@ class Recorder final : public StepTap {
   };
   uint16_t SchemaFor(const std::string& type);
   void WriteMessage(uint16_t channel, uint64_t window, std::span<const uint8_t> data);
+  /// Writes the window AfterStep left pending (its inputs encoded, its outputs still in the
+  /// links), if any.
+  void WritePending();
 
   std::filesystem::path path_;
   int64_t window_ns_;
@@ -97,6 +108,12 @@ class Recorder final : public StepTap {
   std::vector<Port> ports_;  // per link, in LinkSet order
   uint16_t events_channel_{0};
   std::vector<uint8_t> cdr_;  // reused: no allocation per window in steady state
+  // The window AfterStep saw and has not written yet: its links and their encoded inputs (per
+  // link, reused).
+  bool pending_{false};
+  uint64_t pending_window_{0};
+  const std::vector<Link*>* pending_links_{nullptr};
+  std::vector<std::vector<uint8_t>> pending_inputs_;
   struct RosScratch;
   std::unique_ptr<RosScratch> ros_;
   bool closed_{false};

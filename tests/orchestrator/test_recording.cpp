@@ -62,7 +62,9 @@ TEST(Recorder, RecordsEveryWindowOfEveryLinkAsTheTapOfTheLinkSet) {
   EXPECT_EQ(per_topic["/b/output"], 5);
   EXPECT_EQ(per_topic[recording::kEventsTopic], 1);
 
-  // An encode failure ends the step with an error naming the participant and the window.
+  // An encode failure ends the step with an error naming the participant and the window. A
+  // window's output is encoded while the next window is stepped (Recorder::Meanwhile): the encoder
+  // broken after window 0 fails on window 0's output, in the step of window 1.
   const auto file2 = dir / "rec2.mcap";
   auto log2 = std::make_shared<testing::CallLog>();
   std::vector<std::unique_ptr<Link>> v2;
@@ -77,8 +79,60 @@ TEST(Recorder, RecordsEveryWindowOfEveryLinkAsTheTapOfTheLinkSet) {
     links2.Step(1);
     FAIL() << "expected an error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("'c' in window 1"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("output of 'c' in window 0"), std::string::npos)
+        << e.what();
   }
+}
+
+// The recorder writes a window while the next one is stepped (Recorder::Meanwhile), after the
+// transfer functions have replaced the inputs: each window's recorded input is still the one that
+// went into that window, and its output the one that came out of it.
+TEST(Recorder, EachWindowIsRecordedWithItsOwnInputAndOutput) {
+  const testing::TempDir dir;
+  auto log = std::make_shared<testing::CallLog>();
+  std::vector<std::unique_ptr<Link>> v;
+  v.push_back(std::make_unique<FakeLink>("a", "brain", log));
+  auto* a = static_cast<FakeLink*>(v[0].get());
+  LinkSet links(std::move(v));
+  const auto file = dir / "rec.mcap";
+  std::map<uint64_t, std::vector<uint8_t>> sent_input;
+  {
+    recording::Recorder rec(file, links.links(), 10'000'000);
+    links.AddTap(&rec);
+    for (uint64_t k = 0; k < 4; ++k) {
+      // What the TFs do after window k-1: the input of window k.
+      a->ClearInput();
+      std::string why;
+      ASSERT_TRUE(a->MergeInput(testing::kBytesType, testing::U64Bytes(100 + k), &why)) << why;
+      a->FinishInput();
+      std::vector<uint8_t> cdr;
+      ASSERT_TRUE(a->EncodeInput(&cdr, &why));
+      sent_input[k] = cdr;
+      ASSERT_TRUE(links.Step(k).ok);
+      // Window k is written only in the next step (or at Close): until then only the windows
+      // before it are in the writer.
+      EXPECT_EQ(rec.message_count(), 2 * k) << "window " << k;
+    }
+    rec.Close();
+    EXPECT_EQ(rec.message_count(), 8u);
+  }
+  const mcap::Reader r(file);
+  EXPECT_TRUE(r.Verify().empty());
+  int inputs = 0, outputs = 0;
+  for (const mcap::Message& m : r.Messages()) {
+    if (m.channel->topic == "/a/input") {
+      EXPECT_EQ(std::vector<uint8_t>(m.data.begin(), m.data.end()), sent_input[m.sequence])
+          << "input of window " << m.sequence;
+      ++inputs;
+    } else if (m.channel->topic == "/a/output") {
+      EXPECT_EQ(std::vector<uint8_t>(m.data.begin(), m.data.end()),
+                testing::U64Bytes(100 + m.sequence + 1))
+          << "output of window " << m.sequence;
+      ++outputs;
+    }
+  }
+  EXPECT_EQ(inputs, 4);
+  EXPECT_EQ(outputs, 4);
 }
 
 TEST(Recorder, AFlushedRecordingCutOffLaterKeepsTheFlushedWindows) {
