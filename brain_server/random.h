@@ -38,7 +38,6 @@ inline uint64_t StreamSeed(uint64_t master_seed, StreamPurpose purpose, uint64_t
   return SplitMix64(&s);
 }
 
-/// xoshiro256++ (Blackman, Vigna 2019): 256-bit state, period 2^256 - 1.
 /// One xoshiro256++ step on the state words s0..s3, which advance; *result is the output word.
 /// U is uint64_t, or a GCC vector of uint64_t holding independent streams lane by lane
 /// (PoissonStreams): the same operations, so each lane is exactly the scalar stream. Everything
@@ -56,6 +55,7 @@ template <class U>
   s3 = (s3 << 45) | (s3 >> 19);
 }
 
+/// xoshiro256++ (Blackman, Vigna 2019): 256-bit state, period 2^256 - 1.
 class Xoshiro256pp {
  public:
   explicit Xoshiro256pp(uint64_t seed = 0) { Seed(seed); }

@@ -467,15 +467,14 @@ RunOutcome RunExperiment(const ExperimentConfig& config, const RunOptions& optio
       // CPU per process: on a machine with few cores the participants compete for them, so the
       // loop can take longer than the slowest server's compute plus the barrier.
       if (links->domain_id() >= 0) {
+        const auto json = [](const transport::CpuTimes& c) {
+          return nlohmann::json{{"user", c.user_s}, {"sys", c.sys_s}};
+        };
         rusage self{};
         getrusage(RUSAGE_SELF, &self);
-        const auto seconds = [](const timeval& t) {
-          return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
-        };
-        summary["cpu_s"]["orchestrator"] = {{"user", seconds(self.ru_utime)},
-                                            {"sys", seconds(self.ru_stime)}};
+        summary["cpu_s"]["orchestrator"] = json(transport::CpuTimesOf(self));
         for (const LinkSet::ProcessCpu& c : links->process_cpu())
-          summary["cpu_s"][c.name] = {{"user", c.user_s}, {"sys", c.sys_s}};
+          summary["cpu_s"][c.name] = json(c.cpu);
       }
     } catch (const std::exception& e) {
       summary["shutdown"] = std::string("stopping the participants failed: ") + e.what();

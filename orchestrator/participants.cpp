@@ -442,7 +442,7 @@ std::string LinkSet::Stop(const std::string& reason) {
       std::optional<transport::ExitStatus> st;
       if (confirmed) st = p->WaitFor(std::chrono::seconds(10));
       if (!st) st = p->Stop(std::chrono::seconds(2));
-      process_cpu_.push_back({l->name(), st->user_cpu_s, st->sys_cpu_s});
+      process_cpu_.push_back({l->name(), st->cpu});
       if (!confirmed || !st->ok())
         report += l->name() + (confirmed ? "" : " (did not confirm the shutdown)") + ": " +
                   st->Describe() + "\n";

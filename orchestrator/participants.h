@@ -121,7 +121,7 @@ class LinkSet {
   /// CPU time of each local participant's process (s), known once Stop() has reaped it.
   struct ProcessCpu {
     std::string name;
-    double user_s{0}, sys_s{0};
+    transport::CpuTimes cpu;
   };
   const std::vector<ProcessCpu>& process_cpu() const { return process_cpu_; }
   /// The DDS domain of the run, -1 without DDS links.

@@ -34,10 +34,6 @@ int OpenOutput(const std::filesystem::path& file, const std::string& what, bool 
   return fd;
 }
 
-double CpuSeconds(const timeval& t) {
-  return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
-}
-
 ExitStatus FromWaitStatus(int wstatus) {
   ExitStatus s;
   if (WIFSIGNALED(wstatus)) {
@@ -178,6 +174,13 @@ ChildProcess::~ChildProcess() {
   if (pidfd_ >= 0) ::close(pidfd_);
 }
 
+CpuTimes CpuTimesOf(const rusage& ru) {
+  const auto seconds = [](const timeval& t) {
+    return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
+  };
+  return {seconds(ru.ru_utime), seconds(ru.ru_stime)};
+}
+
 std::optional<ExitStatus> ChildProcess::Poll() {
   if (status_) return status_;
   int ws = 0;
@@ -185,8 +188,7 @@ std::optional<ExitStatus> ChildProcess::Poll() {
   const pid_t r = ::wait4(pid_, &ws, WNOHANG, &ru);
   if (r == pid_) {
     status_ = FromWaitStatus(ws);
-    status_->user_cpu_s = CpuSeconds(ru.ru_utime);
-    status_->sys_cpu_s = CpuSeconds(ru.ru_stime);
+    status_->cpu = CpuTimesOf(ru);
   }
   return status_;
 }

@@ -6,6 +6,7 @@
 // (ProcessWatch does); only the owning thread reaps (Poll/Wait).
 #pragma once
 
+#include <sys/resource.h>
 #include <sys/types.h>
 
 #include <chrono>
@@ -17,15 +18,22 @@
 
 namespace vorloop::transport {
 
+/// User and system CPU time, s.
+struct CpuTimes {
+  double user_s{0};
+  double sys_s{0};
+};
+/// The CPU times of a getrusage/wait4 result.
+CpuTimes CpuTimesOf(const rusage& ru);
+
 /// How a child ended.
 struct ExitStatus {
   bool signaled{false};
   int code{0};    // exit code if !signaled
   int signal{0};  // terminating signal if signaled
-  // CPU time the child used (user and system, s; wait4's rusage: the child and the descendants it
-  // reaped), for the run's summary. 0 for a child not reaped by Poll (e.g. an exec failure).
-  double user_cpu_s{0};
-  double sys_cpu_s{0};
+  // CPU time the child used (wait4's rusage: the child and the descendants it reaped), for the
+  // run's summary. 0 for a child not reaped by Poll (e.g. an exec failure).
+  CpuTimes cpu;
   bool ok() const { return !signaled && code == 0; }
   /// "exited with code 3" / "killed by signal 9 (Killed)"
   std::string Describe() const;

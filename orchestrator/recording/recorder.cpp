@@ -85,10 +85,10 @@ Recorder::Recorder(const std::filesystem::path& file, const std::vector<Link*>& 
                    int64_t window_ns)
     : path_(file),
       window_ns_(window_ns),
-      // Chunks of 64 KiB: one is compressed every few windows, in Meanwhile while the servers
-      // compute, instead of a trial's worth (4 MiB chunks, each trial end flushing ~0.5 MB) at
-      // the trial end, between two windows (docs/recording.md "The recorder off the critical
-      // path": 0.2 s less per 60-trial run, files 5 % larger).
+      // Chunks of 64 KiB: one is compressed about every 6 windows, in Meanwhile while the
+      // servers compute, instead of a trial's worth (4 MiB chunks: each trial end compressed
+      // about 1 MB) at the trial end, between two windows (docs/recording.md "The recorder off the
+      // critical path": 0.2 s less per 60-trial run, files 5 % larger).
       writer_(file, mcap::WriterOptions{"", "vorloop-mcap (" VL_SOFTWARE_VERSION ")", 64 * 1024,
                                         "zstd", 0}),
       ros_(std::make_unique<RosScratch>()) {
@@ -149,7 +149,6 @@ void Recorder::AfterStep(uint64_t window, const std::vector<Link*>& links) {
                                "' in window " + std::to_string(window) + ": " + why);
     ZeroRunId(&in);
   }
-  pending_ = true;
   pending_window_ = window;
   pending_links_ = &links;
 }
@@ -160,10 +159,10 @@ void Recorder::Meanwhile() {
 }
 
 void Recorder::WritePending() {
-  if (!pending_) return;
-  pending_ = false;
-  const uint64_t window = pending_window_;
+  if (pending_links_ == nullptr) return;
   const std::vector<Link*>& links = *pending_links_;
+  pending_links_ = nullptr;
+  const uint64_t window = pending_window_;
   for (std::size_t i = 0; i < links.size(); ++i) {
     Link* l = links[i];
     std::string why;

@@ -108,9 +108,8 @@ class Recorder final : public StepTap {
   std::vector<Port> ports_;  // per link, in LinkSet order
   uint16_t events_channel_{0};
   std::vector<uint8_t> cdr_;  // reused: no allocation per window in steady state
-  // The window AfterStep saw and has not written yet: its links and their encoded inputs (per
-  // link, reused).
-  bool pending_{false};
+  // The window AfterStep saw and has not written yet (pending_links_ null: none): its links and
+  // their encoded inputs (per link, reused).
   uint64_t pending_window_{0};
   const std::vector<Link*>* pending_links_{nullptr};
   std::vector<std::vector<uint8_t>> pending_inputs_;
